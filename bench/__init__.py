@@ -1,0 +1,1 @@
+"""Benchmarks, the paper's tables and figures, and the ``f2f`` command line."""

@@ -1,0 +1,89 @@
+"""The ``f2f`` command line: one console script, one subcommand per job.
+
+Examples::
+
+    f2f --help
+    f2f view --scene panda --seed 0 --out panda.png
+    f2f generate --scene panda --preset blur --n 200 --out blur.h5
+    f2f validate blur.h5
+    f2f bench table1 blur.h5 noise.h5
+    f2f train --model mfp --data combination.h5 --out runs/mfp
+    f2f fly --seed 0 --distance 200 --out runs/fly
+
+Each subcommand lives in its own module, which exposes ``add_arguments(parser)`` and
+``main(args) -> int``; only the module of the command being run is imported, so
+``f2f --help`` is fast and one broken subsystem cannot break the others.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Sequence
+
+# name -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "view": ("sim.view", "render a scene and its episode to PNG or MP4"),
+    "generate": ("datagen.generate", "generate a FAULT-to-FAILURE dataset to HDF5"),
+    "validate": ("datagen.validate", "check a dataset file's schema, counts and readability"),
+    "train": ("learn.train", "train a failure predictor or anomaly detector"),
+    "evaluate": ("learn.evaluate", "evaluate a checkpoint on a dataset"),
+    "predict": ("learn.predict", "run AEAD then MFP on one sample: proceed or terminate"),
+    "fly": ("sim.forest.fly", "fly the forest quadrotor and log failures and recoveries"),
+    "bench": ("bench.run", "benchmarks and the paper's tables from generated data"),
+}
+
+
+def _top_parser() -> argparse.ArgumentParser:
+    lines = "\n".join(f"  {name:<10} {text}" for name, (_, text) in COMMANDS.items())
+    return argparse.ArgumentParser(
+        prog="f2f",
+        description="f2f: a MuJoCo suite for fault-to-failure prediction.",
+        epilog=f"commands:\n{lines}\n\nRun `f2f <command> --help` for a command's options.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        usage="f2f [-h] [-v] <command> [options]",
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``f2f`` console script."""
+    from sim.errors import F2FError
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    top = _top_parser()
+    top.add_argument("-v", "--verbose", action="store_true", help="log at DEBUG level")
+    top.add_argument("command", nargs="?", choices=sorted(COMMANDS), metavar="<command>")
+    # Split at the command name so the subcommand parses its own options.
+    idx = next((i for i, a in enumerate(argv) if a in COMMANDS), None)
+    head, tail = (argv, []) if idx is None else (argv[: idx + 1], argv[idx + 1 :])
+    ns = top.parse_args(head)
+    if ns.command is None:
+        top.print_help()
+        return 0
+    logging.basicConfig(
+        level=logging.DEBUG if ns.verbose else logging.INFO,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    module_name, text = COMMANDS[ns.command]
+    module = importlib.import_module(module_name)
+    parser = argparse.ArgumentParser(
+        prog=f"f2f {ns.command}",
+        description=(module.__doc__ or text),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    module.add_arguments(parser)
+    args = parser.parse_args(tail)
+    try:
+        return int(module.main(args) or 0)
+    except F2FError as e:
+        print(f"f2f {ns.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"f2f {ns.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

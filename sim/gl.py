@@ -1,0 +1,102 @@
+"""Headless OpenGL backend selection for MuJoCo rendering.
+
+MuJoCo reads ``MUJOCO_GL`` once, when ``mujoco`` is first imported, so the backend must be
+chosen before that. :func:`select_gl_backend` is a pure function of the environment and of
+which libraries load (both injectable, so it is tested without a GPU or display);
+:func:`configure` applies it to ``os.environ``. ``import sim`` calls :func:`configure`.
+
+Order: an explicit ``MUJOCO_GL`` wins; otherwise EGL (works headless with Mesa), then
+OSMesa (needs Debian's ``libosmesa6``), then GLFW only when a ``DISPLAY`` is set.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from sim.errors import RenderBackendError
+
+BACKENDS = ("egl", "osmesa", "glfw")
+_LIBS = {"egl": ("EGL",), "osmesa": ("OSMesa",), "glfw": ("glfw", "GL")}
+_FIX = (
+    "Install an OpenGL backend: EGL ships with Mesa (Debian: `apt-get install libegl1 "
+    "libgl1-mesa-dri`), OSMesa is `apt-get install libosmesa6`; then set MUJOCO_GL=egl "
+    "or MUJOCO_GL=osmesa."
+)
+
+
+def library_loads(backend: str) -> bool:
+    """True when the shared library a backend needs can be found and loaded."""
+    for name in _LIBS[backend]:
+        path = ctypes.util.find_library(name)
+        if path is None:
+            return False
+        try:
+            ctypes.CDLL(path)
+        except OSError:
+            return False
+    return True
+
+
+def select_gl_backend(
+    env: Mapping[str, str], loads: Callable[[str], bool] = library_loads
+) -> str:
+    """Choose the MuJoCo GL backend for environment ``env``.
+
+    Raises:
+        RenderBackendError: ``MUJOCO_GL`` names an unknown or unloadable backend, or no
+            backend loads; the message says what to install.
+    """
+    requested = env.get("MUJOCO_GL", "").strip().lower()
+    if requested in ("disable", "disabled", "off", "false", "0"):
+        return requested
+    if requested:
+        if requested not in BACKENDS:
+            raise RenderBackendError(
+                f"MUJOCO_GL={requested!r} is not a backend f2f supports; use one of {BACKENDS}."
+            )
+        if not loads(requested):
+            raise RenderBackendError(f"MUJOCO_GL={requested} was requested but does not load. {_FIX}")
+        return requested
+    for backend in ("egl", "osmesa"):
+        if loads(backend):
+            return backend
+    if env.get("DISPLAY") and loads("glfw"):
+        return "glfw"
+    raise RenderBackendError(f"No headless OpenGL backend found (tried EGL, OSMesa). {_FIX}")
+
+
+def configure(env: dict[str, str] | None = None, loads: Callable[[str], bool] = library_loads) -> str:
+    """Select a backend and write it to ``env`` (default ``os.environ``) for MuJoCo.
+
+    Safe to call twice. A failure is deferred: the error is raised by :func:`make_renderer`,
+    so that non-rendering code (physics, IK, planning) still works without a GL library.
+    """
+    target: Any = os.environ if env is None else env
+    try:
+        backend = select_gl_backend(target, loads)
+    except RenderBackendError:
+        return ""
+    target["MUJOCO_GL"] = backend
+    if backend in ("egl", "osmesa"):
+        target.setdefault("PYOPENGL_PLATFORM", backend)
+    return backend
+
+
+def make_renderer(model: Any, height: int, width: int) -> Any:
+    """Create a ``mujoco.Renderer``; turn backend failures into :class:`RenderBackendError`."""
+    import mujoco
+
+    select_gl_backend(os.environ)  # raises with the fix when nothing loads
+    try:
+        return mujoco.Renderer(model, height=height, width=width)
+    except (ImportError, OSError, RuntimeError, AttributeError) as e:
+        if "framebuffer" in str(e).lower() or "offwidth" in str(e).lower():
+            raise  # a size problem, not a backend problem: the model's message is the fix
+        raise RenderBackendError(
+            f"MuJoCo could not open an OpenGL context with MUJOCO_GL="
+            f"{os.environ.get('MUJOCO_GL', '')!r}: {e}. {_FIX}"
+        ) from e

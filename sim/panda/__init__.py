@@ -1,0 +1,1 @@
+"""f2f sim/panda."""
