@@ -1,0 +1,76 @@
+"""The quadrotor's forward camera: RGB and true z-depth rendering, intrinsics, poses.
+
+Poses are returned in the OpenCV convention (x right, y down, z forward); MuJoCo cameras
+look along their -z with +y up, so ``R_cv = R_mj @ diag(1, -1, -1)``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+import sim  # noqa: F401
+import mujoco
+from sim.forest import constants as C
+from sim.forest.config import CameraConfig
+from sim.forest.forest import Forest, cull
+from sim.gl import make_renderer
+
+_MJ_TO_CV = np.diag([1.0, -1.0, -1.0])
+
+
+class CameraPose(NamedTuple):
+    """Camera-to-world pose, OpenCV axes."""
+
+    R: np.ndarray  # (3, 3) camera-to-world rotation
+    t: np.ndarray  # (3,) camera position in the world [m]
+
+
+def intrinsics(cfg: CameraConfig) -> np.ndarray:
+    """(3, 3) pinhole matrix K for the configured image size and vertical field of view."""
+    f = 0.5 * cfg.height / math.tan(math.radians(cfg.fovy) / 2.0)
+    return np.array([[f, 0.0, cfg.width / 2.0], [0.0, f, cfg.height / 2.0], [0.0, 0.0, 1.0]])
+
+
+def camera_pose(data: mujoco.MjData, cam_id: int) -> CameraPose:
+    R = data.cam_xmat[cam_id].reshape(3, 3) @ _MJ_TO_CV
+    return CameraPose(R=R.copy(), t=data.cam_xpos[cam_id].copy())
+
+
+class ForestCamera:
+    """Renders the forward camera (culling far forest geoms first)."""
+
+    def __init__(self, forest: Forest, cfg: CameraConfig) -> None:
+        self.forest = forest
+        self.cfg = cfg
+        self.model = forest.model
+        self.cam_id = self.model.camera(C.CAMERA).id
+        self.model.cam_fovy[self.cam_id] = cfg.fovy
+        self.renderer = make_renderer(self.model, cfg.height, cfg.width)
+        self.option = mujoco.MjvOption()
+        self.option.geomgroup[:] = 1
+        self.option.geomgroup[C.GROUP_CULLED] = 0
+        self.option.geomgroup[C.GROUP_QUAD] = 0  # the camera does not see its own rotors
+        self.K = intrinsics(cfg)
+
+    def pose(self, data: mujoco.MjData) -> CameraPose:
+        return camera_pose(data, self.cam_id)
+
+    def render(self, data: mujoco.MjData, depth: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """RGB (h, w, 3) uint8 and true z-depth (h, w) float32 [m] (None when not asked)."""
+        cull(self.forest, self.model, data.cam_xpos[self.cam_id])
+        r = self.renderer
+        r.update_scene(data, camera=self.cam_id, scene_option=self.option)
+        rgb = r.render().copy()
+        z = None
+        if depth:
+            r.enable_depth_rendering()
+            r.update_scene(data, camera=self.cam_id, scene_option=self.option)
+            z = r.render().astype(np.float32)
+            r.disable_depth_rendering()
+        return rgb, z
+
+    def close(self) -> None:
+        self.renderer.close()

@@ -1,0 +1,232 @@
+"""Frozen-dataclass configuration of the forest quadrotor simulator, and named conditions.
+
+Change a field with ``dataclasses.replace`` or from the CLI with dotted overrides
+(``--set illumination.gain=3``, see :mod:`sim.config`). :func:`condition` returns the
+configuration of one of the named conditions whose perception-failure rate docs/forest.md
+reports.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+from sim.errors import InvalidNameError, InvalidParameterError
+from sim.forest.constants import CONDITIONS
+
+
+@dataclass(frozen=True)
+class ForestConfig:
+    """A procedural forest patch; the route runs along +x from x=0 to x=length."""
+
+    length: float = 120.0  # route length the trees cover [m]
+    width: float = 24.0  # patch width, centred on y=0 [m]
+    density: float = 2.0 / 16.0  # trees per m^2 (the paper: ~2 trees per 4 m x 4 m)
+    min_spacing: float = 1.6  # Poisson-disc minimum trunk distance [m]
+    trunk_radius: tuple[float, float] = (0.10, 0.25)  # =U(lo, hi) [m]
+    trunk_height: tuple[float, float] = (7.0, 12.0)  # =U(lo, hi) [m]
+    canopy_prob: float = 0.8  # P(tree has a canopy ellipsoid)
+    branches_per_tree: tuple[int, int] = (0, 2)  # =randint(lo, hi) inclusive
+    bush_density: float = 0.05  # undergrowth bushes per m^2
+    clear_radius: float = 2.5  # no trees this close to the start [m]
+    textured: bool = True  # False: flat, textureless twins of bark and ground
+    shadows: bool = False  # the sun casts shadows (slower rendering)
+    sun_azimuth: float = 140.0  # sun direction, degrees from +x towards +y
+    sun_elevation: float = 45.0  # sun elevation above the horizon [deg]
+    sun_strength: float = 0.7  # directional diffuse intensity
+    ambient: float = 0.35  # ambient intensity
+    cull_distance: float = 25.0  # hide forest geoms farther than this from the camera [m]
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    width: int = 320  # [px]
+    height: int = 240  # [px]
+    fps: float = 16.0  # the paper's frame rate [Hz]
+    fovy: float = 60.0  # vertical field of view [deg] (must match the MJCF camera)
+
+
+@dataclass(frozen=True)
+class IlluminationConfig:
+    """Post-processing of the rendered image for effects MuJoCo does not render."""
+
+    gain: float = 1.0  # exposure gain before clipping at white
+    light_scale: float = 1.0  # scene irradiance scale (low light < 1); digital gain restores it
+    read_noise: float = 1.0  # sensor read noise, std in 8-bit units at the sensor
+    shot_noise: float = 0.3  # shot-noise scale: std = shot_noise * sqrt(signal in 8-bit units)
+    bloom: float = 0.0  # bloom amplitude around the projected sun (0 none, 1 saturating)
+    bloom_radius: float = 0.25  # bloom Gaussian radius, fraction of the image width
+    veil: float = 0.0  # veiling glare added everywhere when the sun is in view (0..1)
+    exposure_s: float = 0.004  # exposure time for rotational motion blur [s]
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    """Sparse monocular depth from motion: GFTT corners, pyramidal LK, triangulation."""
+
+    max_corners: int = 600
+    quality: float = 0.005  # GFTT quality level
+    min_distance: int = 6  # GFTT minimum corner distance [px]
+    lk_window: int = 21  # LK window [px]
+    lk_levels: int = 3  # LK pyramid levels
+    fb_max_px: float = 1.0  # forward-backward LK consistency threshold [px]
+    min_baseline: float = 0.3  # reference frame at least this far back [m]
+    max_lookback: int = 8  # frames kept for choosing a reference
+    min_parallax_deg: float = 1.0  # reject triangulations with less parallax [deg]
+    max_reproj_px: float = 1.5  # reject triangulations reprojecting worse [px]
+    max_depth: float = 30.0  # reject points farther than this [m]
+    odometry_noise: float = 0.0  # std of the reference-pose translation error [m]
+
+
+@dataclass(frozen=True)
+class FailureConfig:
+    """Ground-truth perception failure per frame, against rendered true depth."""
+
+    max_rel_error: float = 0.10  # fail when the median relative depth error exceeds this
+    min_coverage: float = 0.25  # fail when fewer image cells with structure hold estimates
+    min_points: int = 15  # fail with fewer valid points than this
+    grid: tuple[int, int] = (6, 8)  # coverage cells (rows, cols)
+    structure_depth: float = 20.0  # a cell has structure when its median true depth is below
+    hold_frames: int = 0  # keep the flag raised this many frames after it clears
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Receding-horizon selection among motion primitives (the paper's weighted cost)."""
+
+    n_primitives: int = 78
+    length: float = 6.0  # primitive length [m]
+    max_turn_deg: float = 90.0  # end-heading change of the sharpest primitive [deg]
+    samples: int = 24  # points checked per primitive
+    w_collision: float = 10.0  # weight of collision probability
+    w_heading: float = 0.5  # weight of |heading change| / pi
+    w_goal: float = 1.5  # weight of |end heading - goal heading| / pi
+    resolution: float = 0.1  # occupancy grid cell [m]
+    extent: tuple[float, float] = (10.0, 8.0)  # grid forward range, half width [m]
+    altitude_band: float = 1.0  # points within this of the flight altitude are obstacles [m]
+    robot_radius: float = 0.35  # inflation [m]
+    sigma: float = 0.25  # softness of the collision probability [m]
+    memory_frames: int = 16  # fuse estimated points of this many frames
+    depth_source: Literal["estimate", "true"] = "estimate"  # "true": oracle depth (survey)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Cascaded position -> thrust vector -> SO(3) attitude controller."""
+
+    kp: tuple[float, float, float] = (6.0, 6.0, 8.0)  # position gains [1/s^2]
+    kd: tuple[float, float, float] = (4.0, 4.0, 5.0)  # velocity gains [1/s]
+    max_tilt_deg: float = 35.0
+    kr: tuple[float, float, float] = (2.0, 2.0, 0.6)  # attitude gains [N m / rad]
+    kw: tuple[float, float, float] = (0.25, 0.25, 0.12)  # rate gains [N m s / rad]
+
+
+@dataclass(frozen=True)
+class ManeuverConfig:
+    """The paper's recovery maneuvers, sandwiched between hovers."""
+
+    hover_before: float = 1.0  # [s]
+    duration: float = 5.0  # [s]
+    hover_after: float = 1.0  # [s]
+    translate_speed: float = 0.1  # [m/s]
+    rotate_deg: float = 45.0  # [deg] over `duration`
+    probe_baseline: float = 0.3  # forward baseline of the probe view that judges recovery [m]
+    probe_every: int = 2  # judge recovery every this many frames
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    speed: float = 1.5  # [m/s] (the paper)
+    altitude: float = 1.5  # [m]
+    safety_distance: float = 0.25  # intervention when the body is closer to a trunk [m]
+    max_failed_recoveries: int = 3  # intervention after this many successive failures
+    trigger_frames: int = 3  # successive failed frames that trigger a recovery maneuver
+    yaw_weave_deg: float = 0.0  # camera yaw weave amplitude (fast_yaw condition) [deg]
+    yaw_weave_period: float = 1.5  # [s]
+    warmup_frames: int = 8  # frames flown before failures may trigger (perception fills)
+
+
+@dataclass(frozen=True)
+class FaultConfig:
+    """A camera fault from ``faults/`` scheduled on the camera stream ("" for none)."""
+
+    name: str = ""
+    severity: float = 0.0  # passed to faults.params_for(name, severity)
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    forest: ForestConfig = field(default_factory=ForestConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    illumination: IlluminationConfig = field(default_factory=IlluminationConfig)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    failure: FailureConfig = field(default_factory=FailureConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    maneuver: ManeuverConfig = field(default_factory=ManeuverConfig)
+    flight: FlightConfig = field(default_factory=FlightConfig)
+    fault: FaultConfig = field(default_factory=FaultConfig)
+
+    def validate(self) -> SimConfig:
+        """Raise :class:`InvalidParameterError` (naming the fix) on inconsistent values."""
+        if self.planner.n_primitives < 2:
+            raise InvalidParameterError("planner.n_primitives must be >= 2 (the paper uses 78)")
+        if self.camera.fps <= 0:
+            raise InvalidParameterError("camera.fps must be > 0 (the paper streams at 16)")
+        if not 0 < self.forest.density < 2:
+            raise InvalidParameterError("forest.density is trees per m^2; use e.g. 0.125")
+        if self.flight.speed <= 0:
+            raise InvalidParameterError("flight.speed must be > 0 m/s (the paper flies 1.5)")
+        return self
+
+
+def _glare(cfg: SimConfig) -> SimConfig:
+    # Low sun straight ahead, with bloom and veiling glare whenever it is in view.
+    f = dataclasses.replace(cfg.forest, sun_azimuth=180.0, sun_elevation=12.0, sun_strength=0.9)
+    il = dataclasses.replace(cfg.illumination, bloom=1.0, veil=0.6, gain=1.3)
+    return dataclasses.replace(cfg, forest=f, illumination=il)
+
+
+def condition(name: str, base: SimConfig | None = None) -> SimConfig:
+    """The configuration of a named condition (``CONDITIONS`` or ``fault:<family>``).
+
+    ``fault:<family>[@severity]`` schedules that ``faults/`` family on the camera stream at
+    the given severity (default 0.7).
+    """
+    cfg = base or SimConfig()
+    if name.startswith("fault:"):
+        family, _, sev = name.removeprefix("fault:").partition("@")
+        return dataclasses.replace(
+            cfg, fault=FaultConfig(name=family, severity=float(sev) if sev else 0.7)
+        )
+    if name == "good":
+        return cfg
+    if name == "gain":  # over-exposure: 4x gain clips most of the scene to white
+        return dataclasses.replace(cfg, illumination=dataclasses.replace(cfg.illumination, gain=4.0))
+    if name == "glare":
+        return _glare(cfg)
+    if name == "low_light":  # 3% of the light, digital gain brings it back with the noise
+        il = dataclasses.replace(cfg.illumination, light_scale=0.03, exposure_s=0.03)
+        return dataclasses.replace(cfg, illumination=il)
+    if name == "dark_shadows":  # shadows on, strong low sun, almost no ambient light
+        f = dataclasses.replace(cfg.forest, shadows=True, ambient=0.02, sun_strength=1.0,
+                                sun_elevation=25.0)
+        il = dataclasses.replace(cfg.illumination, gain=0.8)
+        return dataclasses.replace(cfg, forest=f, illumination=il)
+    if name == "textureless":
+        return dataclasses.replace(cfg, forest=dataclasses.replace(cfg.forest, textured=False))
+    if name == "fast_yaw":  # +-60 deg yaw weave (peak ~250 deg/s), 15 ms exposure blur
+        fl = dataclasses.replace(cfg.flight, yaw_weave_deg=60.0, yaw_weave_period=1.5)
+        il = dataclasses.replace(cfg.illumination, exposure_s=0.015)
+        return dataclasses.replace(cfg, flight=fl, illumination=il)
+    raise InvalidNameError(
+        f"unknown condition {name!r}; use one of {list(CONDITIONS)} or 'fault:<family>' with a "
+        "family from faults.names()"
+    )
+
+
+def peak_yaw_rate(cfg: FlightConfig) -> float:
+    """Peak yaw rate of the weave [rad/s]."""
+    return math.radians(cfg.yaw_weave_deg) * 2.0 * math.pi / cfg.yaw_weave_period

@@ -1,0 +1,116 @@
+"""Receding-horizon planning over a library of 78 motion primitives (the paper's Sec. III-B).
+
+Primitives are constant-curvature arcs of length ``length`` whose end heading changes by
+evenly spaced angles in [-max_turn, +max_turn]. Each frame the planner rasterizes obstacle
+points (from the estimated depth, fused over the last ``memory_frames`` frames, or from
+the true depth in survey mode) within ``altitude_band`` of the flight altitude into a 2-D
+occupancy grid in the vehicle's heading frame, computes the distance to the nearest
+occupied cell with ``cv2.distanceTransform``, and scores every primitive by the paper's
+weighted sum:
+
+    cost = w_collision * P(collision) + w_heading * |heading change| / pi
+           + w_goal * |end heading - goal heading| / pi
+
+where P(collision) is the largest, over the primitive's samples, of a logistic function of
+the clearance ``(distance - robot_radius) / sigma``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+
+from sim.errors import PlanningError
+from sim.forest.config import PlannerConfig
+
+
+def wrap(a: np.ndarray | float) -> np.ndarray | float:
+    """Angle(s) wrapped to [-pi, pi)."""
+    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
+
+
+class Primitives(NamedTuple):
+    turn: np.ndarray  # (n,) end-heading change [rad]
+    curvature: np.ndarray  # (n,) [1/m]
+    samples: np.ndarray  # (n, s, 2) sample points in the start frame (x forward, y left) [m]
+
+
+def make_primitives(cfg: PlannerConfig) -> Primitives:
+    if cfg.n_primitives < 2 or cfg.length <= 0:
+        raise PlanningError("planner needs n_primitives >= 2 and length > 0 (defaults: 78, 6 m)")
+    turn = np.radians(np.linspace(-cfg.max_turn_deg, cfg.max_turn_deg, cfg.n_primitives))
+    kappa = turn / cfg.length
+    s = np.linspace(cfg.length / cfg.samples, cfg.length, cfg.samples)
+    pts = np.zeros((cfg.n_primitives, cfg.samples, 2))
+    for i, k in enumerate(kappa):
+        if abs(k) < 1e-9:
+            pts[i, :, 0] = s
+        else:
+            pts[i, :, 0] = np.sin(k * s) / k
+            pts[i, :, 1] = (1 - np.cos(k * s)) / k
+    return Primitives(turn, kappa, pts)
+
+
+class Plan(NamedTuple):
+    index: int  # chosen primitive
+    curvature: float  # [1/m]
+    cost: np.ndarray  # (n,)
+    p_collision: np.ndarray  # (n,)
+
+
+class PrimitivePlanner:
+    def __init__(self, cfg: PlannerConfig) -> None:
+        self.cfg = cfg
+        self.prims = make_primitives(cfg)
+        fwd, half = cfg.extent
+        self.back = 2.0  # grid starts this far behind the vehicle [m]
+        self.shape = (int(round(2 * half / cfg.resolution)), int(round((fwd + self.back) / cfg.resolution)))
+
+    def distance_field(self, pts_local: np.ndarray) -> np.ndarray:
+        """Distance [m] from each grid cell to the nearest occupied cell; (rows=y, cols=x)."""
+        cfg = self.cfg
+        free = np.full(self.shape, 255, np.uint8)
+        if len(pts_local):
+            c = np.floor((pts_local[:, 0] + self.back) / cfg.resolution).astype(int)
+            r = np.floor((pts_local[:, 1] + cfg.extent[1]) / cfg.resolution).astype(int)
+            ok = (r >= 0) & (r < self.shape[0]) & (c >= 0) & (c < self.shape[1])
+            free[r[ok], c[ok]] = 0
+        if free.all():
+            return np.full(self.shape, 1e3, np.float32)
+        return cv2.distanceTransform(free, cv2.DIST_L2, 5) * cfg.resolution
+
+    def plan(
+        self,
+        points_world: np.ndarray,
+        pos: np.ndarray,
+        heading: float,
+        goal_heading: float,
+        altitude: float,
+    ) -> Plan:
+        """Choose a primitive from ``pos``/``heading`` given obstacle points (m, 3) [m]."""
+        cfg = self.cfg
+        pts = np.asarray(points_world, float).reshape(-1, 3)
+        pts = pts[np.abs(pts[:, 2] - altitude) < cfg.altitude_band]
+        c, s = math.cos(heading), math.sin(heading)
+        d = pts[:, :2] - np.asarray(pos, float)[:2]
+        local = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
+        field = self.distance_field(local)
+        samp = self.prims.samples
+        col = np.floor((samp[..., 0] + self.back) / cfg.resolution).astype(int)
+        row = np.floor((samp[..., 1] + cfg.extent[1]) / cfg.resolution).astype(int)
+        inside = (row >= 0) & (row < self.shape[0]) & (col >= 0) & (col < self.shape[1])
+        dist = np.where(
+            inside,
+            field[np.clip(row, 0, self.shape[0] - 1), np.clip(col, 0, self.shape[1] - 1)],
+            1e3,
+        )
+        clearance = (dist - cfg.robot_radius) / cfg.sigma
+        p = (1.0 / (1.0 + np.exp(np.clip(clearance, -50, 50)))).max(axis=1)
+        turn = self.prims.turn
+        goal_err = np.abs(wrap(heading + turn - goal_heading))
+        cost = cfg.w_collision * p + cfg.w_heading * np.abs(turn) / math.pi + cfg.w_goal * goal_err / math.pi
+        i = int(np.argmin(cost))
+        return Plan(i, float(self.prims.curvature[i]), cost, p)
