@@ -1,0 +1,219 @@
+"""The paper's Table I from generated data: failure rate per fault-parameter bin.
+
+Examples::
+
+    f2f bench table1 /work/data/blur.h5 /work/data/noise.h5 --plot table1.png
+    f2f bench table1 combination.h5 --check    # exit 1 unless the calibration targets hold
+
+Blur rows are binned on the kernel size K ([50,55) [55,60) [60,65) [65,70]), noise rows
+(``uint8_wrap`` mode, the paper's) on sigma ([1.5,2.0) [2.0,2.5) [2.5,3.0]); a file may hold
+either or both (``combination``). Beside each bin: the paper's counts, a 95% Wilson interval,
+and from the counterfactual the failure rate the same seeds have with the clean image.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from sim.errors import DatasetError
+
+log = logging.getLogger(__name__)
+
+BLUR, NOISE = "blur", "gaussian_noise"
+# (fault, parameter, bins [lo, hi) with the last one closed)
+BINS: dict[str, tuple[str, tuple[tuple[float, float], ...]]] = {
+    BLUR: ("k", ((50, 55), (55, 60), (60, 65), (65, 70))),
+    NOISE: ("sigma", ((1.5, 2.0), (2.0, 2.5), (2.5, 3.0))),
+}
+LABEL = {BLUR: "Blur, K", NOISE: "Noise, V"}
+# Paper Table I: (#success, #failure) per bin.
+PAPER: dict[str, tuple[tuple[int, int], ...]] = {
+    BLUR: ((491, 0), (469, 3), (478, 24), (286, 249)),
+    NOISE: ((564, 13), (541, 140), (214, 528)),
+}
+# Calibration targets of issue 4: (fault, bin index, lowest, highest failure rate).
+TARGETS = ((BLUR, 0, 0.0, 0.02), (BLUR, 3, 0.25, 0.70), (NOISE, 0, 0.0, 0.10),
+           (NOISE, 2, 0.40, 0.90))
+
+
+@dataclass(frozen=True)
+class BinRow:
+    fault: str
+    lo: float
+    hi: float
+    last: bool  # the bin is closed on the right
+    n_success: int
+    n_failure: int
+    n_failure_clean: int  # failures of the same seeds with the clean image
+    paper_success: int
+    paper_failure: int
+
+    @property
+    def n(self) -> int:
+        return self.n_success + self.n_failure
+
+    @property
+    def rate(self) -> float:
+        return self.n_failure / self.n if self.n else math.nan
+
+    @property
+    def rate_clean(self) -> float:
+        return self.n_failure_clean / self.n if self.n else math.nan
+
+    @property
+    def paper_rate(self) -> float:
+        return self.paper_failure / (self.paper_success + self.paper_failure)
+
+    def label(self) -> str:
+        return f"[{self.lo:g}, {self.hi:g}{']' if self.last else ')'}"
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95% Wilson score interval of a binomial proportion k/n."""
+    if n == 0:
+        return math.nan, math.nan
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return max(0.0, c - h), min(1.0, c + h)
+
+
+def load(files: list[Path]) -> dict[str, dict[str, np.ndarray]]:
+    """Per fault: parameter values, failure and failure_clean flags over all files."""
+    acc: dict[str, dict[str, list[float]]] = {f: {"x": [], "y": [], "yc": []} for f in BINS}
+    for path in files:
+        try:
+            with h5py.File(path, "r") as f:
+                g = f["samples"]
+                types = g["fault_type"].asstr()[:]
+                params = g["fault_params"].asstr()[:]
+                fail = g["failure"][:]
+                fail_clean = g["failure_clean"][:]
+        except (OSError, KeyError) as e:
+            raise DatasetError(f"{path}: not a readable f2f dataset ({e}); check it with "
+                               "`f2f validate`") from None
+        for t, p, y, yc in zip(types, params, fail, fail_clean):
+            if t not in BINS:
+                continue
+            pd = json.loads(p)
+            if t == NOISE and pd.get("mode") != "uint8_wrap":
+                continue  # the paper's noise is the uint8_wrap mode
+            acc[t]["x"].append(float(pd[BINS[t][0]]))
+            acc[t]["y"].append(float(y))
+            acc[t]["yc"].append(float(yc))
+    return {f: {k: np.asarray(v) for k, v in d.items()} for f, d in acc.items()}
+
+
+def table(files: list[Path]) -> list[BinRow]:
+    """Table I rows (every bin of every fault, empty bins included)."""
+    data = load(files)
+    rows = []
+    for fault, (_, bins) in BINS.items():
+        x, y, yc = data[fault]["x"], data[fault]["y"], data[fault]["yc"]
+        for b, (lo, hi) in enumerate(bins):
+            last = b == len(bins) - 1
+            sel = (x >= lo) & ((x <= hi) if last else (x < hi))
+            nf = int(y[sel].sum())
+            ps, pf = PAPER[fault][b]
+            rows.append(BinRow(fault, lo, hi, last, int(sel.sum()) - nf, nf,
+                               int(yc[sel].sum()), ps, pf))
+    return rows
+
+
+def checks(rows: list[BinRow]) -> list[tuple[str, bool]]:
+    """The calibration targets: (description, holds)."""
+    out = []
+    for fault in BINS:
+        rates = [r.rate for r in rows if r.fault == fault]
+        ok = all(not math.isnan(r) for r in rates) and all(
+            a <= b for a, b in zip(rates, rates[1:]))
+        out.append((f"{LABEL[fault]}: failure rate rises monotonically with severity", ok))
+    for fault, b, lo, hi in TARGETS:
+        r = [x for x in rows if x.fault == fault][b]
+        out.append((f"{LABEL[fault]} in {r.label()}: {100 * r.rate:.1f}% in "
+                    f"[{100 * lo:g}%, {100 * hi:g}%]", lo <= r.rate <= hi))
+    return out
+
+
+def format_table(rows: list[BinRow]) -> str:
+    head = (f"{'fault':<10} {'bin':<12} {'n':>5} {'#S / #F':>11} {'rate':>7} {'95% CI':>15} "
+            f"{'clean-img':>9} | {'paper #S / #F':>13} {'paper':>7}")
+    lines = [head, "-" * len(head)]
+    for fault in BINS:
+        fr = [r for r in rows if r.fault == fault]
+        for r in fr:
+            lo, hi = wilson(r.n_failure, r.n)
+            ci = f"[{100 * lo:5.1f},{100 * hi:5.1f}]" if r.n else "-"
+            lines.append(
+                f"{LABEL[fault]:<10} {r.label():<12} {r.n:>5} {r.n_success:>5} / {r.n_failure:<5}"
+                f"{100 * r.rate:>6.2f}% {ci:>15} {100 * r.rate_clean:>8.2f}% | "
+                f"{r.paper_success:>5} / {r.paper_failure:<5} {100 * r.paper_rate:>6.2f}%"
+            )
+        ns, nf = sum(r.n_success for r in fr), sum(r.n_failure for r in fr)
+        nc = sum(r.n_failure_clean for r in fr)
+        ps, pf = sum(r.paper_success for r in fr), sum(r.paper_failure for r in fr)
+        n = ns + nf
+        rate = 100 * nf / n if n else math.nan
+        rc = 100 * nc / n if n else math.nan
+        lines.append(f"{'':<10} {'sum':<12} {n:>5} {ns:>5} / {nf:<5}{rate:>6.2f}% {'':>15} "
+                     f"{rc:>8.2f}% | {ps:>5} / {pf:<5} {100 * pf / (ps + pf):>6.2f}%")
+    return "\n".join(lines)
+
+
+def plot(rows: list[BinRow], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for ax, fault in zip(axes, BINS):
+        fr = [r for r in rows if r.fault == fault]
+        x = np.arange(len(fr))
+        sim = np.asarray([100 * r.rate for r in fr])
+        ci = np.asarray([wilson(r.n_failure, r.n) for r in fr]) * 100
+        err = np.abs(np.stack([sim - ci[:, 0], ci[:, 1] - sim]))
+        ax.bar(x - 0.2, sim, 0.4, yerr=err, capsize=3, label="f2f sim (95% CI)", color="C0")
+        ax.bar(x + 0.2, [100 * r.paper_rate for r in fr], 0.4, label="paper (real robot)",
+               color="C1")
+        ax.plot(x - 0.2, [100 * r.rate_clean for r in fr], "k_", ms=14,
+                label="same seeds, clean image")
+        ax.set_xticks(x, [r.label() for r in fr])
+        ax.set_xlabel("kernel size K [px]" if fault == BLUR else "noise sigma (uint8_wrap)")
+        ax.set_ylabel("failure rate [%]")
+        ax.set_ylim(0, 100)
+        ax.set_title(f"{LABEL[fault].split(',')[0]} (n = {sum(r.n for r in fr)})")
+        ax.legend(loc="upper left", fontsize=8)
+    fig.suptitle("Table I: failure rate per fault-parameter bin")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("files", nargs="+", type=Path, help="generated dataset files")
+    parser.add_argument("--plot", type=Path, default=None, help="save a bar plot (PNG)")
+    parser.add_argument("--check", action="store_true",
+                        help="exit 1 unless the calibration targets of issue 4 hold")
+
+
+def main(args: argparse.Namespace) -> int:
+    rows = table(list(args.files))
+    print(format_table(rows))
+    results = checks(rows)
+    print()
+    for text, ok in results:
+        print(f"{'PASS' if ok else 'FAIL'}  {text}")
+    if args.plot is not None:
+        plot(rows, args.plot)
+        print(f"plot: {args.plot}")
+    return 1 if args.check and not all(ok for _, ok in results) else 0

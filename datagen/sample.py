@@ -1,0 +1,175 @@
+"""One sample: draw the fault from the sample's seed, run the episode, get the counterfactual.
+
+A sample row is a pure function of (preset, sample seed, config): the fault parameters come
+from ``default_rng([sample_seed, 2])``, the simulator draws the scene from the sample seed
+and hands the fault ``default_rng([sample_seed, 1])``. One :class:`SampleMaker` (one
+``PandaSim``) lives in each worker process.
+
+Counterfactual: everything after the image depends only on the detections, so when the
+detections from the faulty image equal those from the clean image, the clean run's outcome
+equals the faulty run's and is not simulated again (``clean_rerun`` False). Otherwise the
+same seed is run with the clean image (``clean_rerun`` True). ``counterfactual="always"``
+simulates every clean run (the check that the shortcut holds).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from datagen.presets import NO_FAULT, SCENE_OVERRIDES, FaultDraw, get_preset
+from datagen.schema import make_row
+from sim.config import apply_overrides, to_dict
+from sim.errors import InvalidParameterError
+from sim.panda.config import PandaConfig
+from sim.panda.types import Detection, EpisodeResult
+
+Counterfactual = Literal["auto", "always"]
+SCENES = ("panda",)
+SEED_RULE = "sample_seed = numpy.random.SeedSequence([job_seed, i]).generate_state(1)[0]"
+FAULT_RNG_KEY = 2  # fault parameters: default_rng([sample_seed, 2])
+
+
+def sample_seed(job_seed: int, i: int) -> int:
+    """The seed of sample ``i`` of a job seeded ``job_seed`` (a uint32, see :data:`SEED_RULE`)."""
+    return int(np.random.SeedSequence([int(job_seed), int(i)]).generate_state(1)[0])
+
+
+def draw_fault(preset: str, seed: int) -> FaultDraw:
+    """The fault sample ``seed`` gets under ``preset`` (pure function of both)."""
+    return get_preset(preset).draw(np.random.default_rng([seed, FAULT_RNG_KEY]))
+
+
+@dataclass(frozen=True)
+class JobSpec:
+    """What determines every sample's bytes (not the worker count or backend)."""
+
+    scene: str
+    preset: str
+    n: int
+    seed: int
+    panda: PandaConfig = field(default_factory=PandaConfig)
+    wmax: int = 512  # waypoint rows stored per sample (zero padded)
+    compression: str = "lzf"
+    counterfactual: Counterfactual = "auto"
+
+    def key(self) -> dict[str, Any]:
+        """The job identity written into shards and the final file (compared on resume)."""
+        from datagen.schema import SCHEMA_VERSION
+
+        return {
+            "schema_version": SCHEMA_VERSION, "scene": self.scene, "preset": self.preset,
+            "n": self.n, "seed": self.seed, "wmax": self.wmax, "compression": self.compression,
+            "counterfactual": self.counterfactual, "panda": to_dict(self.panda),
+        }
+
+    @property
+    def height(self) -> int:
+        return int(self.panda.camera.height)
+
+    @property
+    def width(self) -> int:
+        return int(self.panda.camera.width)
+
+
+def make_spec(
+    *, scene: str, preset: str, n: int, seed: int, overrides: tuple[str, ...] = (),
+    wmax: int = 512, compression: str = "lzf", counterfactual: Counterfactual = "auto",
+) -> JobSpec:
+    """Validate the job's options and resolve its Panda config (calibration + ``--set``)."""
+    if scene not in SCENES:
+        raise InvalidParameterError(f"unknown scene {scene!r}; available scenes: {list(SCENES)}")
+    get_preset(preset)
+    if n < 1:
+        raise InvalidParameterError(f"--n must be at least 1, got {n}")
+    if seed < 0:
+        raise InvalidParameterError(f"--seed must be a non-negative integer, got {seed}")
+    if wmax < 1:
+        raise InvalidParameterError(f"--wmax must be at least 1, got {wmax}")
+    cfg = apply_overrides(PandaConfig(), (*SCENE_OVERRIDES, *overrides))
+    return JobSpec(scene, preset, n, seed, cfg, wmax, compression, counterfactual)
+
+
+def _same_detection(a: Detection | None, b: Detection | None) -> bool:
+    if a is None or b is None:
+        return a is b
+    def eq(x: object, y: object) -> bool:  # NaN marks a missed part: NaN equals NaN here
+        return bool(np.array_equal(np.asarray(x), np.asarray(y), equal_nan=True))
+
+    return (
+        eq(a.cube_px, b.cube_px) and eq(a.cube_xyz, b.cube_xyz) and eq(a.cube_yaw, b.cube_yaw)
+        and eq(a.cylinder_px, b.cylinder_px) and eq(a.cylinder_xyz, b.cylinder_xyz)
+        and a.cube_area_px == b.cube_area_px and a.cylinder_area_px == b.cylinder_area_px
+    )
+
+
+def same_detections(a: dict[str, Detection | None], b: dict[str, Detection | None]) -> bool:
+    """True when two detection dicts are exactly equal (then the rounds play out the same)."""
+    return a.keys() == b.keys() and all(_same_detection(a[k], b[k]) for k in a)
+
+
+class SampleMaker:
+    """Produces rows for one job; holds the process's simulator."""
+
+    def __init__(self, spec: JobSpec):
+        from sim.panda.episode import PandaSim
+
+        self.spec = spec
+        self.sim = PandaSim(spec.panda)
+
+    def clean_detections(self, res: EpisodeResult) -> dict[str, Detection | None]:
+        """Detections the clean image would give (same seed, same depth)."""
+        from sim.panda.perception import detect
+
+        cfg = self.spec.panda
+        return detect(res.clean_rgb, res.depth, res.camera_K, res.camera_pose, cfg.perception,
+                      cfg.scene).detections
+
+    def episode(self, seed: int, draw: FaultDraw) -> EpisodeResult:
+        transform: Callable[[np.ndarray, np.random.Generator], np.ndarray] | None = None
+        if draw.fault != NO_FAULT:
+            import faults
+
+            transform = faults.make_transform(draw.fault, **draw.params)
+        return self.sim.run(seed, image_transform=transform)
+
+    def needs_clean_run(self, res: EpisodeResult) -> bool:
+        """False when the clean run's outcome is known to equal the faulty run's."""
+        if self.spec.counterfactual == "always":
+            return True
+        if np.array_equal(res.faulty_rgb, res.clean_rgb):
+            return False
+        return not same_detections(self.clean_detections(res), res.detections)
+
+    def make(self, i: int) -> dict[str, Any]:
+        """The row of sample ``i``."""
+        t0 = time.perf_counter()
+        seed = sample_seed(self.spec.seed, i)
+        draw = draw_fault(self.spec.preset, seed)
+        res = self.episode(seed, draw)
+        outcome_clean, rerun = res.outcome, False
+        if draw.fault != NO_FAULT and self.needs_clean_run(res):
+            outcome_clean, rerun = self.sim.run(seed).outcome, True
+        return make_row(
+            res, outcome_clean=outcome_clean, clean_rerun=rerun, fault_type=draw.fault,
+            fault_params=draw.params, severity=draw.severity, sample_index=i,
+            wmax=self.spec.wmax, time_sample=time.perf_counter() - t0,
+        )
+
+
+_MAKERS: dict[str, SampleMaker] = {}
+
+
+def maker_for(spec: JobSpec) -> SampleMaker:
+    """The process-wide :class:`SampleMaker` of ``spec`` (one simulator per process)."""
+    import json
+
+    k = json.dumps(spec.key(), sort_keys=True)
+    if k not in _MAKERS:
+        _MAKERS.clear()
+        _MAKERS[k] = SampleMaker(spec)
+    return _MAKERS[k]
