@@ -1,0 +1,121 @@
+"""Configuration of the Panda color-match simulator (frozen dataclasses, SI units).
+
+Change with ``dataclasses.replace`` or dotted CLI overrides (``--set perception.s_min=80``,
+see :mod:`sim.config`). Every threshold states its unit. The camera look height, object
+sizes, HSV bounds and morphology are the knobs a calibration to the paper's Table I turns.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+# An HSV hue interval on OpenCV's 0..179 scale; lo > hi wraps through 0 (red).
+HueRange = tuple[int, int]
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    table_height: float = 0.4  # [m] world z of the table top (the arm base stands on it)
+    cube_size: float = 0.04  # [m] cube edge length
+    cube_density: float = 800.0  # [kg/m^3] (a 4 cm cube weighs 51 g)
+    cube_friction: float = 1.0  # [-] sliding friction coefficient of cubes
+    cylinder_radius: float = 0.04  # [m] static cylinder radius (its top is the place target)
+    cylinder_height: float = 0.03  # [m] static cylinder height; must differ from cube_size
+    area_x: tuple[float, float] = (0.36, 0.64)  # [m] world x range of object centers
+    area_y: tuple[float, float] = (-0.22, 0.22)  # [m] world y range of object centers
+    min_spacing: float = 0.105  # [m] minimum center-to-center distance of any two objects
+    layout_max_tries: int = 5000  # rejection-sampling draws before giving up (then raise)
+    # Object colors (RGB, 0..1), the same for a color's cube and cylinder.
+    rgb: tuple[tuple[str, tuple[float, float, float]], ...] = (
+        ("red", (0.85, 0.08, 0.08)),
+        ("green", (0.10, 0.65, 0.15)),
+        ("blue", (0.10, 0.20, 0.85)),
+        ("yellow", (0.90, 0.80, 0.08)),
+    )
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    height: int = 480  # [px] wrist image rows
+    width: int = 640  # [px] wrist image columns
+    fovy: float = 45.0  # [deg] wrist camera vertical field of view
+    look_xy: tuple[float, float] = (0.5, 0.0)  # [m] world xy the look pose centers on
+    look_height: float = 0.6  # [m] wrist camera height above the table top at the look pose
+    overview_height: int = 480  # [px] overview camera image rows
+    overview_width: int = 640  # [px]
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    # Hue interval per color [OpenCV hue units, 0..179]; lo > hi wraps (red).
+    hue: tuple[tuple[str, HueRange], ...] = (
+        ("red", (170, 8)),
+        ("green", (45, 80)),
+        ("blue", (105, 130)),
+        ("yellow", (20, 35)),
+    )
+    s_min: int = 120  # [0..255] minimum HSV saturation of an object pixel
+    v_min: int = 50  # [0..255] minimum HSV value of an object pixel
+    open_kernel_px: int = 5  # [px] side of the square kernel of the morphological opening (0: off)
+    height_tol: float = 0.006  # [m] a pixel is on a top face if within this of its height
+    min_cube_area_px: int = 250  # [px] smallest accepted cube top-face blob
+    min_cylinder_area_px: int = 600  # [px] smallest accepted cylinder top-face blob
+    min_fill: float = 0.6  # [-] blob area / min-area-rectangle area (shape check)
+    max_aspect: float = 2.0  # [-] longer / shorter side of the min-area rectangle
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    name: str = "RRTConnect"  # OMPL geometric planner, by class name (RRTConnect, RRT, ...)
+    solve_time: float = 1.0  # [s] wall-time bound of one solve (no path -> plan_failure)
+    max_validity_checks: int = 200_000  # deterministic bound of one solve (checks)
+    range: float = 0.0  # [rad] planner step; 0 lets OMPL choose
+    validity_resolution: float = 0.005  # [-] edge checking step, fraction of space extent
+    simplify: bool = True  # shortcut and smooth the path
+    collision_margin: float = 0.008  # [m] obstacle proxies are inflated by this
+    # IK (mink)
+    ik_max_iters: int = 300  # iterations per pose
+    ik_dt: float = 0.1  # [s] mink integration step
+    ik_pos_tol: float = 5e-4  # [m] converged when position error is below this
+    ik_ori_tol: float = 5e-3  # [rad] and orientation error below this
+    ik_posture_cost: float = 1e-4  # [-] weight of the posture (nullspace) task
+    # Grasp and place geometry
+    grasp_depth: float = 0.018  # [m] TCP below the detected cube top face when grasping
+    pregrasp_height: float = 0.10  # [m] TCP above the grasp point at pre-grasp
+    lift_height: float = 0.12  # [m] TCP rise from grasp to lift
+    preplace_height: float = 0.10  # [m] TCP above the place point at pre-place
+    place_clearance: float = 0.004  # [m] cube bottom above detected cylinder top at release
+    # Time parameterization
+    max_joint_speed: float = 1.5  # [rad/s] per joint, free-space segments
+    max_joint_accel: float = 4.0  # [rad/s^2]
+    approach_speed_scale: float = 0.35  # [-] speed factor of the straight approach/lift/place
+    waypoint_step: float = 0.04  # [rad] max joint step between stored waypoints
+
+
+@dataclass(frozen=True)
+class ExecutorConfig:
+    control_dt: float = 0.01  # [s] joint targets are updated at this period
+    settle_time: float = 0.12  # [s] hold the last target after each arm segment
+    gripper_close_time: float = 0.35  # [s] time given to close the fingers
+    gripper_open_time: float = 0.25  # [s] time given to open the fingers
+    final_settle_time: float = 0.4  # [s] after the retreat, before labeling
+    gripper_open: float = 0.04  # [m] finger joint target when open (per finger)
+    gripper_closed: float = 0.0  # [m] finger joint target when closed
+
+
+@dataclass(frozen=True)
+class LabelConfig:
+    lift_min: float = 0.02  # [m] cube counts as lifted when it rose at least this while grasped
+    on_top_tol: float = 0.008  # [m] |cube bottom - cylinder top| for "resting on the cylinder"
+    tilt_max_deg: float = 12.0  # [deg] a resting cube tilts less than this
+    collision_force_min: float = 2.0  # [N] unexpected contacts weaker than this are ignored
+
+
+@dataclass(frozen=True)
+class PandaConfig:
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    executor: ExecutorConfig = field(default_factory=ExecutorConfig)
+    labels: LabelConfig = field(default_factory=LabelConfig)

@@ -1,0 +1,240 @@
+"""One round of the color-match game: look, render, detect, plan, execute, label.
+
+Random streams (all derived from the sample ``seed``, nothing global):
+
+* ``np.random.default_rng([seed, 0])``: layout (positions, cube yaws), then target color;
+* ``np.random.default_rng([seed, 1])``: passed to ``image_transform(rgb, rng)`` (faults);
+* ``np.random.default_rng([seed, 2])``: OMPL seeds (``ou.RNG.setSeed`` before each solve).
+
+The same seed gives byte-identical images and the same label in one process and across
+processes, whatever ran before (models are reset every episode).
+
+**Counterfactual guarantee.** Everything downstream of the wrist image depends only on the
+detections (and on ``seed``): planning uses detected positions, and the physical layout
+depends only on ``seed``. So two runs with the same seed whose detections are equal get the
+same plan, the same execution and the same label; a caller may skip the clean
+counterfactual run when the faulty detections equal the clean ones (compare with
+:func:`detections_equal`).
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import replace
+
+import mujoco
+import numpy as np
+
+from sim.errors import InvalidParameterError
+from sim.panda import constants as C
+from sim.panda.camera import Cameras, project
+from sim.panda.config import PandaConfig
+from sim.panda.executor import Executor
+from sim.panda.labels import label, measure
+from sim.panda.perception import cube_found, cylinder_found, detect, masked_image
+from sim.panda.planning import IK_NAMES, MotionPlanner, pick_place_points, time_parameterize
+from sim.panda.scene import Layout, apply_layout, build_robot_model, build_scene, sample_layout
+from sim.panda.types import Detection, EpisodeResult, Outcome
+
+log = logging.getLogger(__name__)
+
+ImageTransform = Callable[[np.ndarray, np.random.Generator], np.ndarray]
+# Hook for controlled experiments (tests): detections -> detections, before planning.
+DetectionTransform = Callable[[dict[str, "Detection | None"], str], dict[str, "Detection | None"]]
+
+
+def detections_equal(a: dict[str, Detection | None], b: dict[str, Detection | None]) -> bool:
+    """True when two detection dicts are identical (NaN == NaN), so outcomes are equal."""
+    if a.keys() != b.keys():
+        return False
+    for k in a:
+        x, y = a[k], b[k]
+        if x is None or y is None:
+            if x is not y:
+                return False
+            continue
+        for f in ("cube_px", "cube_xyz", "cylinder_px", "cylinder_xyz"):
+            if not np.array_equal(getattr(x, f), getattr(y, f), equal_nan=True):
+                return False
+        if not (x.cube_yaw == y.cube_yaw or (np.isnan(x.cube_yaw) and np.isnan(y.cube_yaw))):
+            return False
+    return True
+
+
+def offset_detection(
+    det: Detection,
+    cube: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    cylinder: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> Detection:
+    """A copy of ``det`` with the cube / cylinder positions shifted by the given [m]."""
+    return replace(
+        det,
+        cube_xyz=det.cube_xyz + np.asarray(cube),
+        cylinder_xyz=det.cylinder_xyz + np.asarray(cylinder),
+    )
+
+
+class PandaSim:
+    """The simulator, built once per process (renderer creation is slow): call :meth:`run`."""
+
+    def __init__(self, config: PandaConfig | None = None) -> None:
+        self.config = config or PandaConfig()
+        self.model = build_scene(self.config)
+        self.data = mujoco.MjData(self.model)
+        self.robot_model = build_robot_model(self.config)
+        self.planner = MotionPlanner(self.robot_model, self.config)
+        self.executor = Executor(self.model, self.config)
+        self.cameras = Cameras(self.model, self.config.camera)
+        self.colors = tuple(name for name, _ in self.config.scene.rgb)
+        self.arm_qadr = np.array([int(self.model.joint(j).qposadr[0]) for j in C.ARM_JOINTS])
+        self.finger_qadr = np.array([int(self.model.joint(j).qposadr[0]) for j in C.FINGER_JOINTS])
+
+    @property
+    def look_qpos(self) -> np.ndarray:
+        return self.planner.look_q.copy()
+
+    def layout(self, seed: int) -> tuple[Layout, str]:
+        """Layout and target color of ``seed`` (stream ``[seed, 0]``)."""
+        rng = np.random.default_rng([seed, 0])
+        lay = sample_layout(self.config.scene, rng)
+        target = self.colors[int(rng.integers(len(self.colors)))]
+        return lay, target
+
+    def reset(self, seed: int) -> tuple[Layout, str]:
+        """Reset physics to ``seed``'s layout with the arm at the look pose (fingers open)."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        lay, target = self.layout(seed)
+        apply_layout(m, d, lay, self.config.scene)
+        d.qpos[self.arm_qadr] = self.planner.look_q
+        d.qpos[self.finger_qadr] = self.config.executor.gripper_open
+        self.executor.hold(d, self.planner.look_q, self.config.executor.gripper_open)
+        mujoco.mj_forward(m, d)
+        return lay, target
+
+    def run(
+        self,
+        seed: int,
+        image_transform: ImageTransform | None = None,
+        detection_transform: DetectionTransform | None = None,
+    ) -> EpisodeResult:
+        """Play one round for ``seed``; ``image_transform(rgb, rng)`` corrupts the detection image.
+
+        ``detection_transform(detections, target_color) -> detections`` perturbs detections
+        before planning (controlled experiments). See the module docstring for the seeding
+        and the counterfactual guarantee.
+        """
+        cfg = self.config
+        seed = int(seed)
+        timings: dict[str, float] = {}
+        t_start = time.perf_counter()
+        lay, target = self.reset(seed)
+        m, d = self.model, self.data
+        t0 = time.perf_counter()
+        clean = self.cameras.wrist_rgb(d)
+        depth = self.cameras.wrist_depth(d)
+        K = self.cameras.K
+        T = self.cameras.wrist_pose(d)
+        timings["render"] = time.perf_counter() - t0
+        faulty = clean
+        if image_transform is not None:
+            faulty = image_transform(clean.copy(), np.random.default_rng([seed, 1]))
+            faulty = np.asarray(faulty)
+            if faulty.shape != clean.shape or faulty.dtype != np.uint8:
+                raise InvalidParameterError(
+                    f"image_transform must return a {clean.shape} uint8 image, got {faulty.shape} "
+                    f"{faulty.dtype}; clip and cast with np.clip(x, 0, 255).astype(np.uint8)."
+                )
+        t0 = time.perf_counter()
+        perc = detect(faulty, depth, K, T, cfg.perception, cfg.scene)
+        dets = perc.detections
+        if detection_transform is not None:
+            dets = detection_transform(dict(dets), target)
+        timings["perception"] = time.perf_counter() - t0
+        info: dict[str, object] = {
+            "miss_reasons": dict(perc.reasons),
+            "layout_seed_stream": [seed, 0],
+        }
+        det = dets.get(target)
+        nan2, nan3 = np.full(2, np.nan), np.full(3, np.nan)
+        pick_xyz, place_xyz = nan3.copy(), nan3.copy()
+        if det is not None:
+            pick_xyz, place_xyz = pick_place_points(det, cfg)
+        pick_px = project(K, T, pick_xyz) if np.all(np.isfinite(pick_xyz)) else nan2.copy()
+        place_px = project(K, T, place_xyz) if np.all(np.isfinite(place_xyz)) else nan2.copy()
+        ik_targets = np.full((len(IK_NAMES), 7), np.nan)
+        waypoints, wtimes, grip = np.zeros((0, 7)), np.zeros(0), np.zeros(0, dtype=np.int8)
+        measurements = None
+        t0 = time.perf_counter()
+        if not cube_found(det):
+            outcome = Outcome.GRASP_FAILURE
+            info["reason"] = "target cube not detected: nothing to pick"
+            measurements, _ = measure(m, d, cfg, target, None)
+            timings["plan"] = time.perf_counter() - t0
+        elif not cylinder_found(det):
+            outcome = Outcome.PLAN_FAILURE
+            info["reason"] = "target cylinder not detected: no place point"
+            timings["plan"] = time.perf_counter() - t0
+        else:
+            plan = self.planner.plan_round(
+                dets, target, np.random.default_rng([seed, 2]), cfg.executor
+            )
+            ik_targets = plan.ik_targets
+            info["plan_stats"] = plan.solve_stats
+            info["grasp_yaw"] = plan.grasp_yaw
+            timings["plan"] = time.perf_counter() - t0
+            if not plan.ok:
+                outcome = Outcome.PLAN_FAILURE
+                info["reason"] = plan.reason
+            else:
+                waypoints, wtimes, grip = time_parameterize(plan.segments, cfg.planner)
+                t0 = time.perf_counter()
+                ex = self.executor.execute(d, waypoints, wtimes, grip, target)
+                timings["execute"] = time.perf_counter() - t0
+                info["sim_time"] = ex.sim_time
+                info["physics_steps"] = ex.steps
+                measurements, _ = measure(m, d, cfg, target, ex)
+                outcome = label(measurements, cfg)
+        tgt_mask = perc.color_masks[target]
+        timings["total"] = time.perf_counter() - t_start
+        return EpisodeResult(
+            seed=seed,
+            target_color=target,
+            outcome=outcome,
+            measurements=measurements,
+            clean_rgb=clean,
+            faulty_rgb=faulty,
+            depth=depth,
+            mask=masked_image(faulty, tgt_mask),
+            color_masks=perc.color_masks,
+            detections=dets,
+            pick_xyz=pick_xyz,
+            place_xyz=place_xyz,
+            pick_px=pick_px,
+            place_px=place_px,
+            look_qpos=self.planner.look_q.copy(),
+            camera_K=K.copy(),
+            camera_pose=T,
+            ik_names=IK_NAMES,
+            ik_targets=ik_targets,
+            waypoints=waypoints,
+            waypoint_times=wtimes,
+            gripper_commands=grip,
+            timings=timings,
+            info=info,
+        )
+
+
+@functools.lru_cache(maxsize=2)
+def _sim(config: PandaConfig) -> PandaSim:
+    return PandaSim(config)
+
+
+def run_episode(
+    config: PandaConfig | None, seed: int, image_transform: ImageTransform | None = None
+) -> EpisodeResult:
+    """Convenience: one round with a per-process cached :class:`PandaSim` for ``config``."""
+    return _sim(config or PandaConfig()).run(seed, image_transform)

@@ -1,0 +1,113 @@
+"""Scripted execution of a round plan in MuJoCo physics (position-controlled joints, gripper).
+
+Arm actuators are position servos (``kp``, ``kv`` in assets/panda/panda.xml). The servo's
+velocity term damps absolute joint velocity, so tracking a moving reference lags by
+``v * kv / kp``; the executor feeds the reference velocity forward by commanding
+``q_ref + (kv / kp) * dq_ref``. Targets are updated every ``control_dt``; contacts and the
+target cube's height are monitored at the same period.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from sim.panda import constants as C
+from sim.panda.config import PandaConfig
+
+
+@dataclass
+class ExecutionLog:
+    """What the monitor saw during execution (ground truth)."""
+
+    contact_pairs: set[str] = field(default_factory=set)  # "robotGeom|otherGeom" above threshold
+    max_contact_force: float = 0.0  # [N] largest unexpected normal force
+    cube_start_z: float = 0.0  # [m] target cube center z before motion
+    max_cube_rise_closed: float = 0.0  # [m] max rise of the cube while the gripper was closed
+    sim_time: float = 0.0  # [s]
+    steps: int = 0
+
+
+class Executor:
+    """Runs waypoints in a scene model's physics; build once per scene model."""
+
+    def __init__(self, model: mujoco.MjModel, cfg: PandaConfig) -> None:
+        self.model = model
+        self.cfg = cfg
+        self.arm_act = np.array([int(model.actuator(a).id) for a in C.ARM_ACTUATORS])
+        self.finger_act = np.array([int(model.actuator(a).id) for a in C.FINGER_ACTUATORS])
+        gain = model.actuator_gainprm[self.arm_act, 0]
+        self.ff = -model.actuator_biasprm[self.arm_act, 2] / gain  # kv / kp [s]
+        robot_bodies = set()
+        for b in range(model.nbody):
+            root = b
+            while root != 0 and model.body(root).name != C.ROBOT_ROOT_BODY:
+                root = int(model.body_parentid[root])
+            if root != 0:
+                robot_bodies.add(b)
+        self.robot_geom = np.array(
+            [int(model.geom_bodyid[g]) in robot_bodies for g in range(model.ngeom)]
+        )
+        self._force = np.zeros(6)
+
+    def hold(self, data: mujoco.MjData, q7: np.ndarray, gripper: float) -> None:
+        data.ctrl[self.arm_act] = q7
+        data.ctrl[self.finger_act] = gripper
+
+    def execute(
+        self,
+        data: mujoco.MjData,
+        waypoints: np.ndarray,
+        times: np.ndarray,
+        gripper: np.ndarray,
+        target: str,
+    ) -> ExecutionLog:
+        """Follow (times, waypoints) with the gripper commands, then settle; monitor contacts."""
+        m, ec, lc = self.model, self.cfg.executor, self.cfg.labels
+        n_sub = max(1, int(round(ec.control_dt / m.opt.timestep)))
+        dt = n_sub * m.opt.timestep
+        cube_body = int(m.body(C.cube_body(target)).id)
+        cube_geom = int(m.geom(C.cube_geom(target)).id)
+        log = ExecutionLog(cube_start_z=float(data.xpos[cube_body, 2]))
+        vel = np.zeros_like(waypoints)
+        dtw = np.diff(times)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            seg_v = np.where(dtw[:, None] > 1e-9, np.diff(waypoints, axis=0) / dtw[:, None], 0.0)
+        t_end = float(times[-1]) + ec.final_settle_time
+        n_ticks = int(np.ceil(t_end / dt))
+        grip_val = np.where(gripper > 0, ec.gripper_closed, ec.gripper_open)
+        force = self._force
+        for k in range(n_ticks):
+            t = k * dt
+            if t >= times[-1]:
+                q, v, g = waypoints[-1], vel[-1], grip_val[-1]
+            else:
+                i = int(np.searchsorted(times, t, side="right")) - 1
+                a = (t - times[i]) / dtw[i] if dtw[i] > 1e-9 else 0.0
+                q = waypoints[i] + a * (waypoints[i + 1] - waypoints[i])
+                v = seg_v[i]
+                g = grip_val[i]
+            data.ctrl[self.arm_act] = q + self.ff * v
+            data.ctrl[self.finger_act] = g
+            mujoco.mj_step(m, data, nstep=n_sub)
+            if g == ec.gripper_closed:
+                rise = float(data.xpos[cube_body, 2]) - log.cube_start_z
+                log.max_cube_rise_closed = max(log.max_cube_rise_closed, rise)
+            for c in range(data.ncon):
+                con = data.contact[c]
+                g1, g2 = int(con.geom1), int(con.geom2)
+                r1, r2 = self.robot_geom[g1], self.robot_geom[g2]
+                if r1 == r2 or cube_geom in (g1, g2):
+                    continue
+                mujoco.mj_contactForce(m, data, c, force)
+                fn = abs(float(force[0]))
+                if fn < lc.collision_force_min:
+                    continue
+                rg, og = (g1, g2) if r1 else (g2, g1)
+                log.contact_pairs.add(f"{m.geom(rg).name}|{m.geom(og).name}")
+                log.max_contact_force = max(log.max_contact_force, fn)
+        log.sim_time = n_ticks * dt
+        log.steps = n_ticks * n_sub
+        return log

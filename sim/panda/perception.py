@@ -1,0 +1,162 @@
+"""HSV color perception (the paper's pipeline): masks, masked image, 3D detections.
+
+For each color: ``cv2.inRange`` on HSV of the (possibly faulty) RGB image gives a mask; a
+morphological opening removes speckle. Cube and cylinder of one color have the same color,
+so they are told apart by height: every pixel is back-projected with the CLEAN depth and
+camera intrinsics, and mask pixels within ``height_tol`` of the cube-top height or of the
+cylinder-top height form the two top-face candidate masks. The largest connected
+component of each that passes the area and shape checks is the detection; its 3D position
+is the mean of its back-projected points (the top-face center), and the cube yaw is the
+angle of the min-area rectangle of those points in the world xy plane, mod 90 deg.
+
+A missed object is a result (NaN fields, or ``None`` for a color when both are missed),
+never an exception. The faulty RGB decides what is detected; depth stays clean (the paper
+injects faults into the RGB stream only).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from sim.panda.camera import backproject_pixels, height_map
+from sim.panda.config import PerceptionConfig, SceneConfig
+from sim.panda.types import Detection
+
+_NAN2 = np.full(2, np.nan)
+_NAN3 = np.full(3, np.nan)
+
+
+@dataclass(frozen=True)
+class PerceptionResult:
+    color_masks: dict[str, np.ndarray]  # color -> (H, W) bool HSV mask after opening
+    detections: dict[str, Detection | None]  # color -> detection (None: cube and cylinder missed)
+    reasons: dict[str, str]  # "<color>_cube"/"<color>_cylinder" -> why it was rejected
+
+
+def hsv_mask(hsv: np.ndarray, hue: tuple[int, int], cfg: PerceptionConfig) -> np.ndarray:
+    """(H, W) uint8 {0, 255} mask of an HSV image for one hue interval (wrapping if lo > hi)."""
+    lo, hi = hue
+    if lo <= hi:
+        m = cv2.inRange(hsv, (lo, cfg.s_min, cfg.v_min), (hi, 255, 255))
+    else:
+        m = cv2.bitwise_or(
+            cv2.inRange(hsv, (lo, cfg.s_min, cfg.v_min), (179, 255, 255)),
+            cv2.inRange(hsv, (0, cfg.s_min, cfg.v_min), (hi, 255, 255)),
+        )
+    if cfg.open_kernel_px > 1:
+        k = cv2.getStructuringElement(cv2.MORPH_RECT, (cfg.open_kernel_px, cfg.open_kernel_px))
+        m = cv2.morphologyEx(m, cv2.MORPH_OPEN, k)
+    return m
+
+
+def _best_blob(
+    band: np.ndarray, min_area: int, cfg: PerceptionConfig
+) -> tuple[np.ndarray | None, str]:
+    """Pixels (n, 2) [(u, v)] of the largest component passing the checks, or (None, why)."""
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(band, connectivity=8)
+    if n <= 1:
+        return None, "no pixels in color and height band"
+    order = np.argsort(-stats[1:, cv2.CC_STAT_AREA]) + 1
+    why = ""
+    for lab in order:
+        area = int(stats[lab, cv2.CC_STAT_AREA])
+        if area < min_area:
+            return None, why or f"largest blob {area} px < {min_area} px"
+        x, y, bw, bh = stats[lab, :4]
+        vs, us = np.nonzero(labels[y : y + bh, x : x + bw] == lab)
+        us, vs = us + x, vs + y
+        pts = np.stack([us, vs], axis=1).astype(np.float32)
+        (_, _), (w, h), _ = cv2.minAreaRect(pts)
+        w, h = max(w, 1.0), max(h, 1.0)
+        fill = area / (w * h)
+        aspect = max(w, h) / min(w, h)
+        if fill < cfg.min_fill or aspect > cfg.max_aspect:
+            why = (
+                why
+                or f"blob of {area} px failed shape check (fill {fill:.2f}, aspect {aspect:.2f})"
+            )
+            continue
+        return pts.astype(np.int64), ""
+    return None, why or "no blob passed"
+
+
+def _yaw_mod90(xy: np.ndarray) -> float:
+    """Yaw [rad] in (-pi/4, pi/4] of the min-area rectangle of world xy points."""
+    (_, _), (_, _), ang = cv2.minAreaRect(xy.astype(np.float32))
+    a = np.deg2rad(ang) % (np.pi / 2)
+    if a > np.pi / 4:
+        a -= np.pi / 2
+    return float(a)
+
+
+def detect(
+    rgb: np.ndarray,
+    depth: np.ndarray,
+    K: np.ndarray,
+    world_T_cam: np.ndarray,
+    cfg: PerceptionConfig,
+    scene: SceneConfig,
+) -> PerceptionResult:
+    """Masks and detections of every color in one wrist image (see module docstring)."""
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+    height = height_map(K, world_T_cam, depth) - scene.table_height  # (H, W) [m], clean depth
+    cube_band = np.abs(height - scene.cube_size) < cfg.height_tol
+    cyl_band = np.abs(height - scene.cylinder_height) < cfg.height_tol
+    masks: dict[str, np.ndarray] = {}
+    dets: dict[str, Detection | None] = {}
+    reasons: dict[str, str] = {}
+    for color, hue in cfg.hue:
+        m = hsv_mask(hsv, hue, cfg)
+        on = m > 0
+        masks[color] = on
+        cube_pts, why_cube = _best_blob(
+            (on & cube_band).astype(np.uint8), cfg.min_cube_area_px, cfg
+        )
+        cyl_pts, why_cyl = _best_blob(
+            (on & cyl_band).astype(np.uint8), cfg.min_cylinder_area_px, cfg
+        )
+        if cube_pts is None:
+            reasons[f"{color}_cube"] = why_cube
+        if cyl_pts is None:
+            reasons[f"{color}_cylinder"] = why_cyl
+        if cube_pts is None and cyl_pts is None:
+            dets[color] = None
+            continue
+        if cube_pts is not None:
+            p = backproject_pixels(K, world_T_cam, depth, cube_pts)
+            cube_px, cube_xyz = cube_pts.mean(axis=0), p.mean(axis=0)
+            cube_yaw, cube_area = _yaw_mod90(p[:, :2]), len(cube_pts)
+        else:
+            cube_px, cube_xyz, cube_yaw, cube_area = _NAN2.copy(), _NAN3.copy(), float("nan"), 0
+        if cyl_pts is not None:
+            q = backproject_pixels(K, world_T_cam, depth, cyl_pts)
+            cyl_px, cyl_xyz, cyl_area = cyl_pts.mean(axis=0), q.mean(axis=0), len(cyl_pts)
+        else:
+            cyl_px, cyl_xyz, cyl_area = _NAN2.copy(), _NAN3.copy(), 0
+        dets[color] = Detection(
+            color=color,
+            cube_px=cube_px,
+            cube_xyz=cube_xyz,
+            cube_yaw=cube_yaw,
+            cylinder_px=cyl_px,
+            cylinder_xyz=cyl_xyz,
+            cube_area_px=cube_area,
+            cylinder_area_px=cyl_area,
+        )
+    return PerceptionResult(color_masks=masks, detections=dets, reasons=reasons)
+
+
+def masked_image(rgb: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8: ``rgb`` where ``mask`` is on, black elsewhere."""
+    return np.where(mask[..., None], rgb, 0).astype(np.uint8)
+
+
+def cube_found(det: Detection | None) -> bool:
+    return det is not None and bool(np.all(np.isfinite(det.cube_xyz)))
+
+
+def cylinder_found(det: Detection | None) -> bool:
+    return det is not None and bool(np.all(np.isfinite(det.cylinder_xyz)))
