@@ -1,0 +1,186 @@
+"""Blur faults: the paper's box blur and ImageNet-C's defocus, motion, zoom and Gaussian blur.
+
+Sizes are in pixels of the frame the fault is applied to; severities are for 480x640 frames
+(ImageNet-C's values, defined on 224-pixel images, are scaled by 480/224 = 2.14). Borders use
+OpenCV's default (BORDER_REFLECT_101) so ``blur`` equals ``cv2.blur`` byte for byte.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from functools import lru_cache
+from typing import Any
+
+import cv2
+import numpy as np
+
+from faults.base import FaultSpec, Param, register
+
+_SCALE_224 = 480.0 / 224.0  # ImageNet-C's 224-pixel sizes -> this project's 480x640 frames
+
+# ---------------------------------------------------------------------------------------------
+
+
+def blur(image: np.ndarray, p: Mapping[str, Any], rng: np.random.Generator) -> np.ndarray:
+    k = int(p["k"])
+    return cv2.blur(image, (k, k))
+
+
+register(FaultSpec(
+    name="blur",
+    family="paper",
+    fn=blur,
+    summary="the paper's blur: K x K box filter (mean of the K x K neighbourhood), cv2.blur",
+    params=(
+        # Kernel size: =U{50..70} in the paper (pixels of the 480x640 frame).
+        Param("k", "int", 60, "box kernel size K [px of the frame]; paper U{50..70}",
+              low=1, high=255),
+    ),
+    severity=tuple({"k": k} for k in (15, 30, 50, 60, 70)),  # 3-5 span the paper's range
+    random=False,
+))
+
+# ---------------------------------------------------------------------------------------------
+
+
+def gaussian_blur(image: np.ndarray, p: Mapping[str, Any], rng: np.random.Generator
+                  ) -> np.ndarray:
+    s = float(p["sigma"])
+    return cv2.GaussianBlur(image, (0, 0), s)  # kernel size from sigma (about 6 sigma + 1)
+
+
+register(FaultSpec(
+    name="gaussian_blur",
+    family="blur",
+    fn=gaussian_blur,
+    summary="Gaussian blur with std sigma (cv2.GaussianBlur, kernel about 6 sigma + 1)",
+    params=(
+        # Std: =U(2, 13) px spans the severities (ImageNet-C [1, 2, 3, 4, 6] x 2.14).
+        Param("sigma", "float", 6.0, "Gaussian std [px]", low=0.1, high=50.0),
+    ),
+    severity=tuple({"sigma": round(s * _SCALE_224, 1)} for s in (1, 2, 3, 4, 6)),
+    random=False,
+    cost_note="separable, cost grows with sigma: about 6 sigma + 1 taps per pass",
+))
+
+# ---------------------------------------------------------------------------------------------
+
+
+@lru_cache(maxsize=32)
+def _disk_kernel(radius: float, alias_sigma: float) -> np.ndarray:
+    """Normalized disk (the defocus point spread), anti-aliased by a small Gaussian."""
+    r = int(math.ceil(radius))
+    y, x = np.mgrid[-r - 1 : r + 2, -r - 1 : r + 2]
+    k = (x * x + y * y <= radius * radius).astype(np.float32)
+    if alias_sigma > 0:
+        k = cv2.GaussianBlur(k, (0, 0), alias_sigma)
+    return k / k.sum()
+
+
+def defocus_blur(image: np.ndarray, p: Mapping[str, Any], rng: np.random.Generator
+                 ) -> np.ndarray:
+    k = _disk_kernel(float(p["radius"]), float(p["alias_sigma"]))
+    return cv2.filter2D(image, -1, k)
+
+
+register(FaultSpec(
+    name="defocus_blur",
+    family="blur",
+    fn=defocus_blur,
+    summary="defocus: convolution with a disk of the given radius (out-of-focus lens PSF)",
+    params=(
+        # Disk radius: =U(6, 21) px spans the severities (ImageNet-C [3, 4, 6, 8, 10] x 2.14).
+        Param("radius", "float", 13.0, "disk radius [px]", low=0.5, high=64.0),
+        Param("alias_sigma", "float", 1.0, "Gaussian softening of the disk edge [px]",
+              low=0.0, high=10.0),
+    ),
+    severity=tuple({"radius": round(r * _SCALE_224, 1)} for r in (3, 4, 6, 8, 10)),
+    random=False,
+    cost_note="a disk is not separable: cv2.filter2D runs a DFT convolution for kernels "
+              "over 11x11 (cost nearly independent of radius)",
+))
+
+# ---------------------------------------------------------------------------------------------
+
+
+@lru_cache(maxsize=64)
+def _line_kernel(length: float, angle_deg: float) -> np.ndarray:
+    """Normalized anti-aliased line of ``length`` px through the center at ``angle_deg``."""
+    half = length / 2.0
+    r = int(math.ceil(half)) + 1
+    size = 2 * r + 1
+    shift = 4  # sub-pixel precision of cv2.line: 1/16 px
+    k = np.zeros((size, size), np.float32)
+    a = math.radians(angle_deg)
+    dx, dy = half * math.cos(a), -half * math.sin(a)  # image y points down
+    c = float(r)
+    p0 = (round((c - dx) * 16), round((c - dy) * 16))
+    p1 = (round((c + dx) * 16), round((c + dy) * 16))
+    cv2.line(k, p0, p1, 1.0, 1, cv2.LINE_AA, shift)
+    s = float(k.sum())
+    if s <= 0:
+        k[r, r] = 1.0
+        s = 1.0
+    return k / s
+
+
+def motion_blur(image: np.ndarray, p: Mapping[str, Any], rng: np.random.Generator
+                ) -> np.ndarray:
+    angle = p["angle"]
+    if angle is None:
+        angle = float(rng.uniform(0.0, 180.0))
+    length = float(p["length"])
+    if length <= 1.0:
+        return image.copy()
+    return cv2.filter2D(image, -1, _line_kernel(length, round(float(angle), 2)))
+
+
+register(FaultSpec(
+    name="motion_blur",
+    family="blur",
+    fn=motion_blur,
+    summary="linear motion blur: uniform average along a line of the given length and angle",
+    params=(
+        # Blur length: =U(10, 50) px spans the severities.
+        Param("length", "float", 30.0, "length of the motion streak [px]", low=1.0, high=128.0),
+        # Direction: =U(0, 180) deg when None (drawn from rng per frame).
+        Param("angle", "float", None, "streak direction [deg, counter-clockwise from +x]; "
+              "None draws U(0, 180) per frame", low=-360.0, high=360.0, nullable=True),
+    ),
+    severity=tuple({"length": float(n)} for n in (10, 20, 30, 40, 50)),
+    cost_note="a line kernel at an arbitrary angle is not separable: DFT convolution",
+))
+
+# ---------------------------------------------------------------------------------------------
+
+
+def zoom_blur(image: np.ndarray, p: Mapping[str, Any], rng: np.random.Generator) -> np.ndarray:
+    h, w = image.shape[:2]
+    n = int(p["steps"])
+    z_max = float(p["max_zoom"])
+    cx, cy = (w - 1) / 2.0, (h - 1) / 2.0
+    acc = image.astype(np.uint16)
+    for z in np.linspace(1.0, z_max, n)[1:]:
+        m = np.array([[z, 0.0, cx * (1 - z)], [0.0, z, cy * (1 - z)]], dtype=np.float64)
+        warped = cv2.warpAffine(image, m, (w, h), flags=cv2.INTER_LINEAR,
+                                borderMode=cv2.BORDER_REFLECT_101)
+        cv2.add(acc, warped, dst=acc, dtype=cv2.CV_16U)
+    return cv2.convertScaleAbs(acc, alpha=1.0 / n)  # rounded mean
+
+
+register(FaultSpec(
+    name="zoom_blur",
+    family="blur",
+    fn=zoom_blur,
+    summary="zoom blur: mean of the frame zoomed about its center from 1 to max_zoom",
+    params=(
+        # Final zoom: =U(1.1, 1.34) spans the severities (ImageNet-C's 1.11-1.31).
+        Param("max_zoom", "float", 1.22, "largest zoom factor of the average", low=1.0,
+              high=3.0),
+        Param("steps", "int", 8, "number of zoomed copies averaged (1 = none)", low=1, high=64),
+    ),
+    severity=tuple({"max_zoom": z} for z in (1.10, 1.16, 1.22, 1.28, 1.34)),
+    random=False,
+    cost_note="one warpAffine and one add per step (8 steps by default)",
+))
