@@ -86,9 +86,9 @@ class PlannerConfig:
     preplace_height: float = 0.10  # [m] TCP above the place point at pre-place
     place_clearance: float = 0.004  # [m] cube bottom above detected cylinder top at release
     # Time parameterization
-    max_joint_speed: float = 1.5  # [rad/s] per joint, free-space segments
-    max_joint_accel: float = 4.0  # [rad/s^2]
-    approach_speed_scale: float = 0.35  # [-] speed factor of the straight approach/lift/place
+    max_joint_speed: float = 2.0  # [rad/s] per joint, free-space segments
+    max_joint_accel: float = 8.0  # [rad/s^2]
+    approach_speed_scale: float = 0.5  # [-] speed factor of the straight approach/lift/place
     waypoint_step: float = 0.04  # [rad] max joint step between stored waypoints
 
 
@@ -96,9 +96,9 @@ class PlannerConfig:
 class ExecutorConfig:
     control_dt: float = 0.01  # [s] joint targets are updated at this period
     settle_time: float = 0.12  # [s] hold the last target after each arm segment
-    gripper_close_time: float = 0.35  # [s] time given to close the fingers
-    gripper_open_time: float = 0.25  # [s] time given to open the fingers
-    final_settle_time: float = 0.4  # [s] after the retreat, before labeling
+    gripper_close_time: float = 0.25  # [s] time given to close the fingers
+    gripper_open_time: float = 0.2  # [s] time given to open the fingers
+    final_settle_time: float = 0.3  # [s] after the retreat, before labeling
     gripper_open: float = 0.04  # [m] finger joint target when open (per finger)
     gripper_closed: float = 0.0  # [m] finger joint target when closed
 

@@ -95,19 +95,19 @@ class Executor:
             if g == ec.gripper_closed:
                 rise = float(data.xpos[cube_body, 2]) - log.cube_start_z
                 log.max_cube_rise_closed = max(log.max_cube_rise_closed, rise)
-            for c in range(data.ncon):
-                con = data.contact[c]
-                g1, g2 = int(con.geom1), int(con.geom2)
-                r1, r2 = self.robot_geom[g1], self.robot_geom[g2]
-                if r1 == r2 or cube_geom in (g1, g2):
-                    continue
-                mujoco.mj_contactForce(m, data, c, force)
-                fn = abs(float(force[0]))
-                if fn < lc.collision_force_min:
-                    continue
-                rg, og = (g1, g2) if r1 else (g2, g1)
-                log.contact_pairs.add(f"{m.geom(rg).name}|{m.geom(og).name}")
-                log.max_contact_force = max(log.max_contact_force, fn)
+            if data.ncon:
+                geoms = data.contact.geom[: data.ncon]
+                rob = self.robot_geom[geoms]
+                hits = np.nonzero((rob[:, 0] != rob[:, 1]) & np.all(geoms != cube_geom, axis=1))[0]
+                for c in hits:
+                    mujoco.mj_contactForce(m, data, int(c), force)
+                    fn = abs(float(force[0]))
+                    if fn < lc.collision_force_min:
+                        continue
+                    g1, g2 = int(geoms[c, 0]), int(geoms[c, 1])
+                    rg, og = (g1, g2) if rob[c, 0] else (g2, g1)
+                    log.contact_pairs.add(f"{m.geom(rg).name}|{m.geom(og).name}")
+                    log.max_contact_force = max(log.max_contact_force, fn)
         log.sim_time = n_ticks * dt
         log.steps = n_ticks * n_sub
         return log

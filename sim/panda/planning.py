@@ -297,8 +297,6 @@ class MotionPlanner:
         det = detections[target]
         assert det is not None and cube_found(det) and cylinder_found(det)
         seeds = rng.integers(1, 2**31 - 1, size=2)
-        yaw = grasp_yaw(det.cube_yaw)
-        rot = top_down_rotation(yaw)
         grasp, place = pick_place_points(det, self.cfg)
         poses = {
             "pregrasp": grasp + [0.0, 0.0, p.pregrasp_height],
@@ -307,46 +305,35 @@ class MotionPlanner:
             "preplace": place + [0.0, 0.0, p.preplace_height],
             "place": place,
         }
-        targets = np.full((len(IK_NAMES), 7), np.nan)
-        plan = RoundPlan(
-            ok=False, reason="", ik_targets=targets, pick_xyz=grasp, place_xyz=place, grasp_yaw=yaw
-        )
-        q_prev = self.look_q
-        for i, name in enumerate(IK_NAMES):
-            q = self.ik(poses[name], rot, q_prev)
-            if q is None:
-                plan.reason = f"ik_failed:{name}"
-                return plan
-            targets[i] = q
-            q_prev = q
-        q_pre, q_grasp, q_lift, q_preplace, q_place = targets
         tgt_cube, tgt_cyl = self.cube_geom[target], self.cyl_geom[target]
         self.set_world(detections)
         checks0 = self.n_checks
-        # look -> pregrasp
+        # Grasp yaw: the cube is symmetric under 90 deg; try the closest-to-neutral finger
+        # axis first, then the perpendicular ones, until the straight segments are free.
+        yaw0 = grasp_yaw(det.cube_yaw)
+        first: RoundPlan | None = None
+        for yaw in (yaw0, yaw0 + np.pi / 2, yaw0 - np.pi / 2):
+            cand = self._straight_segments(poses, yaw, tgt_cube, tgt_cyl)
+            cand.pick_xyz, cand.place_xyz = grasp, place
+            if cand.ok:
+                plan = cand
+                break
+            first = first or cand
+        else:
+            assert first is not None
+            return first
+        q_pre, q_grasp, q_lift, q_preplace, q_place = plan.ik_targets
+        approach, lift, descend = (seg.path for seg in plan.segments)
+        plan.ok = False
         self.set_mode(holding=False, ignore=())
         p1 = self._solve(self.look_q, q_pre, int(seeds[0]))
         if p1 is None:
             plan.reason = "no_path:look_to_pregrasp"
             return plan
-        self.set_mode(holding=False, ignore=(tgt_cube,))
-        approach = self._straight(q_pre, q_grasp)
-        if not self._path_valid(approach):
-            plan.reason = "collision_in_straight:approach"
-            return plan
         self.set_mode(holding=True, ignore=(tgt_cube,))
-        lift = self._straight(q_grasp, q_lift)
-        if not self._path_valid(lift[1:]):
-            plan.reason = "collision_in_straight:lift"
-            return plan
         p2 = self._solve(q_lift, q_preplace, int(seeds[1]))
         if p2 is None:
             plan.reason = "no_path:lift_to_preplace"
-            return plan
-        self.set_mode(holding=True, ignore=(tgt_cube, tgt_cyl))
-        descend = self._straight(q_preplace, q_place)
-        if not self._path_valid(descend):
-            plan.reason = "collision_in_straight:place"
             return plan
         s = p.approach_speed_scale
         plan.segments = [
@@ -360,6 +347,48 @@ class MotionPlanner:
             Segment("retreat", descend[::-1].copy(), 0, s),
         ]
         plan.solve_stats = {"validity_checks": float(self.n_checks - checks0)}
+        plan.ok = True
+        return plan
+
+    def _straight_segments(
+        self, poses: dict[str, np.ndarray], yaw: float, tgt_cube: int, tgt_cyl: int
+    ) -> RoundPlan:
+        """IK of the five poses at grasp ``yaw`` and the three checked straight segments."""
+        rot = top_down_rotation(yaw)
+        targets = np.full((len(IK_NAMES), 7), np.nan)
+        nan3 = np.full(3, np.nan)
+        plan = RoundPlan(
+            ok=False, reason="", ik_targets=targets, pick_xyz=nan3, place_xyz=nan3, grasp_yaw=yaw
+        )
+        q_prev = self.look_q
+        for i, name in enumerate(IK_NAMES):
+            q = self.ik(poses[name], rot, q_prev)
+            if q is None:
+                plan.reason = f"ik_failed:{name}"
+                return plan
+            targets[i] = q
+            q_prev = q
+        q_pre, q_grasp, q_lift, q_preplace, q_place = targets
+        self.set_mode(holding=False, ignore=(tgt_cube,))
+        approach = self._straight(q_pre, q_grasp)
+        if not self._path_valid(approach):
+            plan.reason = "collision_in_straight:approach"
+            return plan
+        self.set_mode(holding=True, ignore=(tgt_cube,))
+        lift = self._straight(q_grasp, q_lift)
+        if not self._path_valid(lift[1:]):
+            plan.reason = "collision_in_straight:lift"
+            return plan
+        self.set_mode(holding=True, ignore=(tgt_cube, tgt_cyl))
+        descend = self._straight(q_preplace, q_place)
+        if not self._path_valid(descend):
+            plan.reason = "collision_in_straight:place"
+            return plan
+        plan.segments = [
+            Segment("approach", approach, 0),
+            Segment("lift", lift, 1),
+            Segment("descend", descend, 1),
+        ]
         plan.ok = True
         return plan
 

@@ -1,0 +1,87 @@
+"""Panda episode benchmark: whole-episode wall time, wrist render time, physics steps/s.
+
+Examples::
+
+    f2f bench episode                 # 20 episodes, 50 renders, 5000 physics steps
+    f2f bench episode --n 50 --renders 100
+
+Pin to one core for the "one core" figure: ``taskset -c 0 f2f bench episode``. Numbers are
+medians (and p90) over the given counts, after one warm-up episode (renderer creation and
+first-use costs are reported separately as ``setup``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import time
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--n", type=int, default=20, help="episodes to time")
+    parser.add_argument("--renders", type=int, default=50, help="wrist RGB renders to time")
+    parser.add_argument("--steps", type=int, default=5000, help="physics steps to time")
+    parser.add_argument("--json", default="", help="also write the figures to this JSON file")
+
+
+def run(n: int = 20, renders: int = 50, steps: int = 5000) -> dict[str, float]:
+    import mujoco
+
+    from sim.panda.episode import PandaSim
+
+    t0 = time.perf_counter()
+    sim = PandaSim()
+    setup = time.perf_counter() - t0
+    sim.run(10_000)  # warm-up
+    totals, phases = [], {}
+    outcomes: dict[str, int] = {}
+    for seed in range(n):
+        r = sim.run(seed)
+        totals.append(r.timings["total"])
+        outcomes[r.outcome.value] = outcomes.get(r.outcome.value, 0) + 1
+        for k, v in r.timings.items():
+            phases.setdefault(k, []).append(v)
+    sim.reset(0)
+    rt = []
+    for _ in range(renders):
+        t = time.perf_counter()
+        sim.cameras.wrist_rgb(sim.data)
+        rt.append(time.perf_counter() - t)
+    dt = []
+    for _ in range(max(1, renders // 5)):
+        t = time.perf_counter()
+        sim.cameras.wrist_depth(sim.data)
+        dt.append(time.perf_counter() - t)
+    sim.reset(0)
+    t = time.perf_counter()
+    mujoco.mj_step(sim.model, sim.data, nstep=steps)
+    sps = steps / (time.perf_counter() - t)
+    out = {
+        "setup_s": setup,
+        "episode_median_s": float(np.median(totals)),
+        "episode_p90_s": float(np.percentile(totals, 90)),
+        "wrist_rgb_median_ms": 1e3 * float(np.median(rt)),
+        "wrist_depth_median_ms": 1e3 * float(np.median(dt)),
+        "physics_steps_per_s": sps,
+        "successes": float(outcomes.get("success", 0)),
+        "episodes": float(n),
+    }
+    for k, v in phases.items():
+        out[f"phase_{k}_median_ms"] = 1e3 * float(np.median(v))
+    return out
+
+
+def main(args: argparse.Namespace) -> int:
+    res = run(args.n, args.renders, args.steps)
+    width = max(len(k) for k in res)
+    for k, v in res.items():
+        print(f"{k:<{width}}  {v:10.3f}")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(res, f, indent=2)
+    return 0
