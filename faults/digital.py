@@ -58,10 +58,12 @@ register(FaultSpec(
     fn=pixelate,
     summary="pixelation: box-downsample by factor, then nearest-neighbour upsample",
     params=(
-        # Resolution factor: =U(0.25, 0.6) spans the severities (ImageNet-C); 1 = unchanged.
+        # Resolution factor: =U(0.1, 0.5) spans the severities; 1 = unchanged.
         Param("factor", "float", 0.4, "resolution factor of the low-resolution image",
               low=0.01, high=1.0),
     ),
-    severity=tuple({"factor": f} for f in (0.6, 0.5, 0.4, 0.3, 0.25)),
+    # Blocks of 2, 4, 5, 8 and 10 px, which divide 480 and 640 (ImageNet-C's 0.6-0.25 give
+    # blocks that do not align with the grid, and 0.6 then damages less than 0.5).
+    severity=tuple({"factor": 1.0 / b} for b in (2, 4, 5, 8, 10)),
     random=False,
 ))
