@@ -44,17 +44,27 @@ register(FaultSpec(
 # ---------------------------------------------------------------------------------------------
 
 
+@lru_cache(maxsize=64)
+def _gaussian_kernel(sigma: float) -> np.ndarray:
+    size = max(3, int(round(sigma * 6 + 1)) | 1)  # OpenCV's choice for 8-bit images
+    k = cv2.getGaussianKernel(size, sigma, cv2.CV_32F)
+    k.setflags(write=False)
+    return k
+
+
 def gaussian_blur(image: np.ndarray, p: Mapping[str, Any], rng: np.random.Generator
                   ) -> np.ndarray:
-    s = float(p["sigma"])
-    return cv2.GaussianBlur(image, (0, 0), s)  # kernel size from sigma (about 6 sigma + 1)
+    # cv2.sepFilter2D with a float kernel: within 1 level of cv2.GaussianBlur (whose 8-bit
+    # fixed-point path is about twice as slow for large sigma).
+    k = _gaussian_kernel(float(p["sigma"]))
+    return cv2.sepFilter2D(image, -1, k, k)
 
 
 register(FaultSpec(
     name="gaussian_blur",
     family="blur",
     fn=gaussian_blur,
-    summary="Gaussian blur with std sigma (cv2.GaussianBlur, kernel about 6 sigma + 1)",
+    summary="Gaussian blur with std sigma (separable kernel of about 6 sigma + 1 taps)",
     params=(
         # Std: =U(2, 13) px spans the severities (ImageNet-C [1, 2, 3, 4, 6] x 2.14).
         Param("sigma", "float", 6.0, "Gaussian std [px]", low=0.1, high=50.0),
@@ -160,13 +170,12 @@ def zoom_blur(image: np.ndarray, p: Mapping[str, Any], rng: np.random.Generator)
     n = int(p["steps"])
     z_max = float(p["max_zoom"])
     cx, cy = (w - 1) / 2.0, (h - 1) / 2.0
-    acc = image.astype(np.uint16)
+    acc = image.astype(np.uint16)  # n <= 64 copies of <= 255 fit in 16 bits
     for z in np.linspace(1.0, z_max, n)[1:]:
+        # Zoom z >= 1 about the center samples only inside the frame: no border is read.
         m = np.array([[z, 0.0, cx * (1 - z)], [0.0, z, cy * (1 - z)]], dtype=np.float64)
-        warped = cv2.warpAffine(image, m, (w, h), flags=cv2.INTER_LINEAR,
-                                borderMode=cv2.BORDER_REFLECT_101)
-        cv2.add(acc, warped, dst=acc, dtype=cv2.CV_16U)
-    return cv2.convertScaleAbs(acc, alpha=1.0 / n)  # rounded mean
+        np.add(acc, cv2.warpAffine(image, m, (w, h), flags=cv2.INTER_LINEAR), out=acc)
+    return np.asarray(cv2.convertScaleAbs(acc, alpha=1.0 / n))  # rounded mean
 
 
 register(FaultSpec(
@@ -182,5 +191,5 @@ register(FaultSpec(
     ),
     severity=tuple({"max_zoom": z} for z in (1.10, 1.16, 1.22, 1.28, 1.34)),
     random=False,
-    cost_note="one warpAffine and one add per step (8 steps by default)",
+    cost_note="one bilinear warp of the whole frame per step (8 steps by default)",
 ))

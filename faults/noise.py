@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 from scipy.special import ndtr, pdtr
 
-from faults._sampling import Discrete1D, PerValue
+from faults._sampling import BITS_1D, Discrete1D, PerValue, uniform_bits
 from faults.base import FaultSpec, Param, register
 
 # ---------------------------------------------------------------------------------------------
@@ -158,24 +158,40 @@ register(FaultSpec(
 # impulse_noise (salt and pepper)
 
 
-@lru_cache(maxsize=64)
-def _impulse_table(amount: float, salt: float) -> Discrete1D:
-    # 0: pepper (-> 0), 1: unchanged, 2: salt (-> 255)
-    pepper = amount * (1.0 - salt)
-    return Discrete1D.build(np.array([0, 1, 2]), np.array([pepper, 1.0 - amount * salt, 1.0]))
+def _category_mask(u: np.ndarray, rng: np.random.Generator, threshold: float, below: bool
+                   ) -> np.ndarray:
+    """uint8 mask (255/0) of ``U < threshold`` (``below``) or ``U >= threshold``, exactly.
 
-
-_IMPULSE_HI = np.array([0, 255, 255], dtype=np.uint8)  # min() bound per category
-_IMPULSE_LO = np.array([0, 0, 255], dtype=np.uint8)  # max() bound per category
+    ``U = (u + r) / 2^16`` with ``u`` the 16-bit draw; only values with ``u`` equal to
+    ``floor(threshold * 2^16)`` are undecided by ``u`` and draw ``r ~ U(0, 1)``.
+    """
+    t = threshold * (1 << BITS_1D)
+    edge = math.floor(t)
+    # 0/1 as uint8, negated to 0/255 (uint8 wraps); per element, not cv2's per-channel Scalar.
+    mask = np.negative(((u < edge) if below else (u > edge)).view(np.uint8))
+    frac = t - edge
+    if frac > 0 and edge < (1 << BITS_1D):
+        idx = np.flatnonzero(u.reshape(-1) == edge)
+        if idx.size:
+            r = rng.random(idx.size)
+            hit = (r < frac) if below else (r >= frac)
+            mask.reshape(-1)[idx] = np.where(hit, 255, 0).astype(np.uint8)
+    elif not below and edge < (1 << BITS_1D):
+        mask[u == edge] = 255  # threshold on a bin edge: that bin is entirely above
+    return mask
 
 
 def impulse_noise(image: np.ndarray, p: Mapping[str, Any], rng: np.random.Generator
                   ) -> np.ndarray:
-    amount = float(p["amount"])
+    amount, salt = float(p["amount"]), float(p["salt_ratio"])
     if amount == 0.0:
         return image.copy()
-    cat = _impulse_table(amount, float(p["salt_ratio"])).sample(rng, image.shape)
-    return cv2.max(cv2.min(image, _IMPULSE_HI[cat]), _IMPULSE_LO[cat])
+    # One uniform U per value: U < amount*(1-salt) -> 0 (pepper); U >= 1 - amount*salt -> 255.
+    u = uniform_bits(rng, image.shape, BITS_1D)
+    pepper = _category_mask(u, rng, amount * (1.0 - salt), below=True)
+    salted = _category_mask(u, rng, 1.0 - amount * salt, below=False)
+    out = cv2.subtract(image, pepper)  # saturating: 0 where pepper
+    return np.asarray(cv2.add(out, salted))  # saturating: 255 where salt
 
 
 register(FaultSpec(

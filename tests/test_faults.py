@@ -258,6 +258,30 @@ def test_color_only_faults_reject_gray() -> None:
 
 # --- semantics of individual faults ----------------------------------------------------------
 
+@pytest.mark.parametrize("sigma", [2.1, 6.4, 12.9])
+def test_gaussian_blur_matches_opencv(texture: np.ndarray, sigma: float) -> None:
+    ours = faults.apply(texture, "gaussian_blur", sigma=sigma).astype(np.int16)
+    ref = cv2.GaussianBlur(texture, (0, 0), sigma).astype(np.int16)
+    assert np.abs(ours - ref).max() <= 1
+
+
+def test_zoom_blur_is_the_mean_of_zoomed_copies(texture: np.ndarray) -> None:
+    out = faults.apply(texture, "zoom_blur", max_zoom=1.2, steps=2).astype(np.float64)
+    h, w = texture.shape[:2]
+    c = ((w - 1) / 2, (h - 1) / 2)
+    m = np.array([[1.2, 0, c[0] * -0.2], [0, 1.2, c[1] * -0.2]])
+    ref = (texture.astype(np.float64) + cv2.warpAffine(texture, m, (w, h))) / 2
+    assert np.abs(out - ref).max() <= 0.5 + 1e-9
+
+
+def test_motion_blur_kernel_is_a_normalized_line() -> None:
+    img = np.zeros((101, 101), np.uint8)
+    img[50, 50] = 255
+    out = faults.apply(img, "motion_blur", rng=np.random.default_rng(0), length=41.0, angle=0.0)
+    assert out[50].astype(int).sum() == pytest.approx(255, abs=30)  # spread along the row
+    assert out[:45].max() == 0 and out[56:].max() == 0
+    assert (out[50, 32:69] > 0).all() and out[50, :25].max() == 0
+
 def test_channel_faults(scene: np.ndarray) -> None:
     assert np.array_equal(faults.apply(scene, "channel_swap", order="bgr"), scene[..., ::-1])
     for order in ("rbg", "grb", "gbr", "brg", "rgb"):
