@@ -22,6 +22,7 @@ import logging
 import os
 import sys
 import time
+from typing import Any
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
@@ -103,7 +104,7 @@ def main(args: argparse.Namespace) -> int:
         frame = synthetic_frame()
     names = args.only or faults.names()
     severities = list(faults.SEVERITIES) if args.all_severities else [args.severity]
-    rows = []
+    rows: list[dict[str, Any]] = []
     print(f"frame {frame.shape[1]}x{frame.shape[0]} RGB, one thread, {args.repeat} repeats; "
           f"target {TARGET_MS:g} ms")
     print(f"{'fault':<18} {'sev':>3} {'cold':>8} {'min':>8} {'median':>8}  params")
@@ -117,7 +118,7 @@ def main(args: argparse.Namespace) -> int:
                   f"{json.dumps(p)}{flag}")
             rows.append({"fault": name, "severity": sev, "params": p, "cold_ms": cold,
                          "min_ms": best, "median_ms": med, "cost_note": spec.cost_note})
-    slow = sorted({r["fault"] for r in rows if r["median_ms"] > TARGET_MS})
+    slow = sorted({str(r["fault"]) for r in rows if r["median_ms"] > TARGET_MS})
     if slow:
         print(f"\n* over {TARGET_MS:g} ms (median):")
         for name in slow:
