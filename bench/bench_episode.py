@@ -38,7 +38,8 @@ def run(n: int = 20, renders: int = 50, steps: int = 5000) -> dict[str, float]:
     sim = PandaSim()
     setup = time.perf_counter() - t0
     sim.run(10_000)  # warm-up
-    totals, phases = [], {}
+    totals: list[float] = []
+    phases: dict[str, list[float]] = {}
     outcomes: dict[str, int] = {}
     for seed in range(n):
         r = sim.run(seed)
@@ -71,8 +72,8 @@ def run(n: int = 20, renders: int = 50, steps: int = 5000) -> dict[str, float]:
         "successes": float(outcomes.get("success", 0)),
         "episodes": float(n),
     }
-    for k, v in phases.items():
-        out[f"phase_{k}_median_ms"] = 1e3 * float(np.median(v))
+    for k, vals in phases.items():
+        out[f"phase_{k}_median_ms"] = 1e3 * float(np.median(vals))
     return out
 
 

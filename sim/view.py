@@ -123,7 +123,9 @@ def panda_mp4(seed: int, out: Path, fps: int = 30, blur: int = 0) -> str:
             _annotate(sim.cameras.overview_rgb(sim.data), f"seed {seed}: {res.outcome.value}")
         ] * fps
     out.parent.mkdir(parents=True, exist_ok=True)
-    imageio.mimsave(str(out), frames, fps=fps, macro_block_size=8)
+    with imageio.get_writer(str(out), fps=fps, macro_block_size=8) as writer:
+        for frame in frames:
+            writer.append_data(frame)  # type: ignore[attr-defined]
     return res.outcome.value
 
 

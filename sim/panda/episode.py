@@ -234,7 +234,10 @@ def _sim(config: PandaConfig) -> PandaSim:
 
 
 def run_episode(
-    config: PandaConfig | None, seed: int, image_transform: ImageTransform | None = None
+    config: PandaConfig | None,
+    seed: int,
+    image_transform: ImageTransform | None = None,
+    detection_transform: DetectionTransform | None = None,
 ) -> EpisodeResult:
     """Convenience: one round with a per-process cached :class:`PandaSim` for ``config``."""
-    return _sim(config or PandaConfig()).run(seed, image_transform)
+    return _sim(config or PandaConfig()).run(seed, image_transform, detection_transform)

@@ -6,9 +6,11 @@ placed at the *detected* cubes and cylinders (a missed object is not an obstacle
 
 Round plan (segments, in order):
   look -> pregrasp   free space, OMPL (planner by name, default RRTConnect)
-  pregrasp -> grasp  straight (joint interpolation between IK solutions), checked
+  pregrasp -> grasp  straight (joint interpolation between IK solutions), checked against
+                     the obstacles but not the table (support surface: the detected grasp
+                     height is trusted, so a too-low detection hits the table)
   close gripper      dwell
-  grasp -> lift      straight, held cube attached
+  grasp -> lift      straight, held cube attached (table allowed, as for the approach)
   lift -> preplace   free space, OMPL, held cube attached, target-cube proxy removed
   preplace -> place  straight, held cube attached, target-cylinder proxy removed
   open gripper       dwell
@@ -112,6 +114,11 @@ class MotionPlanner:
         self.cube_geom = {c: int(model.geom(C.cube_geom(c)).id) for c in self.colors}
         self.cyl_geom = {c: int(model.geom(C.cylinder_geom(c)).id) for c in self.colors}
         self.held_geom = int(model.geom(C.HELD_CUBE_GEOM).id)
+        self.table_geom = int(model.geom(C.TABLE_GEOM).id)
+        self._table_bits = (
+            int(model.geom_contype[self.table_geom]),
+            int(model.geom_conaffinity[self.table_geom]),
+        )
         if not hasattr(og, self.pcfg.name):
             raise InvalidNameError(
                 f"Unknown OMPL planner {self.pcfg.name!r}; use an og class name such as "
@@ -159,9 +166,15 @@ class MotionPlanner:
                 d.mocap_pos[self.cyl_mocap[c]] = far
         self.set_mode(holding=False, ignore=())
 
-    def set_mode(self, holding: bool, ignore: tuple[int, ...]) -> None:
-        """Held cube on/off; proxies (geom ids) in ``ignore`` do not count as obstacles."""
+    def set_mode(self, holding: bool, ignore: tuple[int, ...], support_ok: bool = False) -> None:
+        """Held cube on/off; proxies (geom ids) in ``ignore`` do not count as obstacles.
+
+        ``support_ok``: contact with the table (the support surface) is allowed, as in
+        MoveIt's pick approach; the grasp height is trusted to the detection.
+        """
         m = self.model
+        m.geom_contype[self.table_geom] = 0 if support_ok else self._table_bits[0]
+        m.geom_conaffinity[self.table_geom] = 0 if support_ok else self._table_bits[1]
         for g in list(self.cube_geom.values()) + list(self.cyl_geom.values()):
             m.geom_contype[g] = PROXY_CONTYPE
             m.geom_conaffinity[g] = 0 if g in ignore else PROXY_CONAFFINITY
@@ -369,12 +382,12 @@ class MotionPlanner:
             targets[i] = q
             q_prev = q
         q_pre, q_grasp, q_lift, q_preplace, q_place = targets
-        self.set_mode(holding=False, ignore=(tgt_cube,))
+        self.set_mode(holding=False, ignore=(tgt_cube,), support_ok=True)
         approach = self._straight(q_pre, q_grasp)
         if not self._path_valid(approach):
             plan.reason = "collision_in_straight:approach"
             return plan
-        self.set_mode(holding=True, ignore=(tgt_cube,))
+        self.set_mode(holding=True, ignore=(tgt_cube,), support_ok=True)
         lift = self._straight(q_grasp, q_lift)
         if not self._path_valid(lift[1:]):
             plan.reason = "collision_in_straight:lift"

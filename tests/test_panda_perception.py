@@ -1,0 +1,105 @@
+"""Panda perception: HSV masks and 3D detections from clean depth; misses are results."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+import sim  # noqa: F401
+from sim.panda.episode import PandaSim
+from sim.panda.perception import detect
+
+
+@pytest.fixture(scope="module")
+def psim() -> PandaSim:
+    return PandaSim()
+
+
+def _errors(psim: PandaSim, seed: int) -> tuple[list[float], list[float], list[float]]:
+    lay, _ = psim.reset(seed)
+    d = psim.data
+    rgb, depth = psim.cameras.wrist_rgb(d), psim.cameras.wrist_depth(d)
+    res = detect(
+        rgb,
+        depth,
+        psim.cameras.K,
+        psim.cameras.wrist_pose(d),
+        psim.config.perception,
+        psim.config.scene,
+    )
+    sc = psim.config.scene
+    cube_err, cyl_err, yaw_err = [], [], []
+    for j, color in enumerate(lay.colors):
+        det = res.detections[color]
+        assert det is not None, (seed, color, res.reasons)
+        truth = np.array([*lay.cube_xy[j], sc.table_height + sc.cube_size])
+        cube_err.append(float(np.linalg.norm(det.cube_xyz - truth)))
+        ctruth = np.array([*lay.cylinder_xy[j], sc.table_height + sc.cylinder_height])
+        cyl_err.append(float(np.linalg.norm(det.cylinder_xyz - ctruth)))
+        dy = (det.cube_yaw - lay.cube_yaw[j] + np.pi / 4) % (np.pi / 2) - np.pi / 4
+        yaw_err.append(abs(float(dy)))
+    return cube_err, cyl_err, yaw_err
+
+
+def test_clean_detection_error_median_below_2mm(psim: PandaSim) -> None:
+    cube, cyl, yaw = [], [], []
+    for seed in range(100):
+        a, b, c = _errors(psim, seed)
+        cube += a
+        cyl += b
+        yaw += c
+    assert np.median(cube) <= 0.002, np.median(cube)
+    assert np.median(cyl) <= 0.002, np.median(cyl)
+    assert np.percentile(cube, 95) <= 0.005
+    assert np.degrees(np.median(yaw)) < 2.0
+
+
+def test_masks_and_target_masked_image(psim: PandaSim) -> None:
+    res = psim.run(0)
+    assert set(res.color_masks) == {"red", "green", "blue", "yellow"}
+    m = res.color_masks[res.target_color]
+    assert m.dtype == bool and m.shape == (480, 640) and m.sum() > 500
+    assert np.all(res.mask[~m] == 0)
+    assert np.array_equal(res.mask[m], res.faulty_rgb[m])
+    # masks of different colors do not overlap
+    total = sum(mm.astype(int) for mm in res.color_masks.values())
+    assert total.max() == 1
+
+
+def test_cube_and_cylinder_told_apart_by_height(psim: PandaSim) -> None:
+    lay, _ = psim.reset(5)
+    res = psim.run(5)
+    sc = psim.config.scene
+    for color in lay.colors:
+        det = res.detections[color]
+        assert det is not None
+        assert det.cube_xyz[2] - sc.table_height == pytest.approx(sc.cube_size, abs=0.002)
+        assert det.cylinder_xyz[2] - sc.table_height == pytest.approx(sc.cylinder_height, abs=0.002)
+        assert det.cylinder_area_px > det.cube_area_px  # 8 cm disc vs 4 cm square
+
+
+def test_misses_are_results_not_exceptions(psim: PandaSim) -> None:
+    psim.reset(0)
+    d = psim.data
+    depth = psim.cameras.wrist_depth(d)
+    grey = np.full((480, 640, 3), 128, np.uint8)
+    res = detect(
+        grey,
+        depth,
+        psim.cameras.K,
+        psim.cameras.wrist_pose(d),
+        psim.config.perception,
+        psim.config.scene,
+    )
+    assert all(v is None for v in res.detections.values())
+    assert len(res.reasons) == 8
+
+
+def test_blur_degrades_detection(psim: PandaSim) -> None:
+    # A strong box blur (the paper's fault) washes saturation out: objects get missed,
+    # and the episode reports it as an outcome.
+    res = psim.run(0, image_transform=lambda rgb, rng: cv2.blur(rgb, (120, 120)))
+    missed = [c for c, det in res.detections.items() if det is None]
+    assert missed, "a 120 px box blur should make detections fail"
+    assert res.failure
