@@ -115,8 +115,12 @@ register(FaultSpec(
 
 
 @lru_cache(maxsize=64)
-def _line_kernel(length: float, angle_deg: float) -> np.ndarray:
-    """Normalized anti-aliased line of ``length`` px through the center at ``angle_deg``."""
+def _line_kernel(length: float, angle_deg: float) -> tuple[np.ndarray, tuple[int, int]]:
+    """Normalized anti-aliased line of ``length`` px through the anchor at ``angle_deg``.
+
+    Returns the kernel cropped to its nonzero rows/columns (a near-horizontal or vertical
+    streak then takes OpenCV's fast direct path instead of a DFT) and its anchor (x, y).
+    """
     half = length / 2.0
     r = int(math.ceil(half)) + 1
     size = 2 * r + 1
@@ -128,11 +132,13 @@ def _line_kernel(length: float, angle_deg: float) -> np.ndarray:
     p0 = (round((c - dx) * 16), round((c - dy) * 16))
     p1 = (round((c + dx) * 16), round((c + dy) * 16))
     cv2.line(k, p0, p1, 1.0, 1, cv2.LINE_AA, shift)
-    s = float(k.sum())
-    if s <= 0:
-        k[r, r] = 1.0
-        s = 1.0
-    return k / s
+    k[r, r] = max(float(k[r, r]), 1e-6)  # the anchor is always in the support
+    ys, xs = np.nonzero(k)
+    y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+    k = np.ascontiguousarray(k[y0:y1, x0:x1])
+    k /= k.sum()
+    k.setflags(write=False)
+    return k, (int(r - x0), int(r - y0))
 
 
 def motion_blur(image: np.ndarray, p: Mapping[str, Any], rng: np.random.Generator
@@ -143,7 +149,8 @@ def motion_blur(image: np.ndarray, p: Mapping[str, Any], rng: np.random.Generato
     length = float(p["length"])
     if length <= 1.0:
         return image.copy()
-    return cv2.filter2D(image, -1, _line_kernel(length, round(float(angle), 2)))
+    k, anchor = _line_kernel(length, round(float(angle), 2))
+    return cv2.filter2D(image, -1, k, anchor=anchor)
 
 
 register(FaultSpec(
@@ -159,7 +166,8 @@ register(FaultSpec(
               "None draws U(0, 180) per frame", low=-360.0, high=360.0, nullable=True),
     ),
     severity=tuple({"length": float(n)} for n in (10, 20, 30, 40, 50)),
-    cost_note="a line kernel at an arbitrary angle is not separable: DFT convolution",
+    cost_note="a line at an oblique angle is a non-separable 2-D kernel: DFT convolution "
+              "(near-horizontal/vertical streaks take the fast direct path)",
 ))
 
 # ---------------------------------------------------------------------------------------------
