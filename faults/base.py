@@ -221,7 +221,7 @@ def apply(image: np.ndarray, name: str, rng: np.random.Generator | None = None,
     return _run(s, image, s.validate(params), rng)
 
 
-def params_for(name: str, severity: int, **fixed: Any) -> dict[str, Any]:
+def params_for(name: str, severity: int | float, **fixed: Any) -> dict[str, Any]:
     """The full, validated parameters of fault ``name`` at severity 1-5.
 
     ``fixed`` overrides parameters; for faults whose severity scale depends on a discrete
@@ -229,8 +229,13 @@ def params_for(name: str, severity: int, **fixed: Any) -> dict[str, Any]:
     ``params_for("gaussian_noise", 3, mode="uint8_wrap")``.
     """
     s = spec(name)
-    if isinstance(severity, bool) or severity not in SEVERITIES:
-        raise InvalidParameterError(f"severity={severity!r} is not valid; valid: {SEVERITIES}")
+    ok = (isinstance(severity, (int, float, np.integer, np.floating))
+          and not isinstance(severity, (bool, np.bool_)) and severity in SEVERITIES)
+    if not ok:
+        raise InvalidParameterError(
+            f"severity={severity!r} is not valid; valid: one of {SEVERITIES} (integers)"
+        )
+    severity = int(severity)  # 3.0 -> 3
     variant = fixed.get(s.severity_by[0]) if s.severity_by else None
     entry = dict(s.severity_table(variant)[severity - 1])
     entry.update(fixed)

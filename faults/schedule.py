@@ -116,6 +116,21 @@ class FaultSchedule:
         self._acting: list[bool] = [False] * n
         self._prev_input: list[np.ndarray | None] = [None] * n
 
+    def get_state(self) -> dict[str, Any]:
+        """A copy of the stream state (held frames), for branching a simulation."""
+        return {"held": [None if h is None else h.copy() for h in self._held],
+                "acting": list(self._acting),
+                "prev_input": [None if p is None else p.copy() for p in self._prev_input]}
+
+    def set_state(self, state: Mapping[str, Any]) -> None:
+        """Restore a state from :meth:`get_state` (copied, so the state can be reused)."""
+        n = len(self.events)
+        if any(len(state[k]) != n for k in ("held", "acting", "prev_input")):
+            raise InvalidParameterError(f"state is for a schedule of another length than {n}")
+        self._held = [None if h is None else np.array(h) for h in state["held"]]
+        self._acting = [bool(a) for a in state["acting"]]
+        self._prev_input = [None if p is None else np.array(p) for p in state["prev_input"]]
+
     def _rng(self, i: int, key: int, stream: int) -> np.random.Generator:
         return np.random.default_rng([self.seed, i, key, stream])
 

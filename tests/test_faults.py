@@ -355,9 +355,10 @@ def test_invalid_images_and_severities() -> None:
         faults.apply(np.zeros((4, 4, 3), np.float32), "blur")
     with pytest.raises(InvalidParameterError, match="shape"):
         faults.apply(np.zeros((4, 4, 4), np.uint8), "blur")
-    for s in (0, 6, True, 2.5):
+    for s in (0, 6, True, 2.5, "3", None):
         with pytest.raises(InvalidParameterError, match="severity"):
             faults.params_for("blur", s)  # type: ignore[arg-type]
+    assert faults.params_for("blur", 3.0) == faults.params_for("blur", np.int64(3))
 
 
 def test_error_message_names_the_range() -> None:

@@ -120,6 +120,18 @@ def test_reset_forgets_the_held_frame() -> None:
     assert np.array_equal(sched(_frame(5), 0.3), _frame(5))
 
 
+def test_state_roundtrip_for_branching() -> None:
+    sched = FaultSchedule([FaultEvent("frozen_frame", onset=0.5)], seed=0)
+    _run(sched, 10)  # frozen on frame 8 since t = 0.5 s
+    state = sched.get_state()
+    a = [sched(_frame(i), i / FPS) for i in range(10, 14)]
+    sched.reset()
+    sched.set_state(state)
+    b = [sched(_frame(i), i / FPS) for i in range(10, 14)]
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert np.array_equal(a[0], _frame(8))
+
+
 def test_output_is_a_new_array() -> None:
     sched = FaultSchedule([FaultEvent("frozen_frame")], seed=0)
     f = _frame(1)
