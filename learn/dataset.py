@@ -1,0 +1,322 @@
+"""A lazy PyTorch dataset over a FAULT-to-FAILURE HDF5 file (layout: docs/dataset.md).
+
+Small per-sample columns (labels, waypoints, camera, IK targets) are read once when the
+dataset is built; images are read lazily, one sample per ``__getitem__``. The HDF5 file is
+opened on first use inside each process, so ``DataLoader(num_workers>0)`` works (h5py files
+must not be shared across forked processes while open).
+
+Usage::
+
+    from learn.dataset import DataConfig, F2FDataset, split_indices
+    ds = F2FDataset("blur.h5", DataConfig(height=240, width=320))
+    split = split_indices(ds.labels, seed=0)               # stratified 80/20, val from train
+    item = ds[0]   # dict: rgb (3,H,W), mask (3,H,W), pick/place (1,H,W), waypoints (K,7), label
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import logging
+import os
+from pathlib import Path
+from typing import Any, Literal, NamedTuple
+
+import cv2
+import h5py
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from learn import constants as C
+from learn.waypoints2img import FKFunction, action_points_world, dot_image, project_points
+from sim.errors import DatasetError, InvalidParameterError
+
+log = logging.getLogger(__name__)
+
+PointSource = Literal["fk", "xyz"]
+
+
+@dataclasses.dataclass(frozen=True)
+class DataConfig:
+    """How samples become model inputs."""
+
+    height: int = C.INPUT_HEIGHT  # model input height [px] (images are resized to it)
+    width: int = C.INPUT_WIDTH  # model input width [px]
+    n_waypoints: int = 32  # the planned path resampled to this many rows (raw-waypoint models)
+    # "fk": Waypoints2Img from FK of the ik_targets grasp/place rows (the paper);
+    # "xyz": the file's pick_xyz/place_xyz (perception's planned points) projected instead.
+    point_source: PointSource = "fk"
+    with_clean: bool = False  # also return the clean frame (AEAD training and evaluation)
+    cache: bool = False  # keep decoded, resized samples in memory (per process)
+
+    def __post_init__(self) -> None:
+        if self.height < 16 or self.width < 16:
+            raise InvalidParameterError(f"input size {self.height}x{self.width} is below 16x16")
+        if self.n_waypoints < 1:
+            raise InvalidParameterError("n_waypoints must be >= 1")
+        if self.point_source not in ("fk", "xyz"):
+            raise InvalidParameterError(
+                f"point_source {self.point_source!r} is not one of ['fk', 'xyz']"
+            )
+
+
+class Split(NamedTuple):
+    """Sample indices of the three splits (sorted)."""
+
+    train: np.ndarray
+    val: np.ndarray
+    test: np.ndarray
+
+
+def split_indices(
+    labels: np.ndarray, seed: int, test_frac: float = 0.2, val_frac: float = 0.1
+) -> Split:
+    """Stratified split by sample: ``test_frac`` to test, then ``val_frac`` of the rest to val.
+
+    Deterministic for a given ``seed``; the same seed gives the same split for every model.
+    """
+    if not (0.0 < test_frac < 1.0 and 0.0 <= val_frac < 1.0):
+        raise InvalidParameterError(f"bad split fractions test={test_frac} val={val_frac}")
+    rng = np.random.default_rng(seed)
+    labels = np.asarray(labels).astype(bool)
+    parts: dict[str, list[np.ndarray]] = {"train": [], "val": [], "test": []}
+    for cls in (False, True):
+        idx = np.flatnonzero(labels == cls)
+        idx = idx[rng.permutation(len(idx))]
+        n_test = int(round(test_frac * len(idx)))
+        rest = idx[n_test:]
+        n_val = int(round(val_frac * len(rest)))
+        parts["test"].append(idx[:n_test])
+        parts["val"].append(rest[:n_val])
+        parts["train"].append(rest[n_val:])
+    return Split(*(np.sort(np.concatenate(parts[k])).astype(np.int64) for k in Split._fields))
+
+
+def file_sha256(path: str | os.PathLike[str], chunk: int = 1 << 22) -> str:
+    """SHA-256 of a file's bytes (hex), as stored in checkpoints."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while block := f.read(chunk):
+            h.update(block)
+    return h.hexdigest()
+
+
+def resample_waypoints(wp: np.ndarray, n_valid: int, k: int) -> np.ndarray:
+    """The first ``n_valid`` rows of ``wp`` (Wmax,7) resampled to ``k`` evenly spaced rows.
+
+    Zeros when no waypoint is valid (planning failed).
+    """
+    if n_valid <= 0:
+        return np.zeros((k, wp.shape[1]), dtype=np.float32)
+    rows = wp[:n_valid].astype(np.float64)
+    if n_valid == 1:
+        return np.repeat(rows, k, axis=0).astype(np.float32)
+    s = np.linspace(0.0, n_valid - 1, k)
+    src = np.arange(n_valid)
+    return np.stack([np.interp(s, src, rows[:, j]) for j in range(rows.shape[1])], 1).astype(
+        np.float32
+    )
+
+
+def _decode_strings(a: np.ndarray) -> np.ndarray:
+    return np.array([x.decode() if isinstance(x, bytes) else str(x) for x in a], dtype=object)
+
+
+class F2FDataset(Dataset[dict[str, torch.Tensor]]):
+    """Samples of one f2f HDF5 file as model inputs.
+
+    Args:
+        path: the dataset file.
+        config: input size and options.
+        fk: forward kinematics for Waypoints2Img (default: ``sim.panda.kinematics``).
+
+    Each item is a dict of tensors, keys from :mod:`learn.constants`: ``rgb`` and ``mask``
+    (3,H,W) float32 in [0,1], ``pick`` and ``place`` (1,H,W) dot images, ``waypoints`` (K,7),
+    ``label`` (failure, 0/1), ``is_faulty``, ``index``, and ``clean`` when ``with_clean``.
+
+    Raises:
+        DatasetError: missing file, missing columns or wrong shapes (the message names them).
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        config: DataConfig | None = None,
+        fk: FKFunction | None = None,
+    ) -> None:
+        self.path = Path(path)
+        self.config = config or DataConfig()
+        self._h5: h5py.File | None = None
+        self._pid: int | None = None
+        self._cache: dict[int, dict[str, np.ndarray]] = {}
+        if not self.path.is_file():
+            raise DatasetError(f"dataset file {str(self.path)!r} does not exist; generate it "
+                               "with `f2f generate ... --out FILE` or pass the right path")
+        try:
+            with h5py.File(self.path, "r") as f:
+                self._read_small(f, fk)
+        except OSError as e:
+            if isinstance(e, DatasetError):
+                raise
+            raise DatasetError(f"cannot read {str(self.path)!r} as HDF5 ({e}); the file is "
+                               "corrupt or truncated: regenerate it") from e
+
+    # ---- construction -------------------------------------------------------------------
+    def _required(self) -> list[str]:
+        cols = [C.COL_FAULTY_RGB, C.COL_MASK, C.COL_FAILURE, C.COL_WAYPOINTS,
+                C.COL_WAYPOINTS_LEN, C.COL_CAMERA_K, C.COL_CAMERA_POSE]
+        if self.config.point_source == "fk":
+            cols.append(C.COL_IK_TARGETS)
+        else:
+            cols += [C.COL_PICK_XYZ, C.COL_PLACE_XYZ]
+        if self.config.with_clean:
+            cols += [C.COL_CLEAN_RGB, C.COL_FAULT_TYPE]
+        return cols
+
+    def _read_small(self, f: h5py.File, fk: FKFunction | None) -> None:
+        if C.SAMPLES_GROUP not in f:
+            raise DatasetError(f"{str(self.path)!r} has no /{C.SAMPLES_GROUP} group; it is not "
+                               "an f2f dataset (docs/dataset.md)")
+        g = f[C.SAMPLES_GROUP]
+        missing = [c for c in self._required() if c not in g]
+        if missing:
+            raise DatasetError(
+                f"{str(self.path)!r} lacks column(s) {missing} under /{C.SAMPLES_GROUP} "
+                f"(has {sorted(g.keys())}); regenerate it with the docs/dataset.md layout"
+            )
+        n = int(g[C.COL_FAILURE].shape[0])
+        for c in self._required():
+            if g[c].shape[0] != n:
+                raise DatasetError(f"column {c!r} has {g[c].shape[0]} rows, expected {n}")
+        for c in (C.COL_FAULTY_RGB, C.COL_MASK) + ((C.COL_CLEAN_RGB,) if
+                                                   self.config.with_clean else ()):
+            if len(g[c].shape) != 4 or g[c].shape[-1] != 3:
+                raise DatasetError(f"column {c!r} has shape {g[c].shape}, expected (N,H,W,3)")
+        self.n = n
+        self.raw_hw = tuple(int(s) for s in g[C.COL_FAULTY_RGB].shape[1:3])
+        self.labels = np.asarray(g[C.COL_FAILURE][()]).astype(bool)
+        if C.COL_FAULT_TYPE in g:
+            self.fault_types = _decode_strings(g[C.COL_FAULT_TYPE][()])
+        else:
+            self.fault_types = np.full(n, "unknown", dtype=object)
+        wp = np.asarray(g[C.COL_WAYPOINTS][()], dtype=np.float32)
+        wl = np.asarray(g[C.COL_WAYPOINTS_LEN][()], dtype=np.int64)
+        if wp.ndim != 3 or wp.shape[-1] != 7:
+            raise DatasetError(f"waypoints has shape {wp.shape}, expected (N,Wmax,7)")
+        k = self.config.n_waypoints
+        self.waypoints = np.stack(
+            [resample_waypoints(wp[i], int(min(wl[i], wp.shape[1])), k) for i in range(n)]
+        ) if n else np.zeros((0, k, 7), np.float32)
+        cam_k = np.asarray(g[C.COL_CAMERA_K][()], dtype=np.float64)
+        cam_t = np.asarray(g[C.COL_CAMERA_POSE][()], dtype=np.float64)
+        if self.config.point_source == "fk":
+            ds = g[C.COL_IK_TARGETS]
+            if C.ATTR_NAMES not in ds.attrs:
+                raise DatasetError("ik_targets has no 'names' attribute; regenerate the dataset")
+            names = [x.decode() if isinstance(x, bytes) else str(x)
+                     for x in ds.attrs[C.ATTR_NAMES]]
+            ik = np.asarray(ds[()], dtype=np.float64)
+            xyz = np.stack([action_points_world(ik[i], names, fk) for i in range(n)]) if n \
+                else np.zeros((0, 2, 3))
+        else:
+            xyz = np.stack([np.asarray(g[C.COL_PICK_XYZ][()], np.float64),
+                            np.asarray(g[C.COL_PLACE_XYZ][()], np.float64)], axis=1)
+        # (N,2,2) raw-image pixels of the pick and place action points; NaN = no dot.
+        self.action_uv = np.stack(
+            [project_points(xyz[i], cam_k[i], cam_t[i]) for i in range(n)]
+        ) if n else np.zeros((0, 2, 2))
+        # Scale pixels from the file's image size to the 480x640 convention of dot_image.
+        self.action_uv = self.action_uv * (C.RAW_HEIGHT / self.raw_hw[0])
+
+    # ---- access --------------------------------------------------------------------------
+    def __len__(self) -> int:
+        return self.n
+
+    def __getstate__(self) -> dict[str, Any]:  # never pickle an open h5py handle
+        state = self.__dict__.copy()
+        state["_h5"] = None
+        state["_pid"] = None
+        return state
+
+    def _file(self) -> h5py.File:
+        if self._h5 is None or self._pid != os.getpid():
+            self._h5 = h5py.File(self.path, "r")
+            self._pid = os.getpid()
+        return self._h5
+
+    def close(self) -> None:
+        """Close this process's file handle (reopened on next access)."""
+        if self._h5 is not None and self._pid == os.getpid():
+            self._h5.close()
+        self._h5 = None
+
+    def _resize(self, img: np.ndarray) -> np.ndarray:
+        h, w = self.config.height, self.config.width
+        if img.shape[:2] == (h, w):
+            return np.ascontiguousarray(img)
+        return cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA)
+
+    def _load(self, i: int) -> dict[str, np.ndarray]:
+        if i in self._cache:
+            return self._cache[i]
+        g = self._file()[C.SAMPLES_GROUP]
+        out = {
+            C.KEY_RGB: self._resize(g[C.COL_FAULTY_RGB][i]),
+            C.KEY_MASK: self._resize(g[C.COL_MASK][i]),
+        }
+        if self.config.with_clean:
+            out[C.KEY_CLEAN] = self._resize(g[C.COL_CLEAN_RGB][i])
+        if self.config.cache:
+            self._cache[i] = out
+        return out
+
+    def dots(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """The pick and place dot images of sample ``i``, (H,W) float32 each."""
+        h, w = self.config.height, self.config.width
+        return (dot_image(self.action_uv[i, 0], h, w), dot_image(self.action_uv[i, 1], h, w))
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        i = int(i)
+        if not 0 <= i < self.n:
+            raise IndexError(f"sample {i} out of range [0, {self.n})")
+        imgs = self._load(i)
+        pick, place = self.dots(i)
+        # (3,H,W) views of the HWC arrays: NHWC memory, which collate() keeps (see there).
+        item = {k: torch.from_numpy(v).permute(2, 0, 1).float().div_(255.0)
+                for k, v in imgs.items()}
+        item[C.KEY_PICK] = torch.from_numpy(pick)[None]
+        item[C.KEY_PLACE] = torch.from_numpy(place)[None]
+        item[C.KEY_WAYPOINTS] = torch.from_numpy(self.waypoints[i])
+        item[C.KEY_LABEL] = torch.tensor(float(self.labels[i]))
+        item[C.KEY_FAULTY] = torch.tensor(float(self.fault_types[i] != C.FAULT_NONE))
+        item[C.KEY_INDEX] = torch.tensor(i, dtype=torch.int64)
+        return item
+
+
+IMAGE_KEYS = (C.KEY_RGB, C.KEY_MASK, C.KEY_CLEAN, C.KEY_PICK, C.KEY_PLACE)
+
+
+def collate(items: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
+    """Stack items into a batch; images come out (B,C,H,W) in channels_last memory.
+
+    NHWC is the HDF5 files' own layout and the fast path of the CPU convolutions
+    (learn.models.mfp_fast), so one copy builds the batch in it.
+    """
+    out: dict[str, torch.Tensor] = {}
+    for k in items[0]:
+        first = items[0][k]
+        if k in IMAGE_KEYS and first.dim() == 3:
+            c, h, w = first.shape
+            if c == 1:
+                batch = torch.stack([it[k] for it in items])
+                out[k] = batch.as_strided(batch.shape, (h * w, 1, w, 1))
+            else:
+                batch = torch.empty((len(items), c, h, w), dtype=first.dtype,
+                                    memory_format=torch.channels_last)
+                for i, it in enumerate(items):
+                    batch[i].copy_(it[k])
+                out[k] = batch
+        else:
+            out[k] = torch.stack([it[k] for it in items])
+    return out
