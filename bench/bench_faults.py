@@ -10,8 +10,9 @@ Examples::
 OpenCV, BLAS/OpenMP and torch (if loaded) are limited to one thread. Each fault is called
 through ``faults.apply`` (validation included) on the same frame with a fresh seeded
 generator per call. "cold" is the first call, which also builds the fault's cached lookup
-tables; "min" and "median" are over the warm repeats. The target is 5 ms per frame; faults
-over it print the reason recorded in their spec (``FaultSpec.cost_note``).
+tables; "min" and "median" are over the warm repeats, as wall time and as CPU time of the
+thread (on a shared machine the CPU time is the fair figure). The target is 5 ms per frame;
+faults over it (CPU median) print the reason recorded in their spec (``FaultSpec.cost_note``).
 """
 
 from __future__ import annotations
@@ -64,19 +65,25 @@ def synthetic_frame(h: int = 480, w: int = 640, seed: int = 0) -> np.ndarray:
     return np.clip(img, 0, 255).astype(np.uint8)
 
 
-def time_fault(frame: np.ndarray, name: str, params: dict, repeat: int) -> tuple[float, ...]:
-    """(cold, min, median) milliseconds of ``faults.apply`` on ``frame``."""
+def time_fault(frame: np.ndarray, name: str, params: dict, repeat: int) -> dict[str, float]:
+    """Wall and CPU milliseconds of ``faults.apply`` on ``frame``: cold, min and median.
+
+    CPU time (``time.thread_time``) is what one core spends; on a shared machine wall time
+    also counts waiting for the core, CPU time does not (cache contention still shows).
+    """
     import faults
 
-    def once(i: int) -> float:
+    def once(i: int) -> tuple[float, float]:
         rng = np.random.default_rng(i)
-        t0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.thread_time()
         faults.apply(frame, name, rng=rng, **params)
-        return (time.perf_counter() - t0) * 1e3
+        return (time.perf_counter() - w0) * 1e3, (time.thread_time() - c0) * 1e3
 
     cold = once(0)
-    warm = [once(i + 1) for i in range(repeat)]
-    return cold, float(np.min(warm)), float(np.median(warm))
+    warm = np.array([once(i + 1) for i in range(repeat)])
+    return {"cold_ms": cold[0], "min_ms": float(warm[:, 0].min()),
+            "median_ms": float(np.median(warm[:, 0])), "cpu_min_ms": float(warm[:, 1].min()),
+            "cpu_median_ms": float(np.median(warm[:, 1]))}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -107,26 +114,32 @@ def main(args: argparse.Namespace) -> int:
     rows: list[dict[str, Any]] = []
     print(f"frame {frame.shape[1]}x{frame.shape[0]} RGB, one thread, {args.repeat} repeats; "
           f"target {TARGET_MS:g} ms")
-    print(f"{'fault':<18} {'sev':>3} {'cold':>8} {'min':>8} {'median':>8}  params")
+    print(f"{'':<22} {'wall ms':^26} {'cpu ms':^17}")
+    print(f"{'fault':<18} {'sev':>3} {'cold':>8} {'min':>8} {'median':>8} {'min':>8} "
+          f"{'median':>8}  params")
     for name in names:
         spec = faults.spec(name)
         for sev in severities:
             p = faults.params_for(name, sev)
-            cold, best, med = time_fault(frame, name, p, args.repeat)
-            flag = "  *" if med > TARGET_MS else ""
-            print(f"{name:<18} {sev:>3} {cold:8.2f} {best:8.2f} {med:8.2f}  "
+            t = time_fault(frame, name, p, args.repeat)
+            flag = "  *" if t["cpu_median_ms"] > TARGET_MS else ""
+            print(f"{name:<18} {sev:>3} {t['cold_ms']:8.2f} {t['min_ms']:8.2f} "
+                  f"{t['median_ms']:8.2f} {t['cpu_min_ms']:8.2f} {t['cpu_median_ms']:8.2f}  "
                   f"{json.dumps(p)}{flag}")
-            rows.append({"fault": name, "severity": sev, "params": p, "cold_ms": cold,
-                         "min_ms": best, "median_ms": med, "cost_note": spec.cost_note})
-    slow = sorted({str(r["fault"]) for r in rows if r["median_ms"] > TARGET_MS})
+            rows.append({"fault": name, "severity": sev, "params": p, **t,
+                         "cost_note": spec.cost_note})
+    slow = sorted({str(r["fault"]) for r in rows if r["cpu_median_ms"] > TARGET_MS})
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"\nload average (1 min) {load:.2f} on {os.cpu_count()} cores: wall times include "
+          "waiting for a core when it exceeds 1")
     if slow:
-        print(f"\n* over {TARGET_MS:g} ms (median):")
+        print(f"* over {TARGET_MS:g} ms (CPU median):")
         for name in slow:
             note = faults.spec(name).cost_note or "no structural reason recorded (machine load?)"
             print(f"  {name}: {note}")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"frame_shape": list(frame.shape), "repeat": args.repeat,
+            json.dump({"frame_shape": list(frame.shape), "repeat": args.repeat, "load": load,
                        "target_ms": TARGET_MS, "rows": rows}, f, indent=1)
         log.info("wrote %s", args.json)
     return 0

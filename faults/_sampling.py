@@ -24,7 +24,8 @@ import numpy as np
 
 SENTINEL_1D = -32768  # int16 table entry: "this bin straddles a CDF step: resolve exactly"
 BITS_1D = 16  # one table shared by every value: 65536 bins, 128 KiB
-BITS_2D = 14  # one table row per clean value 0..255: 256 x 16384 bins, 8 MiB
+BITS_2D = 12  # one table row per clean value 0..255: 256 x 4096 bins, 2 MiB (stays in cache)
+_WALK_PASSES = 3  # straddling bins: step through the CDF this often, then binary search
 
 
 def uniform_bits(rng: np.random.Generator, shape: tuple[int, ...], bits: int) -> np.ndarray:
@@ -77,7 +78,7 @@ class Discrete1D:
     def sample(self, rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
         """Samples of shape ``shape`` as int16."""
         u = uniform_bits(rng, shape, BITS_1D)
-        out = self.table[u]
+        out = np.take(self.table, u)
         bad = np.flatnonzero(out == SENTINEL_1D)
         if bad.size:
             flat = out.reshape(-1)
@@ -92,6 +93,7 @@ class PerValue:
     """Output distribution over 0..255 given the clean value 0..255: ``cdf[v, j] = P(out<=j|v)``."""
 
     cdf: np.ndarray  # (256*256,) float64: row v is P(out <= j | v), j = 0..255, ending at 1
+    cdf_offset: np.ndarray  # (256*256,) cdf + v: one nondecreasing array for searchsorted
     table: np.ndarray  # (256 * 2^BITS_2D,) int16 output per (v, bin); -1 - j0 if it straddles
 
     @staticmethod
@@ -107,7 +109,8 @@ class PerValue:
             # A straddling bin stores -1 - j0, j0 = its smallest candidate output.
             rows.append(np.where(straddle, -1 - index, index))
         table = np.concatenate(rows).astype(np.int16)
-        return PerValue(cdf.reshape(-1), table)
+        offset = (cdf + np.arange(256, dtype=np.float64)[:, None]).reshape(-1)
+        return PerValue(cdf.reshape(-1), offset, table)
 
     def sample(self, rng: np.random.Generator, image: np.ndarray) -> np.ndarray:
         """A uint8 array shaped like ``image``: one output drawn per value of ``image``."""
@@ -115,17 +118,22 @@ class PerValue:
         idx = image.astype(np.uint32)
         idx <<= np.uint32(BITS_2D)
         idx |= u
-        out = self.table[idx]
+        out = np.take(self.table, idx)
         bad = np.flatnonzero(out < 0)
         if bad.size:
             flat = out.reshape(-1)
             uu = (u.reshape(-1)[bad] + rng.random(bad.size)) / float(1 << BITS_2D)
-            base = image.reshape(-1)[bad].astype(np.int64) * 256
+            v = image.reshape(-1)[bad].astype(np.int64)
             j = -1 - flat[bad].astype(np.int64)  # smallest candidate; answer: first cdf > uu
             active = np.arange(bad.size)
-            while active.size:  # a bin holds few CDF steps: a handful of passes
-                step = self.cdf[base[active] + j[active]] <= uu[active]
+            for _ in range(_WALK_PASSES):  # most straddling bins hold one or two CDF steps
+                step = self.cdf[v[active] * 256 + j[active]] <= uu[active]
                 active = active[step]
+                if not active.size:
+                    break
                 j[active] += 1
-            flat[bad] = j
+            if active.size:  # bins deep in a tail hold many tiny steps: binary search
+                pos = np.searchsorted(self.cdf_offset, v[active] + uu[active], side="right")
+                j[active] = pos - v[active] * 256
+            flat[bad] = np.clip(j, 0, 255)
         return out.astype(np.uint8)
