@@ -1,7 +1,8 @@
 """HSV color perception (the paper's pipeline): masks, masked image, 3D detections.
 
-For each color: ``cv2.inRange`` on HSV of the (possibly faulty) RGB image gives a mask; a
-morphological opening removes speckle. Cube and cylinder of one color have the same color,
+For each color: ``cv2.inRange`` on HSV of the (possibly faulty) RGB image (optionally
+median-filtered first) gives a mask; a morphological opening removes speckle (an optional
+closing fills holes). Cube and cylinder of one color have the same color,
 so they are told apart by height: every pixel is back-projected with the CLEAN depth and
 camera intrinsics, and mask pixels within ``height_tol`` of the cube-top height or of the
 cylinder-top height form the two top-face candidate masks. The largest connected
@@ -49,6 +50,9 @@ def hsv_mask(hsv: np.ndarray, hue: tuple[int, int], cfg: PerceptionConfig) -> np
     if cfg.open_kernel_px > 1:
         k = cv2.getStructuringElement(cv2.MORPH_RECT, (cfg.open_kernel_px, cfg.open_kernel_px))
         m = cv2.morphologyEx(m, cv2.MORPH_OPEN, k)
+    if cfg.close_kernel_px > 1:
+        k = cv2.getStructuringElement(cv2.MORPH_RECT, (cfg.close_kernel_px, cfg.close_kernel_px))
+        m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, k)
     return m
 
 
@@ -56,27 +60,29 @@ def _best_blob(
     band: np.ndarray, min_area: int, cfg: PerceptionConfig
 ) -> tuple[np.ndarray | None, str]:
     """Pixels (n, 2) [(u, v)] of the largest component passing the checks, or (None, why)."""
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(band, connectivity=8)
-    if n <= 1:
+    x0, y0, bw, bh = cv2.boundingRect(band)  # components are searched inside this ROI only
+    if bw == 0 or bh == 0:
         return None, "no pixels in color and height band"
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(
+        band[y0 : y0 + bh, x0 : x0 + bw], connectivity=8
+    )
     order = np.argsort(-stats[1:, cv2.CC_STAT_AREA]) + 1
     why = ""
     for lab in order:
         area = int(stats[lab, cv2.CC_STAT_AREA])
         if area < min_area:
             return None, why or f"largest blob {area} px < {min_area} px"
-        x, y, bw, bh = stats[lab, :4]
-        vs, us = np.nonzero(labels[y : y + bh, x : x + bw] == lab)
-        us, vs = us + x, vs + y
+        x, y, w_, h_ = stats[lab, :4]
+        vs, us = np.nonzero(labels[y : y + h_, x : x + w_] == lab)
+        us, vs = us + x + x0, vs + y + y0
         pts = np.stack([us, vs], axis=1).astype(np.float32)
-        (_, _), (w, h), _ = cv2.minAreaRect(pts)
+        (_, _), (w, h), _ = cv2.minAreaRect(cv2.convexHull(pts))
         w, h = max(w, 1.0), max(h, 1.0)
         fill = area / (w * h)
         aspect = max(w, h) / min(w, h)
         if fill < cfg.min_fill or aspect > cfg.max_aspect:
-            why = (
-                why
-                or f"blob of {area} px failed shape check (fill {fill:.2f}, aspect {aspect:.2f})"
+            why = why or (
+                f"blob of {area} px failed shape check (fill {fill:.2f}, aspect {aspect:.2f})"
             )
             continue
         return pts.astype(np.int64), ""
@@ -85,7 +91,7 @@ def _best_blob(
 
 def _yaw_mod90(xy: np.ndarray) -> float:
     """Yaw [rad] in (-pi/4, pi/4] of the min-area rectangle of world xy points."""
-    (_, _), (_, _), ang = cv2.minAreaRect(xy.astype(np.float32))
+    (_, _), (_, _), ang = cv2.minAreaRect(cv2.convexHull(xy.astype(np.float32)))
     a = np.deg2rad(ang) % (np.pi / 2)
     if a > np.pi / 4:
         a -= np.pi / 2
@@ -101,7 +107,8 @@ def detect(
     scene: SceneConfig,
 ) -> PerceptionResult:
     """Masks and detections of every color in one wrist image (see module docstring)."""
-    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+    src = cv2.medianBlur(rgb, cfg.median_px) if cfg.median_px > 1 else rgb
+    hsv = cv2.cvtColor(src, cv2.COLOR_RGB2HSV)
     height = height_map(K, world_T_cam, depth) - scene.table_height  # (H, W) [m], clean depth
     cube_band = np.abs(height - scene.cube_size) < cfg.height_tol
     cyl_band = np.abs(height - scene.cylinder_height) < cfg.height_tol
