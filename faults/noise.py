@@ -92,7 +92,7 @@ register(FaultSpec(
 # shot_noise (Poisson)
 
 
-@lru_cache(maxsize=4)  # 8 MiB each
+@lru_cache(maxsize=8)  # 2 MiB table + 1 MiB CDFs each
 def _shot_table(photons: float) -> PerValue:
     """out = min(255, floor(k*255/photons + .5)), k ~ Poisson(photons * v / 255)."""
     v = np.arange(256, dtype=np.float64)[:, None]
@@ -123,7 +123,7 @@ register(FaultSpec(
 # speckle_noise (multiplicative Gaussian)
 
 
-@lru_cache(maxsize=4)  # 8 MiB each
+@lru_cache(maxsize=8)  # 2 MiB table + 1 MiB CDFs each
 def _speckle_table(sigma: float) -> PerValue:
     """out = clip(floor(v + v*sigma*z + .5)): P(out <= j | v) = Phi((j + .5 - v) / (v*sigma))."""
     v = np.arange(256, dtype=np.float64)[:, None]
