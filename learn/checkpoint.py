@@ -49,7 +49,7 @@ def save_checkpoint(  # noqa: PLR0913
     payload = {
         "format_version": FORMAT_VERSION,
         "model_name": name,
-        "model_config": json.dumps(dataclasses.asdict(model.config)),  # type: ignore[arg-type]
+        "model_config": json.dumps(dataclasses.asdict(model.config)),  # type: ignore[call-overload]
         "train_config": json.dumps(train_config, default=str),
         "data_sha256": data_sha256,
         "extra": json.dumps(extra or {}, default=str),

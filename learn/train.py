@@ -244,7 +244,7 @@ def train(cfg: TrainConfig, data_path: str | os.PathLike[str], out: str | os.Pat
             loss.backward()
             opt.step()
             k = len(batch[C.KEY_LABEL])
-            tot += float(loss) * k
+            tot += float(loss.detach()) * k
             n += k
             bar.set_postfix(loss=f"{tot / n:.4f}")
         row: dict[str, Any] = {"epoch": epoch, "train_loss": tot / max(n, 1)}

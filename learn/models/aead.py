@@ -44,6 +44,7 @@ class AEAD(nn.Module):
     """Convolutional autoencoder with a 32-d bottleneck; ``score`` gives anomaly scores."""
 
     config_cls = AEADConfig
+    threshold: torch.Tensor  # () anomaly threshold on score(); NaN until calibrated
 
     def __init__(self, config: AEADConfig | None = None) -> None:
         super().__init__()

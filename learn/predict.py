@@ -1,0 +1,94 @@
+"""The paper's Fig. 5 pipeline on one sample: AEAD first, MFP only if the frame is abnormal.
+
+Examples::
+
+    f2f predict --aead runs/aead --mfp runs/mfp --data combination.h5 --index 17
+    f2f predict --aead runs/aead --mfp runs/mfp --data blur.h5 --index 3 --json
+
+The anomaly detector checks the acquired (faulty) wrist image. A normal frame means
+"proceed" and the failure predictor is not run. An abnormal frame goes to MFP with the
+masked image and the Waypoints2Img point images; a failure probability of at least
+``--threshold`` (default 0.5) means "terminate", below it "proceed".
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+import torch
+
+from learn import constants as C
+from learn.checkpoint import load_checkpoint
+from learn.dataset import F2FDataset, collate
+from learn.evaluate import data_config_of
+from learn.models.aead import AEAD
+from learn.models.base import FailurePredictor, inputs_from_batch
+from learn.train import set_threads
+from sim.errors import CheckpointError
+
+
+def predict(aead_dir: str, mfp_dir: str, data: str, index: int,
+            threshold: float = 0.5) -> dict[str, Any]:
+    """Decision dict: abnormal, anomaly score and threshold, failure probability, decision."""
+    ae_ck, fp_ck = load_checkpoint(aead_dir), load_checkpoint(mfp_dir)
+    aead, fp = ae_ck.model, fp_ck.model
+    if not isinstance(aead, AEAD):
+        raise CheckpointError(f"--aead {aead_dir!r} holds a {ae_ck.name!r} model, not aead")
+    if not isinstance(fp, FailurePredictor):
+        raise CheckpointError(f"--mfp {mfp_dir!r} holds {fp_ck.name!r}, not a failure predictor")
+    ae_ds = F2FDataset(data, data_config_of(ae_ck.train_config))
+    item = collate([ae_ds[index]])
+    with torch.inference_mode():
+        score = float(aead.score(item[C.KEY_RGB])[0])
+    thr = float(aead.threshold)
+    if not thr == thr:  # NaN: never calibrated
+        raise CheckpointError(f"AEAD checkpoint {aead_dir!r} has no calibrated threshold")
+    out: dict[str, Any] = {
+        "index": index, "data": data, "anomaly_score": score, "anomaly_threshold": thr,
+        "abnormal": score > thr, "failure_probability": None, "mfp_run": False,
+        "fault_type": str(ae_ds.fault_types[index]), "true_failure": bool(ae_ds.labels[index]),
+    }
+    if out["abnormal"]:
+        fp_ds = F2FDataset(data, data_config_of(fp_ck.train_config))
+        batch = collate([fp_ds[index]])
+        with torch.inference_mode():
+            p = float(torch.sigmoid(fp(*inputs_from_batch(batch)))[0])
+        out.update(failure_probability=p, mfp_run=True,
+                   decision="terminate" if p >= threshold else "proceed")
+        fp_ds.close()
+    else:
+        out["decision"] = "proceed"
+    ae_ds.close()
+    return out
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--aead", required=True, help="AEAD run directory")
+    parser.add_argument("--mfp", required=True, help="failure predictor run directory")
+    parser.add_argument("--data", required=True, help="f2f HDF5 dataset")
+    parser.add_argument("--index", type=int, required=True, help="sample row")
+    parser.add_argument("--threshold", type=float, default=0.5,
+                        help="terminate when the failure probability is at least this")
+    parser.add_argument("--json", action="store_true", help="print JSON only")
+    parser.add_argument("--threads", type=int, default=0)
+
+
+def main(args: argparse.Namespace) -> int:
+    set_threads(args.threads)
+    out = predict(args.aead, args.mfp, args.data, args.index, args.threshold)
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    state = "abnormal" if out["abnormal"] else "normal"
+    print(f"sample {out['index']}: frame {state} (AEAD error {out['anomaly_score']:.5f}, "
+          f"threshold {out['anomaly_threshold']:.5f})")
+    if out["mfp_run"]:
+        print(f"  MFP failure probability {out['failure_probability']:.3f}")
+    else:
+        print("  MFP not run (normal frame)")
+    print(f"  decision: {out['decision'].upper()}   (ground truth: fault "
+          f"{out['fault_type']}, {'failure' if out['true_failure'] else 'success'})")
+    print(json.dumps(out))
+    return 0
