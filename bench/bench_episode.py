@@ -18,6 +18,7 @@ import logging
 import time
 
 import numpy as np
+from tqdm import tqdm
 
 log = logging.getLogger(__name__)
 
@@ -41,7 +42,7 @@ def run(n: int = 20, renders: int = 50, steps: int = 5000) -> dict[str, float]:
     totals: list[float] = []
     phases: dict[str, list[float]] = {}
     outcomes: dict[str, int] = {}
-    for seed in range(n):
+    for seed in tqdm(range(n), desc="episodes", unit="ep"):
         r = sim.run(seed)
         totals.append(r.timings["total"])
         outcomes[r.outcome.value] = outcomes.get(r.outcome.value, 0) + 1

@@ -60,12 +60,16 @@
   <worldbody>
     <light name="top" pos="0.5 0 2.5" dir="0 0 -1" directional="true" castshadow="false"
            diffuse="0.55 0.55 0.55" specular="0 0 0"/>
-    <geom name="floor" type="plane" size="3 3 0.05" material="floor" class="world"/>
+    <!-- Nothing reaches the floor (the table top collides as an infinite plane): no contacts. -->
+    <geom name="floor" type="plane" size="3 3 0.05" material="floor" contype="0" conaffinity="0"/>
     <body name="table" pos="0.45 0 0">
-      <geom name="table_top" type="box" size="0.55 0.5 0.2" pos="0 0 0.2" material="table" class="world"/>
+      <!-- The top is a plane (cheap box-plane contacts; it renders as its 0.55 x 0.5 m
+           rectangle); the box below is visual only, its top 1 mm under the plane. -->
+      <geom name="table_top" type="plane" size="0.55 0.5 0.05" pos="0 0 0.4" material="table" class="world"/>
+      <geom name="table_body" type="box" size="0.55 0.5 0.1995" pos="0 0 0.1995" material="table" contype="0" conaffinity="0"/>
     </body>
     <body name="overview_target" pos="0.5 0 0.4"/>
-    <camera name="overview" pos="1.45 0.95 1.25" mode="targetbody" target="overview_target" fovy="45"/>
+    <camera name="overview" pos="1.2 0.75 1.0" mode="targetbody" target="overview_target" fovy="45"/>
 
     <!-- Arm base on the table top (z = 0.4 = SceneConfig.table_height). -->
     <body name="link0" pos="0 0 0.4" childclass="robot">

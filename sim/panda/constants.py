@@ -30,7 +30,8 @@ WRIST_CAMERA = "wrist"
 OVERVIEW_CAMERA = "overview"
 
 TABLE_BODY = "table"
-TABLE_GEOM = "table_top"
+TABLE_GEOM = "table_top"  # the collision plane at the table top
+TABLE_BODY_GEOM = "table_body"  # visual box under it
 FLOOR_GEOM = "floor"
 
 # Planning-model additions (robot-only model plus mocap obstacle proxies).

@@ -86,9 +86,10 @@ def _load_spec(cfg: PandaConfig) -> mujoco.MjSpec:
     spec.camera(C.WRIST_CAMERA).fovy = cfg.camera.fovy
     th = cfg.scene.table_height
     spec.body(C.ROBOT_ROOT_BODY).pos = [0.0, 0.0, th]
-    table = spec.geom(C.TABLE_GEOM)
-    table.size = [table.size[0], table.size[1], th / 2]
-    table.pos = [0.0, 0.0, th / 2]
+    spec.geom(C.TABLE_GEOM).pos = [0.0, 0.0, th]
+    body = spec.geom(C.TABLE_BODY_GEOM)
+    body.size = [body.size[0], body.size[1], th / 2 - 0.0005]
+    body.pos = [0.0, 0.0, th / 2 - 0.0005]
     return spec
 
 
@@ -129,7 +130,7 @@ def build_scene(cfg: PandaConfig, layout: Layout | None = None) -> mujoco.MjMode
             rgba=rgba,
             density=sc.cube_density,
             friction=[sc.cube_friction, 0.005, 0.0001],
-            condim=4,
+            condim=3,  # the finger pads' condim 4 (torsional) applies to grasp contacts
             contype=WORLD_CONTYPE,
             conaffinity=WORLD_CONAFFINITY,
         )
