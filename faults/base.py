@@ -45,6 +45,45 @@ class Param:
     high: float | None = None  # inclusive upper bound (int/float)
     choices: tuple[str, ...] | None = None  # valid values (str)
     nullable: bool = False  # None is a valid value (e.g. "draw it from rng")
+    # Recommended sampling distribution (what sample_params draws when not told otherwise):
+    # (lo, hi) uniform (ints: U{lo..hi}; log=True: log-uniform), a tuple of str choices, a
+    # mapping from the fault's variant parameter value (gaussian_noise's mode) to one of those,
+    # or None: keep the default.
+    sample: Any = None
+    log: bool = False
+
+    def sample_range(self, variant: str | None = None) -> Any:
+        if isinstance(self.sample, Mapping):
+            return self.sample.get(variant) if variant is not None else None
+        return self.sample
+
+    def dist(self, variant: str | None = None) -> str:
+        """The sampling distribution in words: 'U(50, 70)', 'LogU(0.001, 0.1)', 'fixed'."""
+        if isinstance(self.sample, Mapping) and variant is None:
+            return "; ".join(f"{k}: {self.dist(k)}" for k in self.sample)
+        r = self.sample_range(variant)
+        if r is None:
+            return "fixed (default)"
+        if self.kind == "str":
+            return "one of " + ", ".join(repr(c) for c in r)
+        lo, hi = r
+        if self.kind == "int":
+            return f"U{{{lo}..{hi}}}"
+        return f"{'LogU' if self.log else 'U'}({lo}, {hi})"
+
+    def draw(self, rng: np.random.Generator, variant: str | None = None) -> Any:
+        """One draw from the recommended distribution (the default when there is none)."""
+        r = self.sample_range(variant)
+        if r is None:
+            return self.default
+        if self.kind == "str":
+            return r[int(rng.integers(len(r)))]
+        lo, hi = r
+        if self.kind == "int":
+            return int(rng.integers(lo, hi + 1))
+        if self.log:
+            return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+        return float(rng.uniform(lo, hi))
 
     def valid_range(self) -> str:
         """Human-readable valid range, used in error messages and docs."""
@@ -246,15 +285,24 @@ Range = tuple[float, float] | Sequence[Any]
 
 
 def sample_params(name: str, rng: np.random.Generator, **ranges: Any) -> dict[str, Any]:
-    """Draw parameters of fault ``name``: each keyword is a range or a fixed value.
+    """Draw parameters of fault ``name``; keywords give a range or a fixed value.
 
     ``(lo, hi)`` tuples draw uniformly: ints from ``{lo..hi}`` inclusive, floats from
     ``U(lo, hi)``; a list draws one of its items; any other value is used as is. Parameters
-    not given keep their defaults. The paper's blur: ``sample_params("blur", rng, k=(50, 70))``.
+    not given are drawn from their recommended distribution (``Param.sample``, see
+    ``Param.dist()``; it spans severities 1-5) or keep their default if they have none.
+    The paper's blur: ``sample_params("blur", rng, k=(50, 70))`` (also the recommended one).
     """
     s = spec(name)
+    known = [p.name for p in s.params]
+    unknown = sorted(set(ranges) - set(known))
+    if unknown:
+        raise InvalidParameterError(f"{name} has no parameter(s) {unknown}; valid: {known}")
     out: dict[str, Any] = {}
-    for key, r in ranges.items():
+    variant_key = s.severity_by[0] if s.severity_by else None
+    keys = sorted(ranges, key=lambda k: (k != variant_key, known.index(k)))
+    for key in keys:  # the variant first: it selects the others' distributions
+        r = ranges[key]
         p = s.param(key)
         if isinstance(r, tuple) and len(r) == 2 and p.kind in ("int", "float"):
             lo, hi = (p.validate(name, v) for v in r)
@@ -270,6 +318,12 @@ def sample_params(name: str, rng: np.random.Generator, **ranges: Any) -> dict[st
             out[key] = r[int(rng.integers(len(r)))]
         else:
             out[key] = r
+    variant = None
+    if variant_key is not None:
+        variant = out.get(variant_key, s.param(variant_key).default)
+    for p in s.params:
+        if p.name not in out:
+            out[p.name] = p.draw(rng, variant)
     return s.validate(out)
 
 

@@ -35,7 +35,7 @@ register(FaultSpec(
     params=(
         # Kernel size: =U{50..70} in the paper (pixels of the 480x640 frame).
         Param("k", "int", 60, "box kernel size K [px of the frame]; paper U{50..70}",
-              low=1, high=255),
+              low=1, high=255, sample=(50, 70)),
     ),
     severity=tuple({"k": k} for k in (15, 30, 50, 60, 70)),  # 3-5 span the paper's range
     random=False,
@@ -66,8 +66,8 @@ register(FaultSpec(
     fn=gaussian_blur,
     summary="Gaussian blur with std sigma (separable kernel of about 6 sigma + 1 taps)",
     params=(
-        # Std: =U(2, 13) px spans the severities (ImageNet-C [1, 2, 3, 4, 6] x 2.14).
-        Param("sigma", "float", 6.0, "Gaussian std [px]", low=0.1, high=50.0),
+        # Std: =U(2.1, 12.9) px spans the severities (ImageNet-C [1, 2, 3, 4, 6] x 2.14).
+        Param("sigma", "float", 6.0, "Gaussian std [px]", low=0.1, high=50.0, sample=(2.1, 12.9)),
     ),
     severity=tuple({"sigma": round(s * _SCALE_224, 1)} for s in (1, 2, 3, 4, 6)),
     random=False,
@@ -100,8 +100,8 @@ register(FaultSpec(
     fn=defocus_blur,
     summary="defocus: convolution with a disk of the given radius (out-of-focus lens PSF)",
     params=(
-        # Disk radius: =U(6, 21) px spans the severities (ImageNet-C [3, 4, 6, 8, 10] x 2.14).
-        Param("radius", "float", 13.0, "disk radius [px]", low=0.5, high=64.0),
+        # Disk radius: =U(6.4, 21.4) px spans the severities (ImageNet-C [3, 4, 6, 8, 10] x 2.14).
+        Param("radius", "float", 13.0, "disk radius [px]", low=0.5, high=64.0, sample=(6.4, 21.4)),
         Param("alias_sigma", "float", 1.0, "Gaussian softening of the disk edge [px]",
               low=0.0, high=10.0),
     ),
@@ -160,7 +160,8 @@ register(FaultSpec(
     summary="linear motion blur: uniform average along a line of the given length and angle",
     params=(
         # Blur length: =U(10, 50) px spans the severities.
-        Param("length", "float", 30.0, "length of the motion streak [px]", low=1.0, high=128.0),
+        Param("length", "float", 30.0, "length of the motion streak [px]", low=1.0, high=128.0,
+              sample=(10.0, 50.0)),
         # Direction: =U(0, 180) deg when None (drawn from rng per frame).
         Param("angle", "float", None, "streak direction [deg, counter-clockwise from +x]; "
               "None draws U(0, 180) per frame", low=-360.0, high=360.0, nullable=True),
@@ -194,7 +195,7 @@ register(FaultSpec(
     params=(
         # Final zoom: =U(1.1, 1.34) spans the severities (ImageNet-C's 1.11-1.31).
         Param("max_zoom", "float", 1.22, "largest zoom factor of the average", low=1.0,
-              high=3.0),
+              high=3.0, sample=(1.1, 1.34)),
         Param("steps", "int", 8, "number of zoomed copies averaged (1 = none)", low=1, high=64),
     ),
     severity=tuple({"max_zoom": z} for z in (1.10, 1.16, 1.22, 1.28, 1.34)),

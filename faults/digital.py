@@ -33,7 +33,8 @@ register(FaultSpec(
     summary="JPEG encode/decode at the given quality (8x8 block and chroma artifacts)",
     params=(
         # Quality: =U{7..25} spans the severities (ImageNet-C); lower is worse.
-        Param("quality", "int", 15, "JPEG quality (100 best, 1 worst)", low=1, high=100),
+        Param("quality", "int", 15, "JPEG quality (100 best, 1 worst)", low=1, high=100,
+              sample=(7, 25)),
     ),
     severity=tuple({"quality": q} for q in (25, 18, 15, 10, 7)),
     random=False,
@@ -60,7 +61,7 @@ register(FaultSpec(
     params=(
         # Resolution factor: =U(0.1, 0.5) spans the severities; 1 = unchanged.
         Param("factor", "float", 0.4, "resolution factor of the low-resolution image",
-              low=0.01, high=1.0),
+              low=0.01, high=1.0, sample=(0.1, 0.5)),
     ),
     # Blocks of 2, 4, 5, 8 and 10 px, which divide 480 and 640 (ImageNet-C's 0.6-0.25 give
     # blocks that do not align with the grid, and 0.6 then damages less than 0.5).

@@ -72,9 +72,9 @@ register(FaultSpec(
     summary="zero-mean Gaussian noise per channel value; 'clip' is correct noise, "
             "'uint8_wrap' is the released code (negative samples wrap to ~255: salt)",
     params=(
-        # Noise std: =U(1.5, 3.0) in the paper (uint8_wrap); ImageNet-C uses 20-97 (clip).
+        # Noise std: =U(20, 97) for clip (ImageNet-C), =U(1.5, 3.0) for uint8_wrap (the paper).
         Param("sigma", "float", 20.0, "noise std [intensity units 0-255]; paper U(1.5, 3.0)",
-              low=0.0, high=128.0),
+              low=0.0, high=128.0, sample={"clip": (20.0, 97.0), "uint8_wrap": (1.5, 3.0)}),
         Param("mode", "str", "clip", "'clip': add in float, clip to [0,255]; 'uint8_wrap': the "
               "released code's astype(uint8) then cv2.add", choices=("clip", "uint8_wrap")),
     ),
@@ -112,9 +112,9 @@ register(FaultSpec(
     fn=shot_noise,
     summary="photon (Poisson) noise: each value v becomes Poisson(photons*v/255)*255/photons",
     params=(
-        # Photons at full scale: =U(3, 60) spans ImageNet-C's severities; fewer = noisier.
+        # Photons at full scale: =LogU(3, 60) spans ImageNet-C's severities; fewer = noisier.
         Param("photons", "float", 12.0, "expected photon count of a 255 value; fewer is noisier",
-              low=0.5, high=10000.0),
+              low=0.5, high=10000.0, sample=(3.0, 60.0), log=True),
     ),
     severity=tuple({"photons": s} for s in (60.0, 25.0, 12.0, 5.0, 3.0)),  # ImageNet-C
 ))
@@ -149,7 +149,8 @@ register(FaultSpec(
     summary="multiplicative Gaussian noise: v + v*sigma*z, clipped",
     params=(
         # Relative std: =U(0.15, 0.6) spans ImageNet-C's severities.
-        Param("sigma", "float", 0.35, "relative std (fraction of the value)", low=0.0, high=5.0),
+        Param("sigma", "float", 0.35, "relative std (fraction of the value)", low=0.0, high=5.0,
+              sample=(0.15, 0.6)),
     ),
     severity=tuple({"sigma": s} for s in (0.15, 0.2, 0.35, 0.45, 0.6)),  # ImageNet-C
 ))
@@ -201,7 +202,8 @@ register(FaultSpec(
     summary="salt-and-pepper: each channel value independently set to 0 or 255",
     params=(
         # Fraction of channel values hit: =U(0.03, 0.27) spans ImageNet-C's severities.
-        Param("amount", "float", 0.09, "fraction of channel values replaced", low=0.0, high=1.0),
+        Param("amount", "float", 0.09, "fraction of channel values replaced", low=0.0, high=1.0,
+              sample=(0.03, 0.27)),
         Param("salt_ratio", "float", 0.5, "fraction of the replaced values set to 255 (salt)",
               low=0.0, high=1.0),
     ),

@@ -54,7 +54,7 @@ register(FaultSpec(
     params=(
         # Offset: =U(25, 128) spans the severities (ImageNet-C's +0.1-0.5 of full scale).
         Param("delta", "int", 76, "offset added to every value [intensity units]",
-              low=-255, high=255),
+              low=-255, high=255, sample=(25, 128)),
     ),
     severity=tuple({"delta": d} for d in (25, 51, 76, 102, 128)),
     random=False,
@@ -85,7 +85,8 @@ register(FaultSpec(
     summary="over-exposure: linear light x 2^stops, re-encoded to sRGB; highlights clip",
     params=(
         # Exposure error: =U(0.5, 3) stops spans the severities.
-        Param("stops", "float", 1.5, "over-exposure [EV stops]", low=0.0, high=10.0),
+        Param("stops", "float", 1.5, "over-exposure [EV stops]", low=0.0, high=10.0,
+              sample=(0.5, 3.0)),
     ),
     severity=tuple({"stops": s} for s in (0.5, 1.0, 1.5, 2.0, 3.0)),
     random=False,
@@ -98,7 +99,8 @@ register(FaultSpec(
     summary="under-exposure: linear light x 2^-stops, re-encoded to sRGB (dark, crushed)",
     params=(
         # Exposure error: =U(1, 5) stops spans the severities.
-        Param("stops", "float", 3.0, "under-exposure [EV stops]", low=0.0, high=10.0),
+        Param("stops", "float", 3.0, "under-exposure [EV stops]", low=0.0, high=10.0,
+              sample=(1.0, 5.0)),
     ),
     severity=tuple({"stops": s} for s in (1.0, 2.0, 3.0, 4.0, 5.0)),
     random=False,
@@ -121,7 +123,7 @@ register(FaultSpec(
     params=(
         # Contrast factor: =U(0.05, 0.4) spans the severities (ImageNet-C); > 1 increases it.
         Param("factor", "float", 0.2, "contrast factor (1 = unchanged, 0 = flat gray)",
-              low=0.0, high=10.0),
+              low=0.0, high=10.0, sample=(0.05, 0.4)),
     ),
     severity=tuple({"factor": c} for c in (0.4, 0.3, 0.2, 0.1, 0.05)),
     random=False,
@@ -157,7 +159,7 @@ register(FaultSpec(
     params=(
         # Light lost at the corners: =U(0.2, 0.95) spans the severities.
         Param("strength", "float", 0.6, "fraction of light lost at the corners", low=0.0,
-              high=1.0),
+              high=1.0, sample=(0.2, 0.95)),
         Param("power", "float", 2.0, "falloff exponent (2 ~ natural cos^4 vignetting)",
               low=0.5, high=8.0),
     ),

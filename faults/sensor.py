@@ -72,7 +72,8 @@ register(FaultSpec(
     summary="dead pixels: a random fraction of pixels reads 0 in every channel",
     params=(
         # Fraction of dead pixels: =LogU(0.001, 0.1) spans the severities.
-        Param("fraction", "float", 0.01, "probability that a pixel is dead", low=0.0, high=1.0),
+        Param("fraction", "float", 0.01, "probability that a pixel is dead", low=0.0, high=1.0,
+              sample=(0.001, 0.1), log=True),
         _MAP_SEED,
     ),
     severity=tuple({"fraction": f} for f in _FRACTIONS),
@@ -100,7 +101,8 @@ register(FaultSpec(
     summary="stuck (hot) pixels: a random fraction of pixels reads 255 (or a fixed random color)",
     params=(
         # Fraction of stuck pixels: =LogU(0.001, 0.1) spans the severities.
-        Param("fraction", "float", 0.01, "probability that a pixel is stuck", low=0.0, high=1.0),
+        Param("fraction", "float", 0.01, "probability that a pixel is stuck", low=0.0, high=1.0,
+              sample=(0.001, 0.1), log=True),
         Param("mode", "str", "white", "'white': 255 in every channel; 'color': a random "
               "color per stuck pixel", choices=("white", "color")),
         _MAP_SEED,
@@ -128,10 +130,11 @@ register(FaultSpec(
     fn=dead_lines,
     summary="dead rows and columns: whole sensor lines read a constant (0 = dead readout)",
     params=(
-        # Dead rows / columns: =U{0..8} each spans the severities.
-        Param("rows", "int", 2, "number of dead rows (clamped to the height)", low=0, high=4096),
+        # Dead rows =U{1..8}, dead columns =U{0..6} span the severities.
+        Param("rows", "int", 2, "number of dead rows (clamped to the height)", low=0, high=4096,
+              sample=(1, 8)),
         Param("cols", "int", 2, "number of dead columns (clamped to the width)", low=0,
-              high=4096),
+              high=4096, sample=(0, 6)),
         Param("value", "int", 0, "value the dead lines read (0 dead, 255 saturated)", low=0,
               high=255),
         _MAP_SEED,
@@ -195,10 +198,11 @@ register(FaultSpec(
     summary="dirt/smudge on the lens: soft blobs, opaque dark dirt blended with a smear",
     params=(
         # Blobs: =U{1..6}, mean radius =U(40, 120) px, opacity =U(0.6, 0.9) span the severities.
-        Param("count", "int", 3, "number of blobs", low=1, high=64),
-        Param("radius", "float", 80.0, "mean blob radius [px]", low=2.0, high=1000.0),
+        Param("count", "int", 3, "number of blobs", low=1, high=64, sample=(1, 6)),
+        Param("radius", "float", 80.0, "mean blob radius [px]", low=2.0, high=1000.0,
+              sample=(40.0, 120.0)),
         Param("opacity", "float", 0.8, "0: translucent smudge (a local blur), 1: opaque dirt",
-              low=0.0, high=1.0),
+              low=0.0, high=1.0, sample=(0.6, 0.9)),
         _MAP_SEED,
     ),
     severity=tuple({"count": c, "radius": r, "opacity": o} for c, r, o in (
@@ -226,10 +230,11 @@ register(FaultSpec(
     fn=channel_loss,
     summary="color channel loss: one channel scaled by gain (0 = channel lost entirely)",
     params=(
-        Param("channel", "int", 0, "channel lost: 0 red, 1 green, 2 blue", low=0, high=2),
+        Param("channel", "int", 0, "channel lost: 0 red, 1 green, 2 blue", low=0, high=2,
+              sample=(0, 2)),
         # Remaining gain of the channel: =U(0, 0.8) spans the severities.
         Param("gain", "float", 0.0, "gain of the faulty channel (1 = healthy)", low=0.0,
-              high=1.0),
+              high=1.0, sample=(0.0, 0.8)),
     ),
     severity=tuple({"gain": g} for g in (0.8, 0.6, 0.4, 0.2, 0.0)),
     random=False,
@@ -259,7 +264,7 @@ register(FaultSpec(
     summary="color channel swap: output channels in the given order (e.g. 'bgr': R and B swapped)",
     params=(
         Param("order", "str", "bgr", "source channel of output R, G, B ('rgb' = unchanged)",
-              choices=_ORDERS),
+              choices=_ORDERS, sample=("rbg", "grb", "bgr", "gbr", "brg")),
     ),
     # Discrete fault: severities 1-3 swap two channels, 4-5 rotate all three.
     severity=tuple({"order": o} for o in ("rbg", "grb", "bgr", "gbr", "brg")),

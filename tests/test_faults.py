@@ -236,7 +236,8 @@ def test_gaussian_noise_severity_tables_per_mode() -> None:
 MONOTONE = ["blur", "gaussian_noise", "shot_noise", "speckle_noise", "impulse_noise",
             "gaussian_blur", "defocus_blur", "zoom_blur", "brightness", "over_exposure",
             "under_exposure", "contrast", "vignetting", "jpeg_compression", "pixelate",
-            "dead_pixels", "stuck_pixels", "dead_lines", "channel_loss"]
+            "dead_pixels", "stuck_pixels", "dead_lines", "channel_loss", "motion_blur",
+            "lens_occlusion"]
 
 
 @pytest.mark.parametrize("name", MONOTONE)
@@ -380,6 +381,25 @@ def test_sample_params_and_transform(scene: np.ndarray) -> None:
     assert np.array_equal(t(scene, np.random.default_rng(3)),
                           faults.apply(scene, "gaussian_noise", rng=np.random.default_rng(3), **a))
     assert t.params == a  # type: ignore[attr-defined]
+
+
+def test_sample_params_defaults_to_the_recommended_distributions() -> None:
+    rng = np.random.default_rng(0)
+    for name in faults.names():
+        for _ in range(20):
+            p = faults.sample_params(name, rng)  # validated: inside the valid ranges
+            assert json.loads(json.dumps(p)) == p
+    wrap = [faults.sample_params("gaussian_noise", rng, mode="uint8_wrap")["sigma"]
+            for _ in range(200)]
+    assert 1.5 <= min(wrap) and max(wrap) <= 3.0  # the paper's range for the paper's mode
+    clip = [faults.sample_params("gaussian_noise", rng)["sigma"] for _ in range(200)]
+    assert 20.0 <= min(clip) and max(clip) <= 97.0
+    fr = [faults.sample_params("dead_pixels", rng)["fraction"] for _ in range(2000)]
+    assert np.median(fr) == pytest.approx(0.01, rel=0.15)  # log-uniform on [0.001, 0.1]
+    assert faults.spec("shot_noise").param("photons").dist() == "LogU(3.0, 60.0)"
+    assert faults.spec("blur").param("k").dist() == "U{50..70}"
+    with pytest.raises(InvalidParameterError):
+        faults.sample_params("blur", rng, kernel=(1, 3))
 
 
 def test_spec_describes_every_parameter() -> None:
