@@ -15,7 +15,6 @@ from typing import Any
 
 import cv2
 import numpy as np
-from scipy.special import ndtr, pdtr
 
 from faults._sampling import BITS_1D, Discrete1D, PerValue, uniform_bits
 from faults.base import FaultSpec, Param, register
@@ -34,6 +33,8 @@ def _gaussian_int_noise(sigma: float, mode: str) -> Discrete1D:
     zero then wraps modulo 256: K = trunc(sigma*z), P(K <= j) = Phi((j+1)/s) for j >= 0 and
     Phi(j/s) for j < 0. Mass beyond 9 sigma (< 1e-18) is lumped into the extreme values.
     """
+    from scipy.special import ndtr  # lazy: scipy.special costs ~0.2 s to import
+
     j_max = int(math.ceil(9.0 * sigma)) + 2
     j = np.arange(-j_max, j_max + 1, dtype=np.int64)
     if mode == "clip":
@@ -56,12 +57,14 @@ def gaussian_noise(image: np.ndarray, p: Mapping[str, Any], rng: np.random.Gener
     return cv2.add(image, k.astype(np.uint8))
 
 
-def _wrap_saturated_fraction(sigma: float) -> float:
+def wrap_saturated_fraction(sigma: float) -> float:
     """P(K <= -1) = Phi(-1/sigma): the fraction of values driven to 255 by ``uint8_wrap``.
 
     Exact for pixels with ``v >= 9*sigma`` and ``v + 9*sigma < 255`` (almost every pixel of a
     rendered scene): every negative sample saturates, no positive one does.
     """
+    from scipy.special import ndtr
+
     return float(ndtr(-1.0 / sigma))
 
 
@@ -95,6 +98,8 @@ register(FaultSpec(
 @lru_cache(maxsize=8)  # 2 MiB table + 1 MiB CDFs each
 def _shot_table(photons: float) -> PerValue:
     """out = min(255, floor(k*255/photons + .5)), k ~ Poisson(photons * v / 255)."""
+    from scipy.special import pdtr
+
     v = np.arange(256, dtype=np.float64)[:, None]
     j = np.arange(256, dtype=np.float64)[None, :]
     k_max = np.ceil((j + 0.5) * photons / 255.0) - 1.0  # largest k with out(k) <= j
@@ -126,6 +131,8 @@ register(FaultSpec(
 @lru_cache(maxsize=8)  # 2 MiB table + 1 MiB CDFs each
 def _speckle_table(sigma: float) -> PerValue:
     """out = clip(floor(v + v*sigma*z + .5)): P(out <= j | v) = Phi((j + .5 - v) / (v*sigma))."""
+    from scipy.special import ndtr
+
     v = np.arange(256, dtype=np.float64)[:, None]
     j = np.arange(256, dtype=np.float64)[None, :]
     with np.errstate(divide="ignore", invalid="ignore"):

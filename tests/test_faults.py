@@ -12,6 +12,7 @@ import pytest
 from scipy.special import ndtr, pdtr
 
 import faults
+import faults.noise
 from sim.errors import F2FError, InvalidNameError, InvalidParameterError
 
 H, W = 480, 640
@@ -97,6 +98,7 @@ def test_uint8_wrap_saturated_fraction_is_analytic(mid_image: np.ndarray, sigma:
     n = out.size
     # Negative samples <= -1 wrap to 256 - n and saturate: P = Phi(-1/sigma).
     p_sat = float(ndtr(-1.0 / sigma))
+    assert faults.noise.wrap_saturated_fraction(sigma) == pytest.approx(p_sat)
     assert abs((out == 255).mean() - p_sat) < _tol(p_sat, n)
     # Samples in (-1, 1) truncate to 0: unchanged with P = 2 Phi(1/sigma) - 1.
     p_same = float(2 * ndtr(1.0 / sigma) - 1)
