@@ -45,7 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="PandaConfig override, e.g. camera.look_height=0.6 (repeatable)")
     parser.add_argument("--overwrite", action="store_true",
                         help="discard an existing OUT and its shards instead of resuming")
-    parser.add_argument("--wmax", type=int, default=512, help="waypoint rows stored per sample")
+    parser.add_argument("--wmax", type=int, default=256, help="waypoint rows stored per sample")
     parser.add_argument("--compression", default="lzf", choices=COMPRESSIONS,
                         help="HDF5 filter for images and arrays (docs/dataset.md: why lzf)")
     parser.add_argument("--counterfactual", default="auto", choices=("auto", "always"),

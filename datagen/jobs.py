@@ -25,6 +25,8 @@ import shutil
 import subprocess
 import time
 from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -139,13 +141,22 @@ def git_commit() -> str:
 
 
 def scene_mjcf(spec: JobSpec) -> str:
-    """The scene's MJCF (the compiled model's XML), or an explanation when unavailable."""
-    try:
-        from sim.panda.scene import scene_xml
+    """The scene's MJCF.
 
-        return str(scene_xml(spec.panda))
-    except (ImportError, AttributeError) as e:
-        return f"<!-- scene MJCF unavailable: {e} -->"
+    ``sim.panda.scene.scene_xml(cfg)`` (the compiled spec's XML) when the simulator provides
+    it; otherwise the static MJCF of ``assets/panda`` that ``build_scene`` starts from (the
+    objects it adds follow from the ``config`` attribute).
+    """
+    from sim.panda import scene
+
+    to_xml = getattr(scene, "scene_xml", None)
+    if to_xml is not None:
+        return str(to_xml(spec.panda))
+    from sim.panda import constants
+
+    text = Path(constants.PANDA_XML).read_text()
+    return (f"<!-- static MJCF {Path(constants.PANDA_XML).name}; sim.panda.scene.build_scene "
+            "adds the cubes and cylinders from the config attribute -->\n" + text)
 
 
 def file_attrs(spec: JobSpec, key_json: str) -> dict[str, Any]:
@@ -275,7 +286,11 @@ def _worker_unit(unit: Unit, key_json: str) -> int:
 
 
 def run_local(spec: JobSpec, units: list[Unit], key_json: str, workers: int, bar: tqdm) -> None:
-    """Produce ``units`` with ``workers`` processes (in this process when ``workers == 1``)."""
+    """Produce ``units`` with ``workers`` processes (in this process when ``workers == 1``).
+
+    A worker that dies (segfault, OOM kill) breaks the pool: the job stops with an error
+    instead of waiting forever, and a rerun resumes from the committed rows.
+    """
     if workers <= 1 or len(units) == 1 and len(units[0].indices) == 1:
         for u in units:
             write_unit(spec, u, key_json, on_row=lambda _i: bar.update(1))
@@ -283,30 +298,45 @@ def run_local(spec: JobSpec, units: list[Unit], key_json: str, workers: int, bar
     ctx = mp.get_context("spawn")  # never fork a process holding h5py/GL state
     q = ctx.Queue()
     workers = min(workers, len(units))
-    with ctx.Pool(workers, initializer=_init_worker, initargs=(spec, q, os.getpid())) as pool:
-        pending = [pool.apply_async(_worker_unit, (u, key_json)) for u in units]
-        try:
-            while True:
-                try:
-                    q.get(timeout=0.25)
-                    bar.update(1)
-                    continue
-                except queue_mod.Empty:
-                    pass
-                for r in pending:
-                    if r.ready() and not r.successful():
-                        r.get()  # re-raise the worker's error here
-                if all(r.ready() for r in pending):
-                    break
-            while True:  # drain the last progress ticks
-                try:
-                    q.get_nowait()
-                    bar.update(1)
-                except queue_mod.Empty:
-                    break
-        except BaseException:
-            pool.terminate()
-            raise
+    pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
+                               initargs=(spec, q, os.getpid()))
+    try:
+        futures = [pool.submit(_worker_unit, u, key_json) for u in units]
+        while True:
+            try:
+                q.get(timeout=0.25)
+                bar.update(1)
+                continue
+            except queue_mod.Empty:
+                pass
+            for fut in futures:
+                if fut.done() and fut.exception() is not None:
+                    fut.result()  # re-raise the worker's error here
+            if all(fut.done() for fut in futures):
+                break
+        while True:  # the last progress ticks
+            try:
+                q.get_nowait()
+                bar.update(1)
+            except queue_mod.Empty:
+                break
+    except BrokenProcessPool as e:
+        _stop(pool)
+        raise DatasetError(
+            f"a worker process died ({e}); the committed samples are kept, rerun the same "
+            "command to resume (try --workers 1 to see the worker's error)"
+        ) from None
+    except BaseException:
+        _stop(pool)  # an error or Ctrl-C: do not wait for the other units to finish
+        raise
+    pool.shutdown(wait=True)
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    # The executor has no terminate(); its worker processes are in the (private) _processes.
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        proc.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
 
 
 # ---------------------------------------------------------------------------- the job

@@ -128,6 +128,8 @@ def presets() -> dict[str, Preset]:
 
 def get_preset(name: str) -> Preset:
     """The preset called ``name``; the error lists the valid names."""
+    if name in PAPER_PRESETS:  # without importing the fault library
+        return PAPER_PRESETS[name]
     table = presets()
     if name not in table:
         raise InvalidNameError(f"unknown preset {name!r}; available presets: {sorted(table)}")

@@ -1,9 +1,9 @@
 """One sample: draw the fault from the sample's seed, run the episode, get the counterfactual.
 
 A sample row is a pure function of (preset, sample seed, config): the fault parameters come
-from ``default_rng([sample_seed, 2])``, the simulator draws the scene from the sample seed
-and hands the fault ``default_rng([sample_seed, 1])``. One :class:`SampleMaker` (one
-``PandaSim``) lives in each worker process.
+from ``default_rng([sample_seed, 3])``; the simulator draws the layout from stream 0, hands
+the fault ``default_rng([sample_seed, 1])`` and seeds OMPL from stream 2. One
+:class:`SampleMaker` (one ``PandaSim``) lives in each worker process.
 
 Counterfactual: everything after the image depends only on the detections, so when the
 detections from the faulty image equal those from the clean image, the clean run's outcome
@@ -31,7 +31,10 @@ from sim.panda.types import Detection, EpisodeResult
 Counterfactual = Literal["auto", "always"]
 SCENES = ("panda",)
 SEED_RULE = "sample_seed = numpy.random.SeedSequence([job_seed, i]).generate_state(1)[0]"
-FAULT_RNG_KEY = 2  # fault parameters: default_rng([sample_seed, 2])
+# Fault parameters: default_rng([sample_seed, 3]). Streams 0, 1, 2 of the sample seed are the
+# simulator's (layout, the fault's own noise, OMPL seeds): a separate stream keeps the fault
+# parameters independent of the planner's randomness.
+FAULT_RNG_KEY = 3
 
 
 def sample_seed(job_seed: int, i: int) -> int:
@@ -53,7 +56,7 @@ class JobSpec:
     n: int
     seed: int
     panda: PandaConfig = field(default_factory=PandaConfig)
-    wmax: int = 512  # waypoint rows stored per sample (zero padded)
+    wmax: int = 256  # waypoint rows stored per sample (zero padded; episodes plan ~80)
     compression: str = "lzf"
     counterfactual: Counterfactual = "auto"
 
@@ -78,7 +81,7 @@ class JobSpec:
 
 def make_spec(
     *, scene: str, preset: str, n: int, seed: int, overrides: tuple[str, ...] = (),
-    wmax: int = 512, compression: str = "lzf", counterfactual: Counterfactual = "auto",
+    wmax: int = 256, compression: str = "lzf", counterfactual: Counterfactual = "auto",
 ) -> JobSpec:
     """Validate the job's options and resolve its Panda config (calibration + ``--set``)."""
     if scene not in SCENES:
@@ -92,24 +95,6 @@ def make_spec(
         raise InvalidParameterError(f"--wmax must be at least 1, got {wmax}")
     cfg = apply_overrides(PandaConfig(), (*SCENE_OVERRIDES, *overrides))
     return JobSpec(scene, preset, n, seed, cfg, wmax, compression, counterfactual)
-
-
-def _same_detection(a: Detection | None, b: Detection | None) -> bool:
-    if a is None or b is None:
-        return a is b
-    def eq(x: object, y: object) -> bool:  # NaN marks a missed part: NaN equals NaN here
-        return bool(np.array_equal(np.asarray(x), np.asarray(y), equal_nan=True))
-
-    return (
-        eq(a.cube_px, b.cube_px) and eq(a.cube_xyz, b.cube_xyz) and eq(a.cube_yaw, b.cube_yaw)
-        and eq(a.cylinder_px, b.cylinder_px) and eq(a.cylinder_xyz, b.cylinder_xyz)
-        and a.cube_area_px == b.cube_area_px and a.cylinder_area_px == b.cylinder_area_px
-    )
-
-
-def same_detections(a: dict[str, Detection | None], b: dict[str, Detection | None]) -> bool:
-    """True when two detection dicts are exactly equal (then the rounds play out the same)."""
-    return a.keys() == b.keys() and all(_same_detection(a[k], b[k]) for k in a)
 
 
 class SampleMaker:
@@ -143,7 +128,9 @@ class SampleMaker:
             return True
         if np.array_equal(res.faulty_rgb, res.clean_rgb):
             return False
-        return not same_detections(self.clean_detections(res), res.detections)
+        from sim.panda.episode import detections_equal
+
+        return not detections_equal(self.clean_detections(res), res.detections)
 
     def make(self, i: int) -> dict[str, Any]:
         """The row of sample ``i``."""
