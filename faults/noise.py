@@ -122,6 +122,8 @@ register(FaultSpec(
               low=0.5, high=10000.0, sample=(3.0, 60.0), log=True),
     ),
     severity=tuple({"photons": s} for s in (60.0, 25.0, 12.0, 5.0, 3.0)),  # ImageNet-C
+    cost_note="one random gather per channel value from a 2 MiB per-value table, plus exact "
+              "resolution of straddling bins: ~3-5 ms alone, up to 2x when the cache is shared",
 ))
 
 # ---------------------------------------------------------------------------------------------
@@ -160,6 +162,8 @@ register(FaultSpec(
               sample=(0.15, 0.6)),
     ),
     severity=tuple({"sigma": s} for s in (0.15, 0.2, 0.35, 0.45, 0.6)),  # ImageNet-C
+    cost_note="one random gather per channel value from a 2 MiB per-value table, plus exact "
+              "resolution of straddling bins: ~3-5 ms alone, up to 2x when the cache is shared",
 ))
 
 # ---------------------------------------------------------------------------------------------
