@@ -213,7 +213,7 @@ def spec(name: str) -> FaultSpec:
     """The :class:`FaultSpec` of fault ``name``; InvalidNameError lists the valid names."""
     try:
         return _REGISTRY[name]
-    except KeyError:
+    except (KeyError, TypeError):
         raise InvalidNameError(f"unknown fault {name!r}; valid: {names()}") from None
 
 
