@@ -9,10 +9,10 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import mujoco
 import numpy as np
 
 import sim  # noqa: F401
-import mujoco
 from sim.forest import constants as C
 from sim.forest.config import CameraConfig
 from sim.forest.forest import Forest, cull
@@ -31,7 +31,9 @@ class CameraPose(NamedTuple):
 def intrinsics(cfg: CameraConfig) -> np.ndarray:
     """(3, 3) pinhole matrix K for the configured image size and vertical field of view."""
     f = 0.5 * cfg.height / math.tan(math.radians(cfg.fovy) / 2.0)
-    return np.array([[f, 0.0, cfg.width / 2.0], [0.0, f, cfg.height / 2.0], [0.0, 0.0, 1.0]])
+    # OpenCV puts pixel centres at integers, OpenGL at +0.5: the image centre is at (w-1)/2.
+    cx, cy = (cfg.width - 1) / 2.0, (cfg.height - 1) / 2.0
+    return np.array([[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]])
 
 
 def camera_pose(data: mujoco.MjData, cam_id: int) -> CameraPose:
@@ -58,7 +60,9 @@ class ForestCamera:
     def pose(self, data: mujoco.MjData) -> CameraPose:
         return camera_pose(data, self.cam_id)
 
-    def render(self, data: mujoco.MjData, depth: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+    def render(
+        self, data: mujoco.MjData, depth: bool = True
+    ) -> tuple[np.ndarray, np.ndarray | None]:
         """RGB (h, w, 3) uint8 and true z-depth (h, w) float32 [m] (None when not asked)."""
         cull(self.forest, self.model, data.cam_xpos[self.cam_id])
         r = self.renderer

@@ -52,7 +52,7 @@ class CameraConfig:
 class IlluminationConfig:
     """Post-processing of the rendered image for effects MuJoCo does not render."""
 
-    gain: float = 1.0  # exposure gain before clipping at white
+    gain: float = 2.5  # exposure gain before clipping at white (2.5: the forest well exposed)
     light_scale: float = 1.0  # scene irradiance scale (low light < 1); digital gain restores it
     read_noise: float = 1.0  # sensor read noise, std in 8-bit units at the sensor
     shot_noise: float = 0.3  # shot-noise scale: std = shot_noise * sqrt(signal in 8-bit units)
@@ -67,16 +67,16 @@ class PerceptionConfig:
     """Sparse monocular depth from motion: GFTT corners, pyramidal LK, triangulation."""
 
     max_corners: int = 600
-    quality: float = 0.005  # GFTT quality level
+    quality: float = 0.002  # GFTT quality level
     min_distance: int = 6  # GFTT minimum corner distance [px]
-    lk_window: int = 21  # LK window [px]
-    lk_levels: int = 3  # LK pyramid levels
+    lk_window: int = 9  # LK window [px] (small: wide windows mix a trunk with its background)
+    lk_levels: int = 4  # LK pyramid levels
     fb_max_px: float = 1.0  # forward-backward LK consistency threshold [px]
     min_baseline: float = 0.3  # reference frame at least this far back [m]
     max_lookback: int = 8  # frames kept for choosing a reference
     min_parallax_deg: float = 1.0  # reject triangulations with less parallax [deg]
     max_reproj_px: float = 1.5  # reject triangulations reprojecting worse [px]
-    max_depth: float = 30.0  # reject points farther than this [m]
+    max_depth: float = 20.0  # reject points farther than this [m]
     odometry_noise: float = 0.0  # std of the reference-pose translation error [m]
 
 
@@ -84,9 +84,9 @@ class PerceptionConfig:
 class FailureConfig:
     """Ground-truth perception failure per frame, against rendered true depth."""
 
-    max_rel_error: float = 0.10  # fail when the median relative depth error exceeds this
-    min_coverage: float = 0.25  # fail when fewer image cells with structure hold estimates
-    min_points: int = 15  # fail with fewer valid points than this
+    max_rel_error: float = 0.08  # fail when the median relative depth error exceeds this
+    min_coverage: float = 0.35  # fail when fewer image cells with structure hold estimates
+    min_points: int = 30  # fail with fewer valid points than this
     grid: tuple[int, int] = (6, 8)  # coverage cells (rows, cols)
     structure_depth: float = 20.0  # a cell has structure when its median true depth is below
     hold_frames: int = 0  # keep the flag raised this many frames after it clears
@@ -107,7 +107,7 @@ class PlannerConfig:
     extent: tuple[float, float] = (10.0, 8.0)  # grid forward range, half width [m]
     altitude_band: float = 1.0  # points within this of the flight altitude are obstacles [m]
     robot_radius: float = 0.35  # inflation [m]
-    sigma: float = 0.25  # softness of the collision probability [m]
+    sigma: float = 0.1  # softness of the collision probability [m]
     memory_frames: int = 16  # fuse estimated points of this many frames
     depth_source: Literal["estimate", "true"] = "estimate"  # "true": oracle depth (survey)
 
@@ -145,7 +145,7 @@ class FlightConfig:
     trigger_frames: int = 3  # successive failed frames that trigger a recovery maneuver
     yaw_weave_deg: float = 0.0  # camera yaw weave amplitude (fast_yaw condition) [deg]
     yaw_weave_period: float = 1.5  # [s]
-    warmup_frames: int = 8  # frames flown before failures may trigger (perception fills)
+    warmup_frames: int = 16  # frames flown before failures may trigger (speed ramp)
 
 
 @dataclass(frozen=True)
@@ -184,8 +184,8 @@ class SimConfig:
 
 def _glare(cfg: SimConfig) -> SimConfig:
     # Low sun straight ahead, with bloom and veiling glare whenever it is in view.
-    f = dataclasses.replace(cfg.forest, sun_azimuth=180.0, sun_elevation=12.0, sun_strength=0.9)
-    il = dataclasses.replace(cfg.illumination, bloom=1.0, veil=0.6, gain=1.3)
+    f = dataclasses.replace(cfg.forest, sun_azimuth=0.0, sun_elevation=12.0, sun_strength=0.9)
+    il = dataclasses.replace(cfg.illumination, bloom=1.0, veil=0.8)
     return dataclasses.replace(cfg, forest=f, illumination=il)
 
 
@@ -203,22 +203,30 @@ def condition(name: str, base: SimConfig | None = None) -> SimConfig:
         )
     if name == "good":
         return cfg
-    if name == "gain":  # over-exposure: 4x gain clips most of the scene to white
-        return dataclasses.replace(cfg, illumination=dataclasses.replace(cfg.illumination, gain=4.0))
+    if name == "gain":  # over-exposure: 8x the normal exposure clips most of the scene
+        il = dataclasses.replace(cfg.illumination, gain=8.0 * cfg.illumination.gain)
+        return dataclasses.replace(cfg, illumination=il)
     if name == "glare":
         return _glare(cfg)
-    if name == "low_light":  # 3% of the light, digital gain brings it back with the noise
-        il = dataclasses.replace(cfg.illumination, light_scale=0.03, exposure_s=0.03)
+    if name == "low_light":  # 1.5% of the light; digital gain brings it back with the noise
+        il = dataclasses.replace(cfg.illumination, light_scale=0.015, exposure_s=0.03)
         return dataclasses.replace(cfg, illumination=il)
-    if name == "dark_shadows":  # shadows on, strong low sun, almost no ambient light
-        f = dataclasses.replace(cfg.forest, shadows=True, ambient=0.02, sun_strength=1.0,
-                                sun_elevation=25.0)
-        il = dataclasses.replace(cfg.illumination, gain=0.8)
+    if name == "dark_shadows":  # shadows, strong low sun, no ambient light; the exposure
+        # (1.6x) is set by the sunlit patches, so the shadows fall into the sensor's noise
+        f = dataclasses.replace(
+            cfg.forest,
+            shadows=True,
+            ambient=0.0,
+            sun_strength=1.0,
+            sun_elevation=38.0,
+            sun_azimuth=25.0,
+        )  # backlit, out of view
+        il = dataclasses.replace(cfg.illumination, gain=1.6 * cfg.illumination.gain, read_noise=3.0)
         return dataclasses.replace(cfg, forest=f, illumination=il)
     if name == "textureless":
         return dataclasses.replace(cfg, forest=dataclasses.replace(cfg.forest, textured=False))
-    if name == "fast_yaw":  # +-60 deg yaw weave (peak ~250 deg/s), 15 ms exposure blur
-        fl = dataclasses.replace(cfg.flight, yaw_weave_deg=60.0, yaw_weave_period=1.5)
+    if name == "fast_yaw":  # +-40 deg yaw weave at 1.6 s (peak ~160 deg/s), 15 ms exposure
+        fl = dataclasses.replace(cfg.flight, yaw_weave_deg=40.0, yaw_weave_period=1.6)
         il = dataclasses.replace(cfg.illumination, exposure_s=0.015)
         return dataclasses.replace(cfg, flight=fl, illumination=il)
     raise InvalidNameError(

@@ -47,8 +47,12 @@ def coverage(est: DepthEstimate, depth: np.ndarray, cfg: FailureConfig) -> float
     rows, cols = cfg.grid
     cell_med = np.array(
         [
-            [np.median(depth[r * h // rows : (r + 1) * h // rows, c * w // cols : (c + 1) * w // cols])
-             for c in range(cols)]
+            [
+                np.median(
+                    depth[r * h // rows : (r + 1) * h // rows, c * w // cols : (c + 1) * w // cols]
+                )
+                for c in range(cols)
+            ]
             for r in range(rows)
         ]
     )

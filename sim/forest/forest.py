@@ -13,11 +13,11 @@ import logging
 import math
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
-import sim  # noqa: F401  (selects the GL backend before mujoco is imported)
 import assets
-import mujoco
+import sim  # noqa: F401  (selects the GL backend before mujoco is imported)
 from sim.forest import constants as C
 from sim.forest.config import ForestConfig
 
@@ -176,8 +176,7 @@ def build_forest(cfg: ForestConfig, rng: np.random.Generator) -> Forest:
     _add_material(spec, "bark", mean(bark), tex("bark"), (1.5, 1.5), texuniform=True)
     _add_material(spec, "ground", mean(ground), tex("ground"), (0.25, 0.25), texuniform=True)
     _add_material(spec, "leaves", mean(leaves), tex("leaves"), (1.0, 1.0), texuniform=True)
-    _add_material(spec, "bush", (0.22, 0.32, 0.14, 1.0), tex("leaves"), (2.0, 2.0),
-                  texuniform=True)
+    _add_material(spec, "bush", (0.22, 0.32, 0.14, 1.0), tex("leaves"), (2.0, 2.0), texuniform=True)
     sky = spec.add_texture()
     sky.name = "sky"
     sky.type = mujoco.mjtTexture.mjTEXTURE_SKYBOX
@@ -290,5 +289,7 @@ def cull(forest: Forest, model: mujoco.MjModel, cam_xy: np.ndarray) -> None:
     Rendering only: ``geom_group`` does not affect physics, and the culled group is switched
     off in the scene options used for rendering.
     """
-    far = np.linalg.norm(forest.obstacle_xy - cam_xy[None, :2], axis=1) > forest.config.cull_distance
+    far = (
+        np.linalg.norm(forest.obstacle_xy - cam_xy[None, :2], axis=1) > forest.config.cull_distance
+    )
     model.geom_group[forest.obstacle_geoms] = np.where(far, C.GROUP_CULLED, C.GROUP_FOREST)

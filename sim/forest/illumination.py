@@ -73,14 +73,16 @@ def apply_illumination(
     x = rgb.astype(np.float32)
     x = motion_blur(x, motion_px)
     h, w = x.shape[:2]
-    if sun_px is not None and sun_visible > 0.0 and (cfg.bloom > 0 or cfg.veil > 0):
+    if sun_px is not None and (cfg.bloom > 0 or cfg.veil > 0):
+        # Bloom needs the sun itself in sight; veiling glare (light scattered in the lens)
+        # needs only the sun near the view, falling off with its distance from the centre.
         yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
         r2 = (xx - sun_px[0]) ** 2 + (yy - sun_px[1]) ** 2
         s = cfg.bloom_radius * w
-        glare = cfg.bloom * np.exp(-r2 / (2 * s * s)) + cfg.veil * (
-            0.4 + 0.6 * np.exp(-r2 / (8 * s * s))
-        )
-        x += (255.0 * sun_visible) * glare[..., None]
+        off = math.hypot(sun_px[0] - w / 2.0, sun_px[1] - h / 2.0) / w
+        veil = cfg.veil * max(0.0, 1.0 - off) * (0.5 + 0.5 * np.exp(-r2 / (8 * s * s)))
+        glare = cfg.bloom * sun_visible * np.exp(-r2 / (2 * s * s)) + veil
+        x += 255.0 * glare[..., None]
     signal = np.clip(x * (cfg.light_scale * cfg.gain), 0.0, 255.0)  # full well
     noise = rng.standard_normal(signal.shape, dtype=np.float32)  # sensor noise =N(0, 1)
     sigma = np.sqrt(cfg.read_noise**2 + (cfg.shot_noise**2) * signal)

@@ -12,7 +12,7 @@ The result is a sparse depth estimate (pixel, z-depth) in the current camera.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import cv2
 import numpy as np
@@ -53,11 +53,7 @@ class DepthFromMotion:
         self.cfg = cfg
         self.K = np.asarray(K, float)
         self.buffer: list[_Frame] = []
-        self._lk = dict(
-            winSize=(cfg.lk_window, cfg.lk_window),
-            maxLevel=cfg.lk_levels,
-            criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.03),
-        )
+        self._criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.03)
 
     # -- state for branching -------------------------------------------------------------
     def get_state(self) -> list[_Frame]:
@@ -75,6 +71,12 @@ class DepthFromMotion:
             gray, self.cfg.max_corners, self.cfg.quality, self.cfg.min_distance, blockSize=5
         )
         return np.zeros((0, 1, 2), np.float32) if c is None else c.astype(np.float32)
+
+    def _lk(self, a: np.ndarray, b: np.ndarray, p: np.ndarray) -> tuple[Any, Any, Any]:
+        w = self.cfg.lk_window
+        return cv2.calcOpticalFlowPyrLK(  # type: ignore[call-overload]
+            a, b, p, None, winSize=(w, w), maxLevel=self.cfg.lk_levels, criteria=self._criteria
+        )
 
     def update(
         self, gray: np.ndarray, pose: CameraPose, rng: np.random.Generator | None = None
@@ -109,10 +111,10 @@ class DepthFromMotion:
         p0 = self.corners(gray_ref) if corners_ref is None else corners_ref
         if len(p0) < 8 or baseline < 1e-4:
             return DepthEstimate.empty(baseline)
-        p1, st, _ = cv2.calcOpticalFlowPyrLK(gray_ref, gray_cur, p0, None, **self._lk)
+        p1, st, _ = self._lk(gray_ref, gray_cur, p0)
         if p1 is None:
             return DepthEstimate.empty(baseline)
-        pb, stb, _ = cv2.calcOpticalFlowPyrLK(gray_cur, gray_ref, p1, None, **self._lk)
+        pb, stb, _ = self._lk(gray_cur, gray_ref, p1)
         fb = np.linalg.norm((pb - p0).reshape(-1, 2), axis=1)
         ok = (st.ravel() == 1) & (stb.ravel() == 1) & (fb < cfg.fb_max_px)
         h, w = gray_cur.shape
@@ -122,7 +124,9 @@ class DepthFromMotion:
         b = q[ok].astype(np.float64)
         n_tracked = int(ok.sum())
         if n_tracked < 8:
-            return DepthEstimate(np.zeros((0, 2)), np.zeros(0), np.zeros((0, 3)), n_tracked, baseline)
+            return DepthEstimate(
+                np.zeros((0, 2)), np.zeros(0), np.zeros((0, 3)), n_tracked, baseline
+            )
         pref = pose_ref
         if cfg.odometry_noise > 0 and rng is not None:
             # odometry error of the reference position =N(0, odometry_noise^2) per axis

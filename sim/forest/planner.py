@@ -55,7 +55,7 @@ def make_primitives(cfg: PlannerConfig) -> Primitives:
 
 
 class Plan(NamedTuple):
-    index: int  # chosen primitive
+    choice: int  # chosen primitive
     curvature: float  # [1/m]
     cost: np.ndarray  # (n,)
     p_collision: np.ndarray  # (n,)
@@ -67,7 +67,10 @@ class PrimitivePlanner:
         self.prims = make_primitives(cfg)
         fwd, half = cfg.extent
         self.back = 2.0  # grid starts this far behind the vehicle [m]
-        self.shape = (int(round(2 * half / cfg.resolution)), int(round((fwd + self.back) / cfg.resolution)))
+        self.shape = (
+            int(round(2 * half / cfg.resolution)),
+            int(round((fwd + self.back) / cfg.resolution)),
+        )
 
     def distance_field(self, pts_local: np.ndarray) -> np.ndarray:
         """Distance [m] from each grid cell to the nearest occupied cell; (rows=y, cols=x)."""
@@ -111,6 +114,10 @@ class PrimitivePlanner:
         p = (1.0 / (1.0 + np.exp(np.clip(clearance, -50, 50)))).max(axis=1)
         turn = self.prims.turn
         goal_err = np.abs(wrap(heading + turn - goal_heading))
-        cost = cfg.w_collision * p + cfg.w_heading * np.abs(turn) / math.pi + cfg.w_goal * goal_err / math.pi
+        cost = (
+            cfg.w_collision * p
+            + cfg.w_heading * np.abs(turn) / math.pi
+            + cfg.w_goal * goal_err / math.pi
+        )
         i = int(np.argmin(cost))
         return Plan(i, float(self.prims.curvature[i]), cost, p)
