@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+from dataclasses import replace
 
 import mujoco
 import numpy as np
@@ -10,14 +11,11 @@ import numpy.typing as npt
 
 from sim.panda import constants as C
 from sim.panda.config import PandaConfig
+from sim.panda.scene import build_robot_model
 
 
 @functools.lru_cache(maxsize=4)
 def _robot(table_height: float) -> tuple[mujoco.MjModel, mujoco.MjData, int]:
-    from dataclasses import replace
-
-    from sim.panda.scene import build_robot_model
-
     cfg = PandaConfig()
     cfg = replace(cfg, scene=replace(cfg.scene, table_height=table_height))
     model = build_robot_model(cfg)
