@@ -90,7 +90,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         for name, fn in variants.items():
             t0 = time.perf_counter()
             r = time_batches(fn, args.batches, warmup=3, budget_s=args.budget_s, device=dev)
-            r.update(model="mfp", variant=name, wall_s=time.perf_counter() - t0)
+            r.update(model="mfp", variant=name, wall_s=time.perf_counter() - t0,
+                     load_average_1min=os.getloadavg()[0])
             rows.append(r)
             log.info("mfp %s %s: %.2f ms", name, dev, r["mean_ms"])
         n_base = args.baseline_batches if dev == "cpu" else args.batches
@@ -101,10 +102,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             xc = tuple(channels_last(t) for t in x)
             r = time_batches(functools.partial(m, *xc), n_base, warmup=1,
                              budget_s=args.budget_s, device=dev)
-            r.update(model=base, variant="eager_channels_last")
+            r.update(model=base, variant="eager_channels_last",
+                     load_average_1min=os.getloadavg()[0])
             rows.append(r)
             log.info("%s %s: %.2f ms", base, dev, r["mean_ms"])
     summary: dict[str, Any] = {"rows": rows, "batch_size": args.batch_size,
+                               "load_average_1_5_15": list(os.getloadavg()),
                                "input": [args.height, args.width], "threads":
                                torch.get_num_threads(), "torch": torch.__version__}
     for dev in devices:
@@ -117,10 +120,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 def format_rows(summary: dict[str, Any]) -> str:
     lines = [f"{'model':<6} {'variant':<22} {'device':<6} {'mean ms':>10} {'median':>9} "
-             f"{'min':>9} {'batches':>8}"]
+             f"{'min':>9} {'batches':>8} {'load1':>6}"]
     for r in summary["rows"]:
         lines.append(f"{r['model']:<6} {r['variant']:<22} {r['device']:<6} {r['mean_ms']:>10.2f}"
-                     f" {r['median_ms']:>9.2f} {r['min_ms']:>9.2f} {r['n_batches']:>8}")
+                     f" {r['median_ms']:>9.2f} {r['min_ms']:>9.2f} {r['n_batches']:>8}"
+                     f" {r.get('load_average_1min', float('nan')):>6.2f}")
+    lines.append(f"load average (1, 5, 15 min) at the end: {summary['load_average_1_5_15']}")
     for k, v in summary.items():
         if k.startswith("speedup_"):
             lines.append(f"{k} (baseline / MFP): " +

@@ -93,13 +93,21 @@ def split_indices(
     return Split(*(np.sort(np.concatenate(parts[k])).astype(np.int64) for k in Split._fields))
 
 
+_SHA_CACHE: dict[tuple[str, int, int], str] = {}
+
+
 def file_sha256(path: str | os.PathLike[str], chunk: int = 1 << 22) -> str:
-    """SHA-256 of a file's bytes (hex), as stored in checkpoints."""
+    """SHA-256 of a file's bytes (hex), as stored in checkpoints (memoized per size+mtime)."""
+    st = os.stat(path)
+    key = (str(Path(path).resolve()), st.st_size, st.st_mtime_ns)
+    if key in _SHA_CACHE:
+        return _SHA_CACHE[key]
     h = hashlib.sha256()
     with open(path, "rb") as f:
         while block := f.read(chunk):
             h.update(block)
-    return h.hexdigest()
+    _SHA_CACHE[key] = h.hexdigest()
+    return _SHA_CACHE[key]
 
 
 def resample_waypoints(wp: np.ndarray, n_valid: int, k: int) -> np.ndarray:

@@ -192,8 +192,12 @@ class _CSV:
 
 
 def train(cfg: TrainConfig, data_path: str | os.PathLike[str], out: str | os.PathLike[str],
-          progress: bool = True) -> dict[str, Any]:
-    """Train, select on validation, test once. Returns the test metrics dict."""
+          progress: bool = True, dataset: F2FDataset | None = None) -> dict[str, Any]:
+    """Train, select on validation, test once. Returns the test metrics dict.
+
+    ``dataset``: an already open dataset of ``data_path`` built with ``cfg.data`` (lets a
+    driver share one in-memory cache across runs); built here when None.
+    """
     e = entry(cfg.model)
     if e.kind == "anomaly" and not cfg.data.with_clean:
         cfg = dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, with_clean=True))
@@ -202,7 +206,10 @@ def train(cfg: TrainConfig, data_path: str | os.PathLike[str], out: str | os.Pat
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
-    ds = F2FDataset(data_path, cfg.data)
+    if dataset is not None and dataclasses.replace(dataset.config, cache=False) != \
+            dataclasses.replace(cfg.data, cache=False):
+        raise InvalidParameterError("the dataset passed to train() has another DataConfig")
+    ds = dataset if dataset is not None else F2FDataset(data_path, cfg.data)
     split = make_split(ds, cfg)
     if len(split["train"]) == 0 or len(split["val"]) == 0 or len(split["test"]) == 0:
         raise InvalidParameterError(f"split too small: { {k: len(v) for k, v in split.items()} }"
@@ -296,7 +303,8 @@ def train(cfg: TrainConfig, data_path: str | os.PathLike[str], out: str | os.Pat
                   n_train=len(split["train"]), n_val=len(split["val"]),
                   n_test=len(split["test"]))
     (out / "test_metrics.json").write_text(json.dumps(result, indent=2))
-    ds.close()
+    if dataset is None:
+        ds.close()
     return result
 
 

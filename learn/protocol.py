@@ -1,0 +1,127 @@
+"""Run one training protocol for several models, datasets and seeds; summarize F1.
+
+Examples::
+
+    python -m learn.protocol --data blur.h5 noise.h5 combination.h5 --out runs/cpu \\
+        --models mfp fino paad cui --seeds 0 1 2 --epochs 6 --height 60 --width 80
+    python -m learn.protocol --data combination.h5 --out runs/paper --paper   # 50 epochs,
+                                                                              # 240x320
+
+Every model gets the same protocol (split, epochs, resolution, subset, optimizer) and the
+split is the same for all (``--split-seed``); only the training seed changes across
+``--seeds``. One process keeps each dataset's decoded samples in memory for all its runs.
+Writes ``OUT/<dataset>/<model>_s<seed>/`` run directories, ``OUT/summary.json`` and
+``OUT/summary.md`` (test precision, recall and F1, mean and std over seeds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import logging
+import statistics
+import time
+from pathlib import Path
+from typing import Any
+
+from learn.dataset import DataConfig, F2FDataset
+from learn.models.registry import MODEL_NAMES
+from learn.train import TrainConfig, train
+
+log = logging.getLogger(__name__)
+
+
+def summarize(results: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, float]]]:
+    """{dataset: {model: {metric_mean, metric_std, n}}} over seeds."""
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for r in results:
+        out.setdefault(r["dataset"], {}).setdefault(r["model"], {})
+    for ds, models in out.items():
+        for m in models:
+            rs = [r for r in results if r["dataset"] == ds and r["model"] == m]
+            s: dict[str, float] = {"n": len(rs)}
+            for k in ("precision", "recall", "f1", "roc_auc", "pr_auc"):
+                v = [float(r[k]) for r in rs]
+                s[f"{k}_mean"] = statistics.fmean(v)
+                s[f"{k}_std"] = statistics.stdev(v) if len(v) > 1 else 0.0
+            models[m] = s
+    return out
+
+
+def to_markdown(summary: dict[str, dict[str, dict[str, float]]], protocol: str) -> str:
+    lines = [f"Protocol: {protocol}", "",
+             "| dataset | model | precision | recall | F1 (mean ± std) | ROC AUC | seeds |",
+             "|---|---|---|---|---|---|---|"]
+    for ds, models in summary.items():
+        for m, s in models.items():
+            lines.append(
+                f"| {ds} | {m} | {100 * s['precision_mean']:.2f} | {100 * s['recall_mean']:.2f}"
+                f" | {100 * s['f1_mean']:.2f} ± {100 * s['f1_std']:.2f} | "
+                f"{s['roc_auc_mean']:.3f} | {int(s['n'])} |")
+    return "\n".join(lines)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--data", nargs="+", required=True)
+    parser.add_argument("--out", required=True)
+    parser.add_argument("--models", nargs="+", default=["mfp", "fino", "paad", "cui"],
+                        choices=MODEL_NAMES)
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    parser.add_argument("--epochs", type=int, default=50)
+    parser.add_argument("--height", type=int, default=240)
+    parser.add_argument("--width", type=int, default=320)
+    parser.add_argument("--max-samples", type=int, default=0)
+    parser.add_argument("--batch-size", type=int, default=32)
+    parser.add_argument("--split-seed", type=int, default=0)
+    parser.add_argument("--point-source", choices=["fk", "xyz"], default="fk")
+    parser.add_argument("--paper", action="store_true",
+                        help="the paper's protocol: 50 epochs at 240x320 on all samples")
+
+
+def main(args: argparse.Namespace) -> int:
+    if args.paper:
+        args.epochs, args.height, args.width, args.max_samples = 50, 240, 320, 0
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    protocol = (f"{args.epochs} epochs, {args.height}x{args.width}, batch {args.batch_size}, "
+                f"Adam lr 5e-5 wd 1.5e-4, split seed {args.split_seed} (80/20, val 10% of "
+                f"train, selection on val F1), subset {args.max_samples or 'all'}, "
+                f"seeds {args.seeds}")
+    results: list[dict[str, Any]] = []
+    summary_path = out / "summary.json"
+    for path in args.data:
+        name = Path(path).stem
+        data = DataConfig(height=args.height, width=args.width, point_source=args.point_source,
+                          cache=True)
+        ds = F2FDataset(path, data)
+        for model in args.models:
+            for seed in args.seeds:
+                cfg = TrainConfig(model=model, epochs=args.epochs, batch_size=args.batch_size,
+                                  seed=seed, split_seed=args.split_seed,
+                                  max_samples=args.max_samples, data=data)
+                t0 = time.perf_counter()
+                r = train(cfg, path, out / name / f"{model}_s{seed}", progress=False,
+                          dataset=ds)
+                r.update(dataset=name, seconds=time.perf_counter() - t0,
+                         config=dataclasses.asdict(cfg))
+                results.append(r)
+                log.info("%s %s seed %d: F1 %.4f (%.0f s)", name, model, seed, r["f1"],
+                         r["seconds"])
+                summary = summarize(results)
+                summary_path.write_text(json.dumps({"protocol": protocol, "summary": summary,
+                                                    "runs": results}, indent=2, default=str))
+                (out / "summary.md").write_text(to_markdown(summary, protocol) + "\n")
+        ds.close()
+    print(to_markdown(summarize(results), protocol))
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    sys.exit(main(p.parse_args()))
