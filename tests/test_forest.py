@@ -226,3 +226,19 @@ def test_fly_cli_writes_logs(tmp_path):
     for col in ("x", "y", "yaw", "failed", "primitive", "maneuver"):
         assert col in head
     assert (tmp_path / "flight.mp4").stat().st_size > 1000
+
+
+def _rate(name: str, frames: int = 40, skip: int = 16) -> float:
+    from sim.forest.flight import ForestFlight
+
+    cfg = condition(name, SimConfig(forest=SMALL))
+    cfg = dataclasses.replace(cfg, planner=dataclasses.replace(cfg.planner, depth_source="true"))
+    fl = ForestFlight(cfg, seed=5, distance=20.0)
+    flags = [fl.step(None, record=False).label.failed for _ in range(skip + frames)][skip:]
+    fl.close()
+    return float(np.mean(flags))
+
+
+def test_failure_rate_low_in_good_light_high_when_overexposed():
+    assert _rate("good") <= 0.10
+    assert _rate("gain") >= 0.60

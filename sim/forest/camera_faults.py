@@ -1,12 +1,13 @@
-"""Camera faults from ``faults/`` applied to the forest camera stream.
+"""Camera faults from ``faults/`` scheduled on the forest camera stream.
 
-Uses ``faults.FaultSchedule`` when the family needs stream state (e.g. frozen frames) and
-``faults.apply(image, name, rng=rng, **faults.params_for(name, severity))`` otherwise.
+One :class:`faults.FaultEvent` of the configured family, with the parameters
+``faults.params_for(name, severity)``, acts on every frame through a
+:class:`faults.FaultSchedule` (which keeps the stream state that frozen frames need and
+draws its randomness from its seed and the frame time, so a branch replays exactly).
 """
 
 from __future__ import annotations
 
-import copy
 from typing import Any
 
 import numpy as np
@@ -16,7 +17,7 @@ from sim.forest.config import FaultConfig
 
 
 def available() -> list[str]:
-    """Fault families ``faults/`` provides ([] until it is installed)."""
+    """Fault families ``faults/`` provides ([] when it cannot be imported)."""
     try:
         import faults
 
@@ -26,34 +27,33 @@ def available() -> list[str]:
 
 
 class FaultStream:
-    """Applies one configured fault to every frame (a no-op when ``name`` is empty)."""
+    """Applies the configured fault to each frame (a no-op when ``name`` is empty)."""
 
-    def __init__(self, cfg: FaultConfig) -> None:
+    def __init__(self, cfg: FaultConfig, seed: int = 0) -> None:
         self.cfg = cfg
-        self.params: dict[str, Any] = {}
-        self.state: Any = None
+        self.schedule: Any = None
         if not cfg.name:
             return
         names = available()
         if cfg.name not in names:
             raise InvalidNameError(
-                f"unknown camera fault {cfg.name!r}; faults.names() gives {names} "
-                "(empty: the faults package is not available yet)"
+                f"unknown camera fault {cfg.name!r}; faults.names() gives {names}"
             )
         import faults
 
-        self.params = dict(faults.params_for(cfg.name, cfg.severity))
+        params = faults.params_for(cfg.name, cfg.severity)
+        event = faults.FaultEvent(fault=cfg.name, params=params)
+        self.schedule = faults.FaultSchedule([event], seed=seed)
 
-    def __call__(self, image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        if not self.cfg.name:
+    def __call__(self, image: np.ndarray, t: float) -> np.ndarray:
+        """The faulty frame at stream time ``t`` [s]."""
+        if self.schedule is None:
             return image
-        import faults
-
-        out = faults.apply(image, self.cfg.name, rng=rng, **self.params)
-        return np.asarray(out, dtype=np.uint8)
+        return np.asarray(self.schedule(image, t), dtype=np.uint8)
 
     def get_state(self) -> Any:
-        return copy.deepcopy(self.state)
+        return None if self.schedule is None else self.schedule.get_state()
 
     def set_state(self, s: Any) -> None:
-        self.state = copy.deepcopy(s)
+        if self.schedule is not None and s is not None:
+            self.schedule.set_state(s)

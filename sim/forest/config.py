@@ -153,7 +153,7 @@ class FaultConfig:
     """A camera fault from ``faults/`` scheduled on the camera stream ("" for none)."""
 
     name: str = ""
-    severity: float = 0.0  # passed to faults.params_for(name, severity)
+    severity: int = 3  # faults.params_for(name, severity): 1 (mild) .. 5 (severe)
 
 
 @dataclass(frozen=True)
@@ -193,13 +193,13 @@ def condition(name: str, base: SimConfig | None = None) -> SimConfig:
     """The configuration of a named condition (``CONDITIONS`` or ``fault:<family>``).
 
     ``fault:<family>[@severity]`` schedules that ``faults/`` family on the camera stream at
-    the given severity (default 0.7).
+    the given severity (1..5, default 3).
     """
     cfg = base or SimConfig()
     if name.startswith("fault:"):
         family, _, sev = name.removeprefix("fault:").partition("@")
         return dataclasses.replace(
-            cfg, fault=FaultConfig(name=family, severity=float(sev) if sev else 0.7)
+            cfg, fault=FaultConfig(name=family, severity=int(sev) if sev else 3)
         )
     if name == "good":
         return cfg

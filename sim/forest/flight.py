@@ -123,7 +123,7 @@ class ForestFlight:
         self.perception = DepthFromMotion(cfg.perception, self.camera.K)
         self.planner = PrimitivePlanner(cfg.planner)
         self.monitor = F.FailureMonitor(cfg.failure)
-        self.faults = FaultStream(cfg.fault)
+        self.faults = FaultStream(cfg.fault, seed=seed)
         self.dt = float(self.model.opt.timestep)
         self.steps_per_frame = max(1, int(round(1.0 / (cfg.camera.fps * self.dt))))
         self.frame_dt = self.steps_per_frame * self.dt
@@ -183,15 +183,22 @@ class ForestFlight:
 
     # -- perception ------------------------------------------------------------------------
     def _image(
-        self, rgb: np.ndarray, depth: np.ndarray, pose: CameraPose, gyro: np.ndarray
+        self,
+        rgb: np.ndarray,
+        depth: np.ndarray,
+        pose: CameraPose,
+        gyro: np.ndarray,
+        ahead_s: float = 0.0,
     ) -> np.ndarray:
+        """The camera's frame: illumination effects, then the scheduled fault at the frame
+        time (``ahead_s`` later for a probe view, so that it gets its own noise)."""
         il = self.cfg.illumination
         px = sun_pixel(pose, self.camera.K, self.to_sun)
         vis = sun_visibility(depth, px, self.far, radius=int(0.08 * depth.shape[1]))
         f = self.camera.K[0, 0]
         motion = (f * gyro[2] * il.exposure_s, f * gyro[1] * il.exposure_s)
         img = apply_illumination(rgb, il, self.rng, sun_px=px, sun_visible=vis, motion_px=motion)
-        return self.faults(img, self.rng)
+        return self.faults(img, float(self.data.time) + ahead_s)
 
     def _render(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray, CameraPose, float]:
         t0 = time.perf_counter()
@@ -228,7 +235,7 @@ class ForestFlight:
         mujoco.mj_kinematics(self.model, pd)
         mujoco.mj_camlight(self.model, pd)
         rgb2, depth2, pose2, _ = self._render(pd)
-        img2 = self._image(rgb2, depth2, pose2, gyro)
+        img2 = self._image(rgb2, depth2, pose2, gyro, ahead_s=b / self.cfg.flight.speed)
         t0 = time.perf_counter()
         g1 = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
         g2 = cv2.cvtColor(img2, cv2.COLOR_RGB2GRAY)
