@@ -4,6 +4,9 @@ One :class:`faults.FaultEvent` of the configured family, with the parameters
 ``faults.params_for(name, severity)``, acts on every frame through a
 :class:`faults.FaultSchedule` (which keeps the stream state that frozen frames need and
 draws its randomness from its seed and the frame time, so a branch replays exactly).
+Severities in ``faults/`` are defined for 640-pixel-wide frames; pixel-sized parameters
+(blur kernels and radii, motion lengths, occlusion radii) are scaled to the camera width,
+as docs/faults.md prescribes.
 """
 
 from __future__ import annotations
@@ -26,10 +29,24 @@ def available() -> list[str]:
         return []
 
 
+def scale_pixel_params(name: str, params: dict[str, Any], scale: float) -> dict[str, Any]:
+    """Scale the pixel-sized parameters of a fault defined for 640-wide frames."""
+    keys: tuple[str, ...] = ("k", "sigma", "radius", "length") if "blur" in name else ()
+    if name == "lens_occlusion":
+        keys = ("radius",)
+    out = dict(params)
+    for k in keys:
+        v = out.get(k)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            continue
+        out[k] = max(1, int(round(v * scale))) if isinstance(v, int) else float(v) * scale
+    return out
+
+
 class FaultStream:
     """Applies the configured fault to each frame (a no-op when ``name`` is empty)."""
 
-    def __init__(self, cfg: FaultConfig, seed: int = 0) -> None:
+    def __init__(self, cfg: FaultConfig, seed: int = 0, width: int = 640) -> None:
         self.cfg = cfg
         self.schedule: Any = None
         if not cfg.name:
@@ -41,7 +58,8 @@ class FaultStream:
             )
         import faults
 
-        params = faults.params_for(cfg.name, cfg.severity)
+        params = scale_pixel_params(cfg.name, dict(faults.params_for(cfg.name, cfg.severity)),
+                                    width / 640.0)
         event = faults.FaultEvent(fault=cfg.name, params=params)
         self.schedule = faults.FaultSchedule([event], seed=seed)
 

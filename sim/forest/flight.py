@@ -123,7 +123,7 @@ class ForestFlight:
         self.perception = DepthFromMotion(cfg.perception, self.camera.K)
         self.planner = PrimitivePlanner(cfg.planner)
         self.monitor = F.FailureMonitor(cfg.failure)
-        self.faults = FaultStream(cfg.fault, seed=seed)
+        self.faults = FaultStream(cfg.fault, seed=seed, width=cfg.camera.width)
         self.dt = float(self.model.opt.timestep)
         self.steps_per_frame = max(1, int(round(1.0 / (cfg.camera.fps * self.dt))))
         self.frame_dt = self.steps_per_frame * self.dt
