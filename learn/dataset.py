@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import json
 import logging
 import os
 from pathlib import Path
@@ -29,7 +30,13 @@ import torch
 from torch.utils.data import Dataset
 
 from learn import constants as C
-from learn.waypoints2img import FKFunction, action_points_world, dot_image, project_points
+from learn.waypoints2img import (
+    FKFunction,
+    action_points_world,
+    default_fk,
+    dot_image,
+    project_points,
+)
 from sim.errors import DatasetError, InvalidParameterError
 
 log = logging.getLogger(__name__)
@@ -125,6 +132,20 @@ def resample_waypoints(wp: np.ndarray, n_valid: int, k: int) -> np.ndarray:
     return np.stack([np.interp(s, src, rows[:, j]) for j in range(rows.shape[1])], 1).astype(
         np.float32
     )
+
+
+def _table_height(f: h5py.File) -> float | None:
+    """scene.table_height of the generating Panda config (root attribute ``config``)."""
+    raw = f.attrs.get("config")
+    if raw is None:
+        return None
+    try:
+        cfg = json.loads(raw.decode() if isinstance(raw, bytes) else str(raw))
+        return float(cfg["panda"]["scene"]["table_height"])
+    except (ValueError, KeyError, TypeError):
+        log.warning("could not read panda.scene.table_height from the file's config; "
+                    "Waypoints2Img uses the simulator's default table height")
+        return None
 
 
 def _decode_strings(a: np.ndarray) -> np.ndarray:
@@ -225,6 +246,8 @@ class F2FDataset(Dataset[dict[str, torch.Tensor]]):
             names = [x.decode() if isinstance(x, bytes) else str(x)
                      for x in ds.attrs[C.ATTR_NAMES]]
             ik = np.asarray(ds[()], dtype=np.float64)
+            if fk is None:
+                fk = default_fk(_table_height(f))
             xyz = np.stack([action_points_world(ik[i], names, fk) for i in range(n)]) if n \
                 else np.zeros((0, 2, 3))
         else:

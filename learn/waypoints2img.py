@@ -27,8 +27,11 @@ from sim.errors import DatasetError, InvalidParameterError
 FKFunction = Callable[[np.ndarray], np.ndarray]  # qpos (7,) [rad] -> tcp position (3,) [m]
 
 
-def default_fk() -> FKFunction:
+def default_fk(table_height: float | None = None) -> FKFunction:
     """The Panda's forward kinematics: ``sim.panda.kinematics.tcp_position``.
+
+    ``table_height`` [m]: world z of the arm base, as the generating scene had it (the
+    dataset's root ``config`` attribute); None: the simulator's default.
 
     Raises:
         DatasetError: when the Panda kinematics module is not installed in this tree.
@@ -41,7 +44,10 @@ def default_fk() -> FKFunction:
             f"it could not be imported ({e}); update the tree, or build the dataset with "
             "point_source='xyz' to use the file's pick_xyz/place_xyz columns instead"
         ) from e
-    return tcp_position  # type: ignore[no-any-return]
+    if table_height is None:
+        return tcp_position  # type: ignore[no-any-return]
+    th = float(table_height)
+    return lambda q: tcp_position(q, table_height=th)  # type: ignore[no-any-return]
 
 
 def ik_row(names: Sequence[str], name: str) -> int:

@@ -96,3 +96,15 @@ def test_resample_waypoints() -> None:
     r = resample_waypoints(wp, 3, 5)
     np.testing.assert_allclose(r[:, 0], [0, 0.5, 1, 1.5, 2])
     assert not resample_waypoints(wp, 0, 4).any()
+
+
+def test_table_height_is_read_from_the_file_config(tmp_path: Path) -> None:
+    import json
+
+    from learn.dataset import _table_height
+
+    p = tmp_path / "cfg.h5"
+    with h5py.File(p, "w") as f:
+        assert _table_height(f) is None
+        f.attrs["config"] = json.dumps({"panda": {"scene": {"table_height": 0.55}}})
+        assert _table_height(f) == 0.55
