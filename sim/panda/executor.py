@@ -56,6 +56,33 @@ class Executor:
         data.ctrl[self.arm_act] = q7
         data.ctrl[self.finger_act] = gripper
 
+    def reference(
+        self, waypoints: np.ndarray, times: np.ndarray, gripper: np.ndarray, dt: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Per-tick servo targets (n, 7) [rad] (velocity fed forward) and finger targets (n,) [m].
+
+        Linear interpolation of the waypoints in time, then ``final_settle_time`` holding
+        the last one.
+        """
+        ec = self.cfg.executor
+        t_end = float(times[-1]) + ec.final_settle_time
+        ts = np.arange(int(np.ceil(t_end / dt))) * dt
+        grip_val = np.where(gripper > 0, ec.gripper_closed, ec.gripper_open)
+        if len(times) < 2:
+            return np.repeat(waypoints[-1:], len(ts), axis=0), np.full(len(ts), grip_val[-1])
+        dtw = np.diff(times)
+        idx = np.clip(np.searchsorted(times, ts, side="right") - 1, 0, len(times) - 2)
+        moving = dtw[idx] > 1e-9
+        span = np.where(moving, dtw[idx], 1.0)
+        a = np.where(moving, np.clip((ts - times[idx]) / span, 0.0, 1.0), 0.0)
+        step = waypoints[idx + 1] - waypoints[idx]
+        q = waypoints[idx] + a[:, None] * step
+        v = np.where(moving[:, None], step / span[:, None], 0.0)
+        g = grip_val[idx].astype(float)
+        done = ts >= times[-1]
+        q[done], v[done], g[done] = waypoints[-1], 0.0, grip_val[-1]
+        return q + self.ff * v, g
+
     def execute(
         self,
         data: mujoco.MjData,
@@ -71,25 +98,12 @@ class Executor:
         cube_body = int(m.body(C.cube_body(target)).id)
         cube_geom = int(m.geom(C.cube_geom(target)).id)
         log = ExecutionLog(cube_start_z=float(data.xpos[cube_body, 2]))
-        vel = np.zeros_like(waypoints)
-        dtw = np.diff(times)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            seg_v = np.where(dtw[:, None] > 1e-9, np.diff(waypoints, axis=0) / dtw[:, None], 0.0)
-        t_end = float(times[-1]) + ec.final_settle_time
-        n_ticks = int(np.ceil(t_end / dt))
-        grip_val = np.where(gripper > 0, ec.gripper_closed, ec.gripper_open)
+        ref, grip = self.reference(waypoints, times, gripper, dt)
+        n_ticks = len(ref)
         force = self._force
         for k in range(n_ticks):
-            t = k * dt
-            if t >= times[-1]:
-                q, v, g = waypoints[-1], vel[-1], grip_val[-1]
-            else:
-                i = int(np.searchsorted(times, t, side="right")) - 1
-                a = (t - times[i]) / dtw[i] if dtw[i] > 1e-9 else 0.0
-                q = waypoints[i] + a * (waypoints[i + 1] - waypoints[i])
-                v = seg_v[i]
-                g = grip_val[i]
-            data.ctrl[self.arm_act] = q + self.ff * v
+            g = grip[k]
+            data.ctrl[self.arm_act] = ref[k]
             data.ctrl[self.finger_act] = g
             mujoco.mj_step(m, data, nstep=n_sub)
             if g == ec.gripper_closed:
