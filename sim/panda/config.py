@@ -56,7 +56,7 @@ class PerceptionConfig:
     )
     s_min: int = 120  # [0..255] minimum HSV saturation of an object pixel
     v_min: int = 50  # [0..255] minimum HSV value of an object pixel
-    median_px: int = 0  # [px] median-filter aperture on the RGB before HSV (odd; 0: off)
+    median_px: int = 5  # [px] median-filter aperture on the RGB before HSV (odd; 0: off)
     open_kernel_px: int = 5  # [px] side of the square kernel of the morphological opening (0: off)
     close_kernel_px: int = 0  # [px] side of the kernel of a closing after the opening (0: off)
     height_tol: float = 0.006  # [m] a pixel is on a top face if within this of its height
