@@ -124,3 +124,20 @@ def test_missing_gl_backend_names_the_fix() -> None:
     assert p.returncode != 0
     assert "RenderBackendError" in p.stderr
     assert "libosmesa6" in p.stderr and "MUJOCO_GL=egl" in p.stderr
+
+
+def test_scene_xml_round_trips() -> None:
+    import mujoco
+
+    from sim.panda.scene import scene_xml
+
+    cfg = PandaConfig()
+    m = mujoco.MjModel.from_xml_string(scene_xml(cfg))
+    ref = build_scene(cfg)
+    assert (m.nq, m.nbody, m.ngeom, m.nmocap, m.nu) == (
+        ref.nq,
+        ref.nbody,
+        ref.ngeom,
+        ref.nmocap,
+        ref.nu,
+    )

@@ -95,6 +95,18 @@ def _load_spec(cfg: PandaConfig) -> mujoco.MjSpec:
 
 def build_scene(cfg: PandaConfig, layout: Layout | None = None) -> mujoco.MjModel:
     """Compile the scene model; objects at ``layout`` or parked in a row when None."""
+    return scene_spec(cfg, layout).compile()
+
+
+def scene_xml(cfg: PandaConfig, layout: Layout | None = None) -> str:
+    """The whole scene (static MJCF plus the objects of ``cfg``) as one MJCF string."""
+    spec = scene_spec(cfg, layout)
+    spec.compile()
+    return str(spec.to_xml())
+
+
+def scene_spec(cfg: PandaConfig, layout: Layout | None = None) -> mujoco.MjSpec:
+    """The scene's MjSpec (see :func:`build_scene`)."""
     sc = cfg.scene
     if abs(sc.cylinder_height - sc.cube_size) < 0.005:
         raise InvalidParameterError(
@@ -148,7 +160,7 @@ def build_scene(cfg: PandaConfig, layout: Layout | None = None) -> mujoco.MjMode
             contype=WORLD_CONTYPE,
             conaffinity=WORLD_CONAFFINITY,
         )
-    return spec.compile()
+    return spec
 
 
 def apply_layout(
