@@ -64,8 +64,6 @@ class RoundPlan:
     ok: bool
     reason: str  # "" when ok
     ik_targets: np.ndarray  # (5, 7) [rad], NaN rows if unsolved
-    pick_xyz: np.ndarray  # (3,) TCP at grasp [m]
-    place_xyz: np.ndarray  # (3,) TCP at release [m]
     grasp_yaw: float  # [rad] finger-closing axis yaw in world
     segments: list[Segment] = field(default_factory=list)
     solve_stats: dict[str, float] = field(default_factory=dict)
@@ -327,7 +325,6 @@ class MotionPlanner:
         first: RoundPlan | None = None
         for yaw in (yaw0, yaw0 + np.pi / 2, yaw0 - np.pi / 2):
             cand = self._straight_segments(poses, yaw, tgt_cube, tgt_cyl)
-            cand.pick_xyz, cand.place_xyz = grasp, place
             if cand.ok:
                 plan = cand
                 break
@@ -369,10 +366,7 @@ class MotionPlanner:
         """IK of the five poses at grasp ``yaw`` and the three checked straight segments."""
         rot = top_down_rotation(yaw)
         targets = np.full((len(IK_NAMES), 7), np.nan)
-        nan3 = np.full(3, np.nan)
-        plan = RoundPlan(
-            ok=False, reason="", ik_targets=targets, pick_xyz=nan3, place_xyz=nan3, grasp_yaw=yaw
-        )
+        plan = RoundPlan(ok=False, reason="", ik_targets=targets, grasp_yaw=yaw)
         q_prev = self.look_q
         for i, name in enumerate(IK_NAMES):
             q = self.ik(poses[name], rot, q_prev)
