@@ -27,8 +27,10 @@
   <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="10"/>
 
   <visual>
-    <global offwidth="1280" offheight="960"/>
-    <quality shadowsize="0"/>
+    <!-- Offscreen 640x480, no multisampling: 4x MSAA triples llvmpipe's render time
+         (18 -> 6 ms CPU per wrist frame); no shadow map. -->
+    <global offwidth="640" offheight="480"/>
+    <quality shadowsize="0" offsamples="0"/>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.45 0.45 0.45" specular="0 0 0"/>
     <map znear="0.01" zfar="20"/>
   </visual>

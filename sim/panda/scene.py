@@ -83,7 +83,10 @@ def _yaw_quat(yaw: float) -> np.ndarray:
 
 def _load_spec(cfg: PandaConfig) -> mujoco.MjSpec:
     spec = mujoco.MjSpec.from_file(str(C.PANDA_XML))
-    spec.camera(C.WRIST_CAMERA).fovy = cfg.camera.fovy
+    cc = cfg.camera
+    spec.camera(C.WRIST_CAMERA).fovy = cc.fovy
+    spec.visual.global_.offwidth = max(cc.width, cc.overview_width)  # offscreen buffer [px]
+    spec.visual.global_.offheight = max(cc.height, cc.overview_height)
     th = cfg.scene.table_height
     spec.body(C.ROBOT_ROOT_BODY).pos = [0.0, 0.0, th]
     spec.geom(C.TABLE_GEOM).pos = [0.0, 0.0, th]
