@@ -75,6 +75,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch-size", type=int, default=32)
     parser.add_argument("--split-seed", type=int, default=0)
     parser.add_argument("--point-source", choices=["fk", "xyz"], default="fk")
+    parser.add_argument("--threads", type=int, default=0,
+                        help="torch CPU threads (0: all cores; 1 is faster on a busy machine)")
     parser.add_argument("--paper", action="store_true",
                         help="the paper's protocol: 50 epochs at 240x320 on all samples")
 
@@ -99,7 +101,8 @@ def main(args: argparse.Namespace) -> int:
             for seed in args.seeds:
                 cfg = TrainConfig(model=model, epochs=args.epochs, batch_size=args.batch_size,
                                   seed=seed, split_seed=args.split_seed,
-                                  max_samples=args.max_samples, data=data)
+                                  max_samples=args.max_samples, threads=args.threads,
+                                  data=data)
                 t0 = time.perf_counter()
                 r = train(cfg, path, out / name / f"{model}_s{seed}", progress=False,
                           dataset=ds)
