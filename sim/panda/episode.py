@@ -169,15 +169,14 @@ class PandaSim:
         waypoints, wtimes, grip = np.zeros((0, 7)), np.zeros(0), np.zeros(0, dtype=np.int8)
         measurements = None
         t0 = time.perf_counter()
+        plan = None
+        outcome = Outcome.PLAN_FAILURE
         if not cube_found(det):
             outcome = Outcome.GRASP_FAILURE
             info["reason"] = "target cube not detected: nothing to pick"
-            measurements, _ = measure(m, d, cfg, target, None)
-            timings["plan"] = time.perf_counter() - t0
+            measurements = measure(m, d, cfg, target, None)
         elif not cylinder_found(det):
-            outcome = Outcome.PLAN_FAILURE
             info["reason"] = "target cylinder not detected: no place point"
-            timings["plan"] = time.perf_counter() - t0
         else:
             plan = self.planner.plan_round(
                 dets, target, np.random.default_rng([seed, 2]), cfg.executor
@@ -185,19 +184,18 @@ class PandaSim:
             ik_targets = plan.ik_targets
             info["plan_stats"] = plan.solve_stats
             info["grasp_yaw"] = plan.grasp_yaw
-            timings["plan"] = time.perf_counter() - t0
             if not plan.ok:
-                outcome = Outcome.PLAN_FAILURE
                 info["reason"] = plan.reason
-            else:
-                waypoints, wtimes, grip = time_parameterize(plan.segments, cfg.planner)
-                t0 = time.perf_counter()
-                ex = self.executor.execute(d, waypoints, wtimes, grip, target)
-                timings["execute"] = time.perf_counter() - t0
-                info["sim_time"] = ex.sim_time
-                info["physics_steps"] = ex.steps
-                measurements, _ = measure(m, d, cfg, target, ex)
-                outcome = label(measurements, cfg)
+        timings["plan"] = time.perf_counter() - t0
+        if plan is not None and plan.ok:
+            waypoints, wtimes, grip = time_parameterize(plan.segments, cfg.planner)
+            t0 = time.perf_counter()
+            ex = self.executor.execute(d, waypoints, wtimes, grip, target)
+            timings["execute"] = time.perf_counter() - t0
+            info["sim_time"] = ex.sim_time
+            info["physics_steps"] = ex.steps
+            measurements = measure(m, d, cfg, target, ex)
+            outcome = label(measurements, cfg)
         tgt_mask = perc.color_masks[target]
         timings["total"] = time.perf_counter() - t_start
         return EpisodeResult(

@@ -33,8 +33,8 @@ def measure(
     cfg: PandaConfig,
     target: str,
     log: ExecutionLog | None,
-) -> tuple[OutcomeMeasurements, bool]:
-    """Measurements of the final state; also whether the cube touches its cylinder."""
+) -> OutcomeMeasurements:
+    """Measurements of the final state of ``target``'s cube (``log``: None without motion)."""
     sc = cfg.scene
     body = model.body(C.cube_body(target)).id
     pos = data.xpos[body].copy()
@@ -57,7 +57,7 @@ def measure(
         and abs(cube_h - sc.cylinder_height) < cfg.labels.on_top_tol
         and tilt < cfg.labels.tilt_max_deg
     )
-    meas = OutcomeMeasurements(
+    return OutcomeMeasurements(
         offset_xy=offset,
         max_corner_radius=max_r,
         tilt_deg=tilt,
@@ -67,7 +67,6 @@ def measure(
         contact_pairs=tuple(sorted(log.contact_pairs)) if log else (),
         max_contact_force=float(log.max_contact_force) if log else 0.0,
     )
-    return meas, touching
 
 
 def label(meas: OutcomeMeasurements, cfg: PandaConfig) -> Outcome:
