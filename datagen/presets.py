@@ -34,9 +34,22 @@ BLUR_K_RANGE = (50, 70)  # inclusive integer range
 NOISE_SIGMA_RANGE = (1.5, 3.0)
 SEVERITY_RANGE = (1, 5)  # inclusive: the severity levels of faults.params_for
 
-# The calibrated scene (PandaConfig dotted overrides) shared by every preset; see
-# docs/dataset.md, "Calibration". Empty means the simulator's defaults.
-SCENE_OVERRIDES: tuple[str, ...] = ()
+# The calibrated scene (PandaConfig dotted overrides) shared by every preset, applied before
+# the user's --set; docs/dataset.md, "Calibration", gives the pilot sweeps behind each value.
+SCENE_OVERRIDES: tuple[str, ...] = (
+    # Camera 2 cm lower than the default (0.60 m): the cube's top face grows ~4% in pixels,
+    # so box blur wipes its saturation out at K ~ 64-70 instead of ~60-66.
+    "camera.look_height=0.58",
+    # A wider place target (default 0.04 m): a blurred, rounded cube blob gives a yaw up to
+    # 45 deg off, the grasp then lands ~1.5 cm off-center; 5 cm tolerates that at low K.
+    "scene.cylinder_radius=0.05",
+    # Median 3x3 before HSV instead of a 5x5 opening: the paper's uint8_wrap noise saturates
+    # 25-37% of channel values, which the opening turns into no mask at any sigma. With the
+    # median, the cylinder's mask density falls below min_fill / (pi/4) at sigma ~ 2.35.
+    "perception.median_px=3",
+    "perception.open_kernel_px=0",
+    "perception.min_fill=0.58",
+)
 
 
 @dataclass(frozen=True)
