@@ -59,7 +59,9 @@ def select_gl_backend(
                 f"MUJOCO_GL={requested!r} is not a backend f2f supports; use one of {BACKENDS}."
             )
         if not loads(requested):
-            raise RenderBackendError(f"MUJOCO_GL={requested} was requested but does not load. {_FIX}")
+            raise RenderBackendError(
+                f"MUJOCO_GL={requested} was requested but does not load. {_FIX}"
+            )
         return requested
     for backend in ("egl", "osmesa"):
         if loads(backend):
@@ -69,27 +71,48 @@ def select_gl_backend(
     raise RenderBackendError(f"No headless OpenGL backend found (tried EGL, OSMesa). {_FIX}")
 
 
-def configure(env: dict[str, str] | None = None, loads: Callable[[str], bool] = library_loads) -> str:
+_ERROR_VAR = "F2F_GL_ERROR"  # carries a deferred backend error to child processes too
+
+
+def configure(
+    env: dict[str, str] | None = None, loads: Callable[[str], bool] = library_loads
+) -> str:
     """Select a backend and write it to ``env`` (default ``os.environ``) for MuJoCo.
 
-    Safe to call twice. A failure is deferred: the error is raised by :func:`make_renderer`,
-    so that non-rendering code (physics, IK, planning) still works without a GL library.
+    Safe to call twice. A failure is deferred so that non-rendering code (physics, IK,
+    planning) still works without a GL library: MuJoCo's GL import is disabled
+    (``MUJOCO_GL=disable``, so ``import mujoco`` cannot crash on a missing library) and the
+    error, with its fix, is raised by :func:`make_renderer`.
     """
     target: Any = os.environ if env is None else env
     try:
         backend = select_gl_backend(target, loads)
-    except RenderBackendError:
+    except RenderBackendError as e:
+        target[_ERROR_VAR] = str(e)
+        target["MUJOCO_GL"] = "disable"
         return ""
+    if backend in ("disable", "disabled", "off", "false", "0") and target.get(_ERROR_VAR):
+        return ""  # an earlier configure (maybe in a parent process) deferred an error
+    target.pop(_ERROR_VAR, None)
     target["MUJOCO_GL"] = backend
     if backend in ("egl", "osmesa"):
         target.setdefault("PYOPENGL_PLATFORM", backend)
     return backend
 
 
+def deferred_error(env: Mapping[str, str] | None = None) -> RenderBackendError | None:
+    """The backend error :func:`configure` deferred, if any."""
+    msg = (os.environ if env is None else env).get(_ERROR_VAR)
+    return RenderBackendError(msg) if msg else None
+
+
 def make_renderer(model: Any, height: int, width: int) -> Any:
     """Create a ``mujoco.Renderer``; turn backend failures into :class:`RenderBackendError`."""
     import mujoco
 
+    err = deferred_error()
+    if err is not None:
+        raise err
     select_gl_backend(os.environ)  # raises with the fix when nothing loads
     try:
         return mujoco.Renderer(model, height=height, width=width)

@@ -3,7 +3,7 @@
 import pytest
 
 from sim.errors import RenderBackendError
-from sim.gl import configure, select_gl_backend
+from sim.gl import configure, deferred_error, select_gl_backend
 
 
 def loads_only(*names):
@@ -47,7 +47,14 @@ def test_configure_writes_env_and_defers_failure():
     assert env["MUJOCO_GL"] == "egl" and env["PYOPENGL_PLATFORM"] == "egl"
     empty: dict[str, str] = {}
     assert configure(empty, loads_only()) == ""  # physics-only use still works
-    assert "MUJOCO_GL" not in empty
+    assert empty["MUJOCO_GL"] == "disable"  # so `import mujoco` cannot crash on a missing lib
+    err = deferred_error(empty)
+    assert err is not None and "libosmesa6" in str(err)
+    # A child process inherits the deferred error rather than a silent "disable".
+    assert configure(empty, loads_only("egl")) == "" and deferred_error(empty) is not None
+    # An explicit request that does not load is deferred the same way.
+    bad = {"MUJOCO_GL": "osmesa"}
+    assert configure(bad, loads_only("egl")) == "" and "does not load" in str(deferred_error(bad))
 
 
 def test_egl_loads_on_this_machine():

@@ -39,7 +39,7 @@ def test_reward_matches_ground_truth(env):
 
 def test_blacked_out_camera_fails_the_round():
     # A dropped frame (all black) detects nothing: the round fails in simulation.
-    env = ColorMatchEnv(seeds=[3], fault_for_seed=lambda s: (lambda rgb, rng: np.zeros_like(rgb)))
+    env = ColorMatchEnv(seeds=[3], fault_for_seed=lambda s: lambda rgb, rng: np.zeros_like(rgb))
     env.reset()
     ts = env.step(ColorMatchEnv.PROCEED)
     assert env.last_result.failure and ts.reward == pytest.approx(-1.0)

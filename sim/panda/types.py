@@ -80,7 +80,8 @@ class EpisodeResult:
     place_px: np.ndarray  # (2,) (u, v) of place_xyz in the wrist image; NaN when missed
     look_qpos: np.ndarray  # (7,) arm joints at the look pose [rad]
     camera_K: np.ndarray  # (3, 3) wrist camera intrinsics [px]
-    camera_pose: np.ndarray  # (4, 4) world_T_camera at the look pose (OpenCV: x right, y down, z fwd)
+    # (4, 4) world_T_camera at the look pose (OpenCV axes: x right, y down, z forward)
+    camera_pose: np.ndarray
     ik_names: tuple[str, ...]  # ("pregrasp", "grasp", "lift", "preplace", "place")
     ik_targets: np.ndarray  # (len(ik_names), 7) IK joint solutions [rad]; NaN rows if unsolved
     waypoints: np.ndarray  # (n, 7) planned arm joint waypoints, whole round [rad]
