@@ -10,7 +10,8 @@ Protocol (paper Sec. IV-B): the mean time of one batch of 64 over 100 batches, a
 warm-up, in ``torch.inference_mode``; random inputs of the real shapes (dense convolutions
 cost the same on any content). MFP is measured in several forms that compute the same
 function (eager NCHW, eager channels_last, TorchScript freeze + optimize_for_inference,
-``learn.models.mfp_fast.FastMFP``, and torch.compile with ``--compile``); the baselines in
+``learn.models.mfp_fast.FastMFP`` with torch's intra-op threads and with its batch-parallel
+workers (kept), and torch.compile with ``--compile``); the baselines in
 eager channels_last (their faster plain form on this CPU). On a 2-core CPU a baseline batch
 takes seconds, so baselines are timed over ``--baseline-batches`` (default 5) there; the
 report states the number timed for every row. Speed-ups are baseline / MFP (FastMFP) of the
@@ -60,6 +61,8 @@ def mfp_variants(model: MFP, x: tuple[torch.Tensor, ...], compile_: bool
         traced = torch.jit.trace(copy.deepcopy(model), x, check_trace=False)
     jit = torch.jit.optimize_for_inference(torch.jit.freeze(traced))
     out["jit_freeze_optimize"] = lambda: jit(*x)
+    fast_intra = FastMFP(model, parallel="intra")
+    out["fast_intra_op"] = lambda: fast_intra(*xc)
     fast = FastMFP(model)
     out["fast (kept)"] = lambda: fast(*xc)
     if compile_:

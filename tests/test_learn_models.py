@@ -82,8 +82,9 @@ def test_released_architecture_sizes() -> None:
     assert [layer.out_features for layer in m.head if isinstance(layer, nn.Linear)] == [128, 32, 1]
 
 
-@pytest.mark.parametrize("size", [(240, 320), (H, W), (60, 90)])
-def test_fast_mfp_computes_the_same_function(size: tuple[int, int]) -> None:
+@pytest.mark.parametrize(("size", "parallel"), [((240, 320), "batch"), ((H, W), "intra"),
+                                                ((60, 90), "batch")])
+def test_fast_mfp_computes_the_same_function(size: tuple[int, int], parallel: str) -> None:
     torch.manual_seed(0)
     h, w = size
     model = MFP(MFPConfig(height=h, width=w))
@@ -97,7 +98,7 @@ def test_fast_mfp_computes_the_same_function(size: tuple[int, int]) -> None:
     x = example_inputs(11, h, w, 32, seed=2)  # 11: not a multiple of the micro-batch
     with torch.inference_mode():
         ref = model(*x)
-        fast = FastMFP(model, micro_batch=4)(*x)
+        fast = FastMFP(model, micro_batch=4, parallel=parallel, threads=2)(*x)  # type: ignore[arg-type]
     torch.testing.assert_close(fast, ref, atol=1e-5, rtol=1e-5)
     y = torch.randn(2, 8, 7, 9).contiguous(memory_format=torch.channels_last)
     torch.testing.assert_close(maxpool2_nhwc(y), nn.functional.max_pool2d(y, 2))

@@ -15,6 +15,12 @@ changes only how it is scheduled:
    which is ~5x faster here than ``max_pool2d`` on 8-channel NHWC maps.
 5. Micro-batches (default 8 samples) through the conv blocks, so the first block's output
    stays in cache instead of going to DRAM.
+6. Batch parallelism (default): the batch is cut into one contiguous part per CPU thread
+   and each part runs single-threaded in its own worker thread (ops release the GIL).
+   oneDNN's intra-op threading instead pays a fork/join per op, ~400 ops per batch; on a
+   shared, oversubscribed CPU every join can wait a scheduler slice (measured at load 8 on
+   2 cores: 2570 ms per batch intra-op vs 186 ms batch-parallel). Rows are independent, so
+   the outputs are the same.
 
 Outputs match the eager model to float rounding (tested to 1e-5). Usage::
 
@@ -24,6 +30,10 @@ Outputs match the eager model to float rounding (tested to 1e-5). Usage::
 """
 
 from __future__ import annotations
+
+import functools
+from concurrent.futures import ThreadPoolExecutor
+from typing import Literal
 
 import torch
 import torch.nn.functional as F
@@ -71,6 +81,13 @@ def fold_bn(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> tuple[torch.Tensor, torch.Te
     return w.contiguous(memory_format=torch.channels_last), b.contiguous()
 
 
+@functools.lru_cache(maxsize=4)
+def _pool(n: int) -> ThreadPoolExecutor:
+    """``n`` worker threads, each with a single torch intra-op thread."""
+    return ThreadPoolExecutor(n, thread_name_prefix="fastmfp",
+                              initializer=lambda: torch.set_num_threads(1))
+
+
 class _FastBranch(nn.Module):
     def __init__(self, branch: BranchCNN, micro_batch: int) -> None:
         super().__init__()
@@ -100,8 +117,15 @@ class _FastBranch(nn.Module):
 class FastMFP(nn.Module):
     """Inference-only MFP with the same outputs (logits) as ``model.eval()``."""
 
-    def __init__(self, model: MFP, micro_batch: int = 8) -> None:
+    def __init__(self, model: MFP, micro_batch: int = 8,
+                 parallel: Literal["batch", "intra"] = "batch", threads: int = 0) -> None:
+        """``parallel``: "batch" splits the batch over ``threads`` single-threaded workers
+        (0: ``torch.get_num_threads()`` at call time); "intra" uses torch's own threads."""
         super().__init__()
+        if parallel not in ("batch", "intra"):
+            raise InvalidParameterError(f"parallel {parallel!r} is not 'batch' or 'intra'")
+        self.parallel = parallel
+        self.threads = threads
         if model.training:
             raise InvalidParameterError("FastMFP needs model.eval() (BatchNorm statistics)")
         if micro_batch < 1:
@@ -116,6 +140,31 @@ class FastMFP(nn.Module):
 
     @torch.no_grad()
     def forward(  # noqa: PLR0913
+        self,
+        rgb: torch.Tensor,
+        mask: torch.Tensor,
+        pick: torch.Tensor,
+        place: torch.Tensor,
+        waypoints: torch.Tensor,
+    ) -> torch.Tensor:
+        xs = (rgb, mask, pick, place, waypoints)
+        n = self.threads or torch.get_num_threads()
+        b = rgb.shape[0]
+        if self.parallel == "intra" or n <= 1 or b < 2 or rgb.device.type != "cpu":
+            return self._forward(*xs)
+        n = min(n, b)
+        bounds = [round(i * b / n) for i in range(n + 1)]
+        parts = [tuple(x[bounds[i]:bounds[i + 1]] for x in xs) for i in range(n)]
+        grad = torch.is_grad_enabled()
+        inference = torch.is_inference_mode_enabled()
+
+        def run(p: tuple[torch.Tensor, ...]) -> torch.Tensor:
+            with torch.inference_mode(inference), torch.set_grad_enabled(grad):
+                return self._forward(*p)
+
+        return torch.cat(list(_pool(n).map(run, parts)))
+
+    def _forward(  # noqa: PLR0913
         self,
         rgb: torch.Tensor,
         mask: torch.Tensor,
