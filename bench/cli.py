@@ -66,6 +66,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=logging.DEBUG if ns.verbose else logging.INFO,
         format="%(levelname)s %(name)s: %(message)s",
     )
+    logging.getLogger("OpenGL").setLevel(logging.WARNING)  # "no OpenGL_accelerate" chatter
     module_name, text = COMMANDS[ns.command]
     module = importlib.import_module(module_name)
     parser = argparse.ArgumentParser(
