@@ -11,8 +11,9 @@ warm-up, in ``torch.inference_mode``; random inputs of the real shapes (dense co
 cost the same on any content). MFP is measured in several forms that compute the same
 function (eager NCHW, eager channels_last, TorchScript freeze + optimize_for_inference,
 ``learn.models.mfp_fast.FastMFP`` with torch's intra-op threads and with its batch-parallel
-workers (kept), and torch.compile with ``--compile``); the baselines in
-eager channels_last (their faster plain form on this CPU). On a 2-core CPU a baseline batch
+workers (kept), and torch.compile with ``--compile``); the baselines in channels_last with
+the same batch-parallel executor (``learn.parallel``) on CPU, so both sides get the same
+scheduling. On a 2-core CPU a baseline batch
 takes seconds, so baselines are timed over ``--baseline-batches`` (default 5) there; the
 report states the number timed for every row. Speed-ups are baseline / MFP (FastMFP) of the
 same run and device.
@@ -35,6 +36,7 @@ import torch
 from learn.models import BASELINE_NAMES, build_model, example_inputs
 from learn.models.mfp import MFP
 from learn.models.mfp_fast import FastMFP, channels_last
+from learn.parallel import batch_parallel
 from learn.timing import time_batches
 
 log = logging.getLogger(__name__)
@@ -103,9 +105,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             _bn_stats(m)
             m = m.to(dev).to(memory_format=torch.channels_last)  # type: ignore[call-overload]
             xc = tuple(channels_last(t) for t in x)
-            r = time_batches(functools.partial(m, *xc), n_base, warmup=1,
-                             budget_s=args.budget_s, device=dev)
-            r.update(model=base, variant="eager_channels_last",
+            if dev == "cpu":  # the same batch-parallel executor as the kept MFP form
+                fn = functools.partial(batch_parallel, m, xc)
+                variant = "channels_last batch-parallel"
+            else:
+                fn, variant = functools.partial(m, *xc), "eager_channels_last"
+            r = time_batches(fn, n_base, warmup=1, budget_s=args.budget_s, device=dev)
+            r.update(model=base, variant=variant,
                      load_average_1min=os.getloadavg()[0])
             rows.append(r)
             log.info("%s %s: %.2f ms", base, dev, r["mean_ms"])

@@ -167,3 +167,14 @@ def test_corrupt_checkpoint_raises(tmp_path: Path) -> None:
 def test_model_names_cover_the_paper() -> None:
     assert {"mfp", "aead", "fino", "paad", "cui", "mfp_rgb", "mfp_rgb_mask", "mfp_rgb_point",
             "mfp_no_w2i"} <= set(MODEL_NAMES)
+
+
+def test_batch_parallel_matches_one_call() -> None:
+    from learn.parallel import batch_parallel
+
+    torch.manual_seed(0)
+    model = build_model("cui", FIELDS).eval()
+    x = example_inputs(5, H, W, K, seed=3)
+    with torch.inference_mode():
+        torch.testing.assert_close(batch_parallel(model, x, threads=2), model(*x),
+                                   atol=1e-5, rtol=1e-5)

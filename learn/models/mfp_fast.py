@@ -31,8 +31,6 @@ Outputs match the eager model to float rounding (tested to 1e-5). Usage::
 
 from __future__ import annotations
 
-import functools
-from concurrent.futures import ThreadPoolExecutor
 from typing import Literal
 
 import torch
@@ -41,6 +39,7 @@ from torch import nn
 
 from learn import constants as C
 from learn.models.mfp import MFP, WAYPOINT_BRANCH, BranchCNN
+from learn.parallel import batch_parallel
 from sim.errors import InvalidParameterError
 
 
@@ -79,13 +78,6 @@ def fold_bn(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> tuple[torch.Tensor, torch.Te
     w = (conv.weight * scale[:, None, None, None]).detach()
     b = ((bias - bn.running_mean) * scale + shift).detach()
     return w.contiguous(memory_format=torch.channels_last), b.contiguous()
-
-
-@functools.lru_cache(maxsize=4)
-def _pool(n: int) -> ThreadPoolExecutor:
-    """``n`` worker threads, each with a single torch intra-op thread."""
-    return ThreadPoolExecutor(n, thread_name_prefix="fastmfp",
-                              initializer=lambda: torch.set_num_threads(1))
 
 
 class _FastBranch(nn.Module):
@@ -148,21 +140,9 @@ class FastMFP(nn.Module):
         waypoints: torch.Tensor,
     ) -> torch.Tensor:
         xs = (rgb, mask, pick, place, waypoints)
-        n = self.threads or torch.get_num_threads()
-        b = rgb.shape[0]
-        if self.parallel == "intra" or n <= 1 or b < 2 or rgb.device.type != "cpu":
+        if self.parallel == "intra":
             return self._forward(*xs)
-        n = min(n, b)
-        bounds = [round(i * b / n) for i in range(n + 1)]
-        parts = [tuple(x[bounds[i]:bounds[i + 1]] for x in xs) for i in range(n)]
-        grad = torch.is_grad_enabled()
-        inference = torch.is_inference_mode_enabled()
-
-        def run(p: tuple[torch.Tensor, ...]) -> torch.Tensor:
-            with torch.inference_mode(inference), torch.set_grad_enabled(grad):
-                return self._forward(*p)
-
-        return torch.cat(list(_pool(n).map(run, parts)))
+        return batch_parallel(self._forward, xs, self.threads)
 
     def _forward(  # noqa: PLR0913
         self,
