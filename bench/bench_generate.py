@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import tempfile
 import time
@@ -28,6 +29,8 @@ import numpy as np
 from datagen.jobs import run_job
 from datagen.sample import make_spec
 from datagen.writer import COMPRESSIONS, filter_kwargs
+
+REPEATS = 3
 
 
 def compare_compression(path: Path, rows: int) -> list[dict[str, float | str]]:
@@ -42,20 +45,23 @@ def compare_compression(path: Path, rows: int) -> list[dict[str, float | str]]:
     with tempfile.TemporaryDirectory() as d:
         for comp in COMPRESSIONS:
             p = Path(d) / f"{comp}.h5"
-            t0 = time.perf_counter()
-            with h5py.File(p, "w") as fo:
-                for c, a in images.items():
-                    ds = fo.create_dataset(c, shape=a.shape, dtype=a.dtype,
-                                           chunks=(1, *a.shape[1:]), **filter_kwargs(comp))
-                    for i in range(len(a)):
-                        ds[i] = a[i]
-            tw = time.perf_counter() - t0
-            t0 = time.perf_counter()
-            with h5py.File(p, "r") as fi:
-                for c in images:
-                    for i in range(len(images[c])):
-                        fi[c][i]
-            tr = time.perf_counter() - t0
+            tw, tr = math.inf, math.inf  # best of REPEATS: the machine is shared
+            for _ in range(REPEATS):
+                p.unlink(missing_ok=True)
+                t0 = time.perf_counter()
+                with h5py.File(p, "w") as fo:
+                    for c, a in images.items():
+                        ds = fo.create_dataset(c, shape=a.shape, dtype=a.dtype,
+                                               chunks=(1, *a.shape[1:]), **filter_kwargs(comp))
+                        for i in range(len(a)):
+                            ds[i] = a[i]
+                tw = min(tw, time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                with h5py.File(p, "r") as fi:
+                    for c in images:
+                        for i in range(len(images[c])):
+                            fi[c][i]
+                tr = min(tr, time.perf_counter() - t0)
             size = p.stat().st_size
             out.append({"filter": comp, "ratio": raw / size, "kB_per_image": size / count / 1e3,
                         "write_ms_per_image": 1e3 * tw / count,

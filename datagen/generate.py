@@ -58,6 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    logging.getLogger("OpenGL").setLevel(logging.WARNING)  # PyOpenGL's import-time INFO line
     if args.list_presets:
         for name, p in presets().items():
             print(f"{name:<24} {p.description}")

@@ -277,6 +277,7 @@ def _init_worker(spec: JobSpec, q: Any, parent: int) -> None:
     global _W_SPEC, _W_QUEUE, _W_PARENT
     _W_SPEC, _W_QUEUE, _W_PARENT = spec, q, parent
     logging.basicConfig(level=logging.WARNING)
+    logging.getLogger("OpenGL").setLevel(logging.WARNING)
     maker_for(spec)  # build the simulator before the first unit arrives
 
 
