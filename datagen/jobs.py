@@ -373,6 +373,8 @@ def run_job(
             shutil.rmtree(directory)
     if _check_existing_output(out, key_json):
         log.info("%s already holds this dataset (%d samples): nothing to do", out, spec.n)
+        if directory.exists() and not keep_shards:  # killed after the merge's os.replace
+            shutil.rmtree(directory, ignore_errors=True)
         return JobResult(out, spec.n, 0, 0.0, 0.0, 0.0, 0.0, out.stat().st_size)
     out.parent.mkdir(parents=True, exist_ok=True)
     directory.mkdir(exist_ok=True)
