@@ -41,7 +41,7 @@ def predict(aead_dir: str, mfp_dir: str, data: str, index: int,
     ae_ds = F2FDataset(data, data_config_of(ae_ck.train_config))
     item = collate([ae_ds[index]])
     with torch.inference_mode():
-        score = float(aead.score(item[C.KEY_RGB])[0])
+        score = float(aead.anomaly_score(item[C.KEY_RGB])[0])
     thr = float(aead.threshold)
     if not thr == thr:  # NaN: never calibrated
         raise CheckpointError(f"AEAD checkpoint {aead_dir!r} has no calibrated threshold")

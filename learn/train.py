@@ -71,7 +71,7 @@ class TrainConfig:
     num_workers: int = 0
     threads: int = 0  # torch CPU threads; 0: all cores
     device: str = "auto"
-    threshold: Literal["quantile", "max_f1"] = "quantile"  # AEAD threshold rule
+    threshold: Literal["quantile", "max_f1", "two_sided"] = "quantile"  # AEAD threshold rule
     quantile: float = 0.99  # AEAD: quantile of validation clean errors
     data: DataConfig = DataConfig()
     model_fields: tuple[tuple[str, Any], ...] = ()  # extra model config fields (--set model.x=)
@@ -159,13 +159,14 @@ def predict_scores(model: FailurePredictor, dl: DataLoader[dict[str, torch.Tenso
 @torch.no_grad()
 def aead_scores(model: AEAD, dl: DataLoader[dict[str, torch.Tensor]],
                 device: torch.device) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(clean-frame errors, faulty-frame errors, is_faulty flags) over a loader."""
+    """(clean-frame, faulty-frame anomaly scores, is_faulty flags) over a loader: the
+    reconstruction errors, or their log-deviations once a two-sided rule is calibrated."""
     model.eval()
     clean, faulty, flags = [], [], []
     for batch in dl:
         batch = _to(batch, device)
-        clean.append(model.score(batch[C.KEY_CLEAN]).cpu().numpy())
-        faulty.append(model.score(batch[C.KEY_RGB]).cpu().numpy())
+        clean.append(model.anomaly_score(batch[C.KEY_CLEAN]).cpu().numpy())
+        faulty.append(model.anomaly_score(batch[C.KEY_RGB]).cpu().numpy())
         flags.append(batch[C.KEY_FAULTY].cpu().numpy())
     cat = (lambda a: np.concatenate(a) if a else np.zeros(0))  # noqa: E731
     return cat(clean), cat(faulty), cat(flags).astype(bool)
@@ -282,7 +283,11 @@ def train(cfg: TrainConfig, data_path: str | os.PathLike[str], out: str | os.Pat
     if anomaly:
         assert isinstance(model, AEAD)
         clean_v, faulty_v, flags_v = aead_scores(model, dl_val, device)
-        if cfg.threshold == "quantile":
+        if cfg.threshold == "two_sided":
+            model.center.fill_(float(np.median(np.log(np.maximum(clean_v, 1e-12)))))
+            dev_v = model.to_anomaly(torch.from_numpy(clean_v)).numpy()
+            thr = float(np.quantile(dev_v, cfg.quantile))
+        elif cfg.threshold == "quantile":
             thr = float(np.quantile(clean_v, cfg.quantile))
         else:
             thr = best_f1_threshold(*aead_frames(clean_v, faulty_v, flags_v))
@@ -291,6 +296,7 @@ def train(cfg: TrainConfig, data_path: str | os.PathLike[str], out: str | os.Pat
         save_checkpoint(out, model, cfg.model, cfg_dict, sha, extra)
         clean_t, faulty_t, flags_t = aead_scores(model, dl_test, device)
         result = binary_metrics(*aead_frames(clean_t, faulty_t, flags_t), threshold=thr)
+        result["threshold_rule"] = cfg.threshold
         result["task"] = "anomaly detection: faulty vs clean frames"
     else:
         yt, pt, lt = predict_scores(model, dl_test, device)  # type: ignore[arg-type]
@@ -331,8 +337,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--num-workers", type=int, default=d.num_workers)
     parser.add_argument("--threads", type=int, default=d.threads, help="0: all cores")
     parser.add_argument("--device", default=d.device, help="auto, cpu, cuda, cuda:1 ...")
-    parser.add_argument("--threshold", choices=["quantile", "max_f1"], default=d.threshold,
-                        help="AEAD threshold rule on validation data")
+    parser.add_argument("--threshold", choices=["quantile", "max_f1", "two_sided"],
+                        default=d.threshold,
+                        help="AEAD threshold rule on validation data (two_sided: also flags "
+                             "frames reconstructed unusually well, e.g. blur)")
     parser.add_argument("--quantile", type=float, default=d.quantile)
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a config field, e.g. model.dropout=0.3 or data.cache=true")

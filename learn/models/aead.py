@@ -44,7 +44,8 @@ class AEAD(nn.Module):
     """Convolutional autoencoder with a 32-d bottleneck; ``score`` gives anomaly scores."""
 
     config_cls = AEADConfig
-    threshold: torch.Tensor  # () anomaly threshold on score(); NaN until calibrated
+    threshold: torch.Tensor  # () threshold on anomaly_score(); NaN until calibrated
+    center: torch.Tensor  # () median log error of clean frames (two-sided rule); NaN: one-sided
 
     def __init__(self, config: AEADConfig | None = None) -> None:
         super().__init__()
@@ -68,6 +69,9 @@ class AEAD(nn.Module):
         )
         # Threshold on the reconstruction error, set by training on validation data.
         self.register_buffer("threshold", torch.tensor(float("nan")))
+        # Two-sided rule (an f2f extension): |log error - center| > threshold flags frames
+        # that reconstruct unusually badly (noise) or unusually well (blur).
+        self.register_buffer("center", torch.tensor(float("nan")))
 
     def encode(self, x: torch.Tensor) -> torch.Tensor:
         """(B,3,H,W) in [0,1] -> (B, latent)."""
@@ -88,11 +92,22 @@ class AEAD(nn.Module):
         """Per-frame anomaly score: mean squared reconstruction error (B,)."""
         return (self(x) - x).pow(2).flatten(1).mean(1)
 
+    def to_anomaly(self, err: torch.Tensor) -> torch.Tensor:
+        """Reconstruction errors -> anomaly scores under the calibrated rule."""
+        if torch.isfinite(self.center):
+            return (torch.log(err.clamp_min(1e-12)) - self.center).abs()
+        return err
+
+    @torch.no_grad()
+    def anomaly_score(self, x: torch.Tensor) -> torch.Tensor:
+        """(B,) the score compared with the threshold (error, or its log-deviation)."""
+        return self.to_anomaly(self.score(x))
+
     @torch.no_grad()
     def is_abnormal(self, x: torch.Tensor) -> torch.Tensor:
-        """(B,) bool: score above the calibrated threshold."""
+        """(B,) bool: anomaly score above the calibrated threshold."""
         if not torch.isfinite(self.threshold):
             raise InvalidParameterError(
                 "AEAD threshold is not calibrated; train it with `f2f train --model aead`"
             )
-        return self.score(x) > self.threshold
+        return self.anomaly_score(x) > self.threshold
