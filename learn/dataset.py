@@ -104,7 +104,13 @@ _SHA_CACHE: dict[tuple[str, int, int], str] = {}
 
 
 def file_sha256(path: str | os.PathLike[str], chunk: int = 1 << 22) -> str:
-    """SHA-256 of a file's bytes (hex), as stored in checkpoints (memoized per size+mtime)."""
+    """SHA-256 of a file's bytes (hex), as stored in checkpoints (memoized per size+mtime).
+
+    Several files joined by "+" (a :class:`ConcatF2F` path): the SHA-256 of their hashes.
+    """
+    if "+" in str(path) and not os.path.exists(path):
+        hs = [file_sha256(p, chunk) for p in str(path).split("+")]
+        return hashlib.sha256("".join(hs).encode()).hexdigest()
     st = os.stat(path)
     key = (str(Path(path).resolve()), st.st_size, st.st_mtime_ns)
     if key in _SHA_CACHE:
@@ -351,3 +357,38 @@ def collate(items: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
         else:
             out[k] = torch.stack([it[k] for it in items])
     return out
+
+
+class ConcatF2F(Dataset[dict[str, torch.Tensor]]):
+    """Several f2f files as one dataset (e.g. the paper's Combination = Blur + Noise).
+
+    Rows are numbered file after file; ``labels`` and ``fault_types`` are concatenated. All
+    parts must share one :class:`DataConfig`.
+    """
+
+    def __init__(self, parts: list[F2FDataset]) -> None:
+        if not parts or len({p.config for p in parts}) != 1:
+            raise InvalidParameterError("ConcatF2F needs one or more datasets of one DataConfig")
+        self.parts = parts
+        self.config = parts[0].config
+        self.path = "+".join(str(p.path) for p in parts)
+        self.offsets = np.cumsum([0] + [len(p) for p in parts])
+        self.n = int(self.offsets[-1])
+        self.labels = np.concatenate([p.labels for p in parts])
+        self.fault_types = np.concatenate([p.fault_types for p in parts])
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        i = int(i)
+        if not 0 <= i < self.n:
+            raise IndexError(f"sample {i} out of range [0, {self.n})")
+        k = int(np.searchsorted(self.offsets, i, side="right") - 1)
+        item = self.parts[k][i - int(self.offsets[k])]
+        item[C.KEY_INDEX] = torch.tensor(i, dtype=torch.int64)
+        return item
+
+    def close(self) -> None:
+        for p in self.parts:
+            p.close()

@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from learn.dataset import DataConfig, F2FDataset
+from learn.dataset import ConcatF2F, DataConfig, F2FDataset
 from learn.models.registry import MODEL_NAMES
 from learn.train import TrainConfig, train
 
@@ -73,8 +73,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--width", type=int, default=320)
     parser.add_argument("--max-samples", type=int, default=0)
     parser.add_argument("--batch-size", type=int, default=32)
+    parser.add_argument("--lr", type=float, default=5e-5, help="Adam lr (paper: 5e-5)")
     parser.add_argument("--split-seed", type=int, default=0)
     parser.add_argument("--point-source", choices=["fk", "xyz"], default="fk")
+    parser.add_argument("--combination", action="store_true",
+                        help="also run on all --data files together (the paper's Combination)")
+    parser.add_argument("--only-combination", action="store_true",
+                        help="run on the files together only")
     parser.add_argument("--threads", type=int, default=0,
                         help="torch CPU threads (0: all cores; 1 is faster on a busy machine)")
     parser.add_argument("--paper", action="store_true",
@@ -84,22 +89,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     if args.paper:
         args.epochs, args.height, args.width, args.max_samples = 50, 240, 320, 0
+        args.lr, args.batch_size = 5e-5, 32
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     protocol = (f"{args.epochs} epochs, {args.height}x{args.width}, batch {args.batch_size}, "
-                f"Adam lr 5e-5 wd 1.5e-4, split seed {args.split_seed} (80/20, val 10% of "
+                f"Adam lr {args.lr:g} wd 1.5e-4, split seed {args.split_seed} (80/20, val 10% of "
                 f"train, selection on val F1), subset {args.max_samples or 'all'}, "
                 f"seeds {args.seeds}")
     results: list[dict[str, Any]] = []
     summary_path = out / "summary.json"
-    for path in args.data:
-        name = Path(path).stem
-        data = DataConfig(height=args.height, width=args.width, point_source=args.point_source,
-                          cache=True)
-        ds = F2FDataset(path, data)
+    data = DataConfig(height=args.height, width=args.width, point_source=args.point_source,
+                      cache=True)
+    jobs: list[tuple[str, list[str]]] = [] if args.only_combination else [
+        (Path(p).stem, [p]) for p in args.data]
+    if args.combination or args.only_combination:
+        jobs.append(("combination", list(args.data)))
+    opened: dict[str, F2FDataset] = {}  # one decoded cache per file, shared by all jobs
+    for name, paths in jobs:
+        for p in paths:
+            if p not in opened:
+                opened[p] = F2FDataset(p, data)
+        parts = [opened[p] for p in paths]
+        ds: F2FDataset | ConcatF2F = parts[0] if len(parts) == 1 else ConcatF2F(parts)
+        path = str(ds.path)
         for model in args.models:
             for seed in args.seeds:
                 cfg = TrainConfig(model=model, epochs=args.epochs, batch_size=args.batch_size,
+                                  lr=args.lr,
                                   seed=seed, split_seed=args.split_seed,
                                   max_samples=args.max_samples, threads=args.threads,
                                   data=data)
@@ -115,7 +131,8 @@ def main(args: argparse.Namespace) -> int:
                 summary_path.write_text(json.dumps({"protocol": protocol, "summary": summary,
                                                     "runs": results}, indent=2, default=str))
                 (out / "summary.md").write_text(to_markdown(summary, protocol) + "\n")
-        ds.close()
+    for d in opened.values():
+        d.close()
     print(to_markdown(summarize(results), protocol))
     return 0
 

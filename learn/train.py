@@ -43,7 +43,14 @@ from tqdm import tqdm
 
 from learn import constants as C
 from learn.checkpoint import save_checkpoint
-from learn.dataset import DataConfig, F2FDataset, collate, file_sha256, split_indices
+from learn.dataset import (
+    ConcatF2F,
+    DataConfig,
+    F2FDataset,
+    collate,
+    file_sha256,
+    split_indices,
+)
 from learn.metrics import best_f1_threshold, binary_metrics, format_table
 from learn.models.aead import AEAD
 from learn.models.base import FailurePredictor, inputs_from_batch
@@ -118,14 +125,14 @@ def subset_indices(labels: np.ndarray, n: int, seed: int) -> np.ndarray:
     return np.sort(np.concatenate(out))
 
 
-def make_split(ds: F2FDataset, cfg: TrainConfig) -> dict[str, np.ndarray]:
+def make_split(ds: F2FDataset | ConcatF2F, cfg: TrainConfig) -> dict[str, np.ndarray]:
     """Train/val/test indices into ``ds`` (after the optional subset)."""
     base = subset_indices(ds.labels, cfg.max_samples, cfg.split_seed)
     sp = split_indices(ds.labels[base], cfg.split_seed, cfg.test_frac, cfg.val_frac)
     return {"train": base[sp.train], "val": base[sp.val], "test": base[sp.test]}
 
 
-def loader(ds: F2FDataset, idx: np.ndarray, cfg: TrainConfig, shuffle: bool,
+def loader(ds: F2FDataset | ConcatF2F, idx: np.ndarray, cfg: TrainConfig, shuffle: bool,
            gen: torch.Generator | None = None) -> DataLoader[dict[str, torch.Tensor]]:
     return DataLoader(Subset(ds, idx.tolist()), batch_size=cfg.batch_size, shuffle=shuffle,
                       num_workers=cfg.num_workers, collate_fn=collate, generator=gen,
@@ -193,7 +200,8 @@ class _CSV:
 
 
 def train(cfg: TrainConfig, data_path: str | os.PathLike[str], out: str | os.PathLike[str],
-          progress: bool = True, dataset: F2FDataset | None = None) -> dict[str, Any]:
+          progress: bool = True, dataset: F2FDataset | ConcatF2F | None = None
+          ) -> dict[str, Any]:
     """Train, select on validation, test once. Returns the test metrics dict.
 
     ``dataset``: an already open dataset of ``data_path`` built with ``cfg.data`` (lets a
@@ -210,7 +218,8 @@ def train(cfg: TrainConfig, data_path: str | os.PathLike[str], out: str | os.Pat
     if dataset is not None and dataclasses.replace(dataset.config, cache=False) != \
             dataclasses.replace(cfg.data, cache=False):
         raise InvalidParameterError("the dataset passed to train() has another DataConfig")
-    ds = dataset if dataset is not None else F2FDataset(data_path, cfg.data)
+    ds: F2FDataset | ConcatF2F = (dataset if dataset is not None
+                                  else F2FDataset(data_path, cfg.data))
     split = make_split(ds, cfg)
     if len(split["train"]) == 0 or len(split["val"]) == 0 or len(split["test"]) == 0:
         raise InvalidParameterError(f"split too small: { {k: len(v) for k, v in split.items()} }"
