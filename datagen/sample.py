@@ -56,7 +56,7 @@ class JobSpec:
     n: int
     seed: int
     panda: PandaConfig = field(default_factory=PandaConfig)
-    wmax: int = 256  # waypoint rows stored per sample (zero padded; episodes plan ~80)
+    wmax: int = 256  # waypoint rows stored per sample (zero padded; episodes plan 70-170)
     compression: str = "lzf"
     counterfactual: Counterfactual = "auto"
 
