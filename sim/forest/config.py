@@ -102,11 +102,13 @@ class PlannerConfig:
     samples: int = 24  # points checked per primitive
     w_collision: float = 10.0  # weight of collision probability
     w_heading: float = 0.5  # weight of |heading change| / pi
-    w_goal: float = 1.5  # weight of |end heading - goal heading| / pi
+    w_goal: float = 3.0  # weight of |end heading - goal heading| / pi
     resolution: float = 0.1  # occupancy grid cell [m]
     extent: tuple[float, float] = (10.0, 8.0)  # grid forward range, half width [m]
     altitude_band: float = 1.0  # points within this of the flight altitude are obstacles [m]
-    robot_radius: float = 0.35  # inflation [m]
+    min_height: float = 0.8  # points lower than this are ground or undergrowth [m]
+    min_hits: int = 3  # points in a 3x3-cell neighbourhood that make a cell occupied
+    robot_radius: float = 0.6  # inflation [m]
     sigma: float = 0.1  # softness of the collision probability [m]
     memory_frames: int = 16  # fuse estimated points of this many frames
     depth_source: Literal["estimate", "true"] = "estimate"  # "true": oracle depth (survey)

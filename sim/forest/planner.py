@@ -3,8 +3,10 @@
 Primitives are constant-curvature arcs of length ``length`` whose end heading changes by
 evenly spaced angles in [-max_turn, +max_turn]. Each frame the planner rasterizes obstacle
 points (from the estimated depth, fused over the last ``memory_frames`` frames, or from
-the true depth in survey mode) within ``altitude_band`` of the flight altitude into a 2-D
-occupancy grid in the vehicle's heading frame, computes the distance to the nearest
+the true depth in survey mode) within ``altitude_band`` of the flight altitude and above
+``min_height`` (ground and undergrowth lie lower) into a 2-D occupancy grid in the
+vehicle's heading frame (a cell is occupied when it and its neighbours hold ``min_hits``
+points), computes the distance to the nearest
 occupied cell with ``cv2.distanceTransform``, and scores every primitive by the paper's
 weighted sum:
 
@@ -67,6 +69,11 @@ class PrimitivePlanner:
         self.prims = make_primitives(cfg)
         fwd, half = cfg.extent
         self.back = 2.0  # grid starts this far behind the vehicle [m]
+        self.skip = int(
+            np.searchsorted(
+                np.linspace(cfg.length / cfg.samples, cfg.length, cfg.samples), cfg.robot_radius
+            )
+        )
         self.shape = (
             int(round(2 * half / cfg.resolution)),
             int(round((fwd + self.back) / cfg.resolution)),
@@ -80,7 +87,12 @@ class PrimitivePlanner:
             c = np.floor((pts_local[:, 0] + self.back) / cfg.resolution).astype(int)
             r = np.floor((pts_local[:, 1] + cfg.extent[1]) / cfg.resolution).astype(int)
             ok = (r >= 0) & (r < self.shape[0]) & (c >= 0) & (c < self.shape[1])
-            free[r[ok], c[ok]] = 0
+            # A cell is occupied with min_hits points in it or its 8 neighbours: trunks
+            # collect many, a stray mis-triangulated point does not block the way.
+            hits = np.zeros(self.shape, np.float32)
+            np.add.at(hits, (r[ok], c[ok]), 1.0)
+            hits = np.asarray(cv2.boxFilter(hits, -1, (3, 3), normalize=False))
+            free[hits >= cfg.min_hits] = 0
         if free.all():
             return np.full(self.shape, 1e3, np.float32)
         return cv2.distanceTransform(free, cv2.DIST_L2, 5) * cfg.resolution
@@ -96,7 +108,7 @@ class PrimitivePlanner:
         """Choose a primitive from ``pos``/``heading`` given obstacle points (m, 3) [m]."""
         cfg = self.cfg
         pts = np.asarray(points_world, float).reshape(-1, 3)
-        pts = pts[np.abs(pts[:, 2] - altitude) < cfg.altitude_band]
+        pts = pts[(np.abs(pts[:, 2] - altitude) < cfg.altitude_band) & (pts[:, 2] > cfg.min_height)]
         c, s = math.cos(heading), math.sin(heading)
         d = pts[:, :2] - np.asarray(pos, float)[:2]
         local = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
@@ -111,7 +123,8 @@ class PrimitivePlanner:
             1e3,
         )
         clearance = (dist - cfg.robot_radius) / cfg.sigma
-        p = (1.0 / (1.0 + np.exp(np.clip(clearance, -50, 50)))).max(axis=1)
+        p = 1.0 / (1.0 + np.exp(np.clip(clearance, -50, 50)))
+        p = p[:, self.skip :].max(axis=1)  # the first samples lie where the vehicle already is
         turn = self.prims.turn
         goal_err = np.abs(wrap(heading + turn - goal_heading))
         cost = (
