@@ -82,7 +82,7 @@ def main(args: argparse.Namespace) -> int:
         print(json.dumps(out))
         return 0
     state = "abnormal" if out["abnormal"] else "normal"
-    print(f"sample {out['index']}: frame {state} (AEAD error {out['anomaly_score']:.5f}, "
+    print(f"sample {out['index']}: frame {state} (AEAD anomaly score {out['anomaly_score']:.5f}, "
           f"threshold {out['anomaly_threshold']:.5f})")
     if out["mfp_run"]:
         print(f"  MFP failure probability {out['failure_probability']:.3f}")
