@@ -77,6 +77,9 @@ def main(args: argparse.Namespace) -> int:
         progress=not args.no_progress, keep_shards=args.keep_shards,
         shard_size=args.shard_size, ray_address=args.ray_address,
     )
+    if res.produced == 0:
+        print(f"{res.out}: already complete ({res.n} samples); nothing to do")
+        return 0
     print(f"{res.out}: {res.n} samples ({res.produced} produced now), "
           f"{res.samples_per_s:.2f} samples/s, {res.bytes_per_sample / 1e3:.0f} kB/sample, "
           f"{100 * res.write_share:.1f}% of the time writing")
