@@ -77,7 +77,7 @@ def main(args: argparse.Namespace) -> int:
         progress=not args.no_progress, keep_shards=args.keep_shards,
         shard_size=args.shard_size, ray_address=args.ray_address,
     )
-    if res.produced == 0:
+    if res.produced == 0 and res.merge_s == 0.0:
         print(f"{res.out}: already complete ({res.n} samples); nothing to do")
         return 0
     print(f"{res.out}: {res.n} samples ({res.produced} produced now), "
