@@ -64,6 +64,10 @@ class PerceptionConfig:
     min_cylinder_area_px: int = 600  # [px] smallest accepted cylinder top-face blob
     min_fill: float = 0.6  # [-] blob area / min-area-rectangle area (shape check)
     max_aspect: float = 2.0  # [-] longer / shorter side of the min-area rectangle
+    # Cube yaw from the clean-depth top face under the RGB blob (a depth camera sees the
+    # square outline whatever the RGB fault) instead of from the RGB blob's rectangle,
+    # which a blur rounds (yaw then 30-45 deg off). Position stays the RGB blob's.
+    yaw_from_depth: bool = True
 
 
 @dataclass(frozen=True)

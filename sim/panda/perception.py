@@ -7,8 +7,11 @@ so they are told apart by height: every pixel is back-projected with the CLEAN d
 camera intrinsics, and mask pixels within ``height_tol`` of the cube-top height or of the
 cylinder-top height form the two top-face candidate masks. The largest connected
 component of each that passes the area and shape checks is the detection; its 3D position
-is the mean of its back-projected points (the top-face center), and the cube yaw is the
-angle of the min-area rectangle of those points in the world xy plane, mod 90 deg.
+is the mean of its back-projected points (the top-face center). The cube yaw is the angle
+of a min-area rectangle in the world xy plane, mod 90 deg: by default of the whole clean
+depth top face (the connected cube-height region the RGB blob lies on), since a depth
+camera sees the square outline whatever the RGB fault; with
+``PerceptionConfig.yaw_from_depth=False``, of the RGB blob itself.
 
 A missed object is a result (NaN fields, or ``None`` for a color when both are missed),
 never an exception. The faulty RGB decides what is detected; depth stays clean (the paper
@@ -98,6 +101,24 @@ def _yaw_mod90(xy: np.ndarray) -> float:
     return float(a)
 
 
+def _depth_face(
+    faces: np.ndarray,
+    blob: np.ndarray,
+    K: np.ndarray,
+    world_T_cam: np.ndarray,
+    depth: np.ndarray,
+    fallback: np.ndarray,
+) -> np.ndarray:
+    """World points (n, 3) of the cube-height depth component most of ``blob`` lies on."""
+    labels = faces[blob[:, 1], blob[:, 0]]
+    labels = labels[labels > 0]
+    if labels.size == 0:
+        return fallback
+    lab = int(np.bincount(labels).argmax())
+    vs, us = np.nonzero(faces == lab)
+    return backproject_pixels(K, world_T_cam, depth, np.stack([us, vs], axis=1))
+
+
 def detect(
     rgb: np.ndarray,
     depth: np.ndarray,
@@ -112,6 +133,7 @@ def detect(
     height = height_map(K, world_T_cam, depth) - scene.table_height  # (H, W) [m], clean depth
     cube_band = np.abs(height - scene.cube_size) < cfg.height_tol
     cyl_band = np.abs(height - scene.cylinder_height) < cfg.height_tol
+    faces: np.ndarray | None = None  # connected components of the cube-height band
     masks: dict[str, np.ndarray] = {}
     dets: dict[str, Detection | None] = {}
     reasons: dict[str, str] = {}
@@ -135,7 +157,12 @@ def detect(
         if cube_pts is not None:
             p = backproject_pixels(K, world_T_cam, depth, cube_pts)
             cube_px, cube_xyz = cube_pts.mean(axis=0), p.mean(axis=0)
-            cube_yaw, cube_area = _yaw_mod90(p[:, :2]), len(cube_pts)
+            yaw_pts = p
+            if cfg.yaw_from_depth:
+                if faces is None:
+                    faces = cv2.connectedComponents(cube_band.astype(np.uint8), connectivity=8)[1]
+                yaw_pts = _depth_face(faces, cube_pts, K, world_T_cam, depth, p)
+            cube_yaw, cube_area = _yaw_mod90(yaw_pts[:, :2]), len(cube_pts)
         else:
             cube_px, cube_xyz, cube_yaw, cube_area = _NAN2.copy(), _NAN3.copy(), float("nan"), 0
         if cyl_pts is not None:
