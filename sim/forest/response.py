@@ -8,7 +8,8 @@ outcome for every maneuver. From these, as in the paper:
   downsampled grey image, a HOG descriptor and an HSV colour histogram (:func:`features`);
 * redundancy removal: greedy L1 farthest-point selection keeps 10% of each failure's
   frames (:func:`greedy_l1_subset`; the paper's Eq. 1 with epsilon set so |X'|/|X| = 0.1);
-* two SVMs with Platt scaling (``SVC(probability=True)``): SVM+ on images whose maneuver
+* two linear SVMs with Platt scaling (``CalibratedClassifierCV(SVC, method="sigmoid")``;
+  ``SVC(probability=True)`` is deprecated in scikit-learn 1.9): SVM+ on images whose maneuver
   recovered, SVM- on images whose maneuver failed, both predicting the maneuver;
 * inference: argmax over maneuvers of p+(y|x) / p-(y|x) (Eq. 2).
 
@@ -104,19 +105,21 @@ class FailureCase:
 class ResponseModel:
     """SVM+ and SVM- with Platt scaling over maneuvers; choose argmax p+/p-."""
 
-    def __init__(self, C: float = 1.0) -> None:
+    def __init__(self, C: float = 0.01) -> None:
+        self.C = C
+        self.classes = list(MANEUVERS)
+        self.fitted: dict[str, Any] = {}
+
+    def _svm(self, n_min: int) -> Any:
+        """Standardize -> linear SVM, Platt-scaled (sigmoid calibration on 3-fold splits)."""
+        from sklearn.calibration import CalibratedClassifierCV
         from sklearn.pipeline import make_pipeline
         from sklearn.preprocessing import StandardScaler
         from sklearn.svm import SVC
 
-        def svm() -> Any:
-            return make_pipeline(
-                StandardScaler(), SVC(kernel="linear", C=C, probability=True, random_state=0)
-            )
-
-        self.plus = svm()
-        self.minus = svm()
-        self.classes = list(MANEUVERS)
+        svc = SVC(kernel="linear", C=self.C)
+        cal = CalibratedClassifierCV(svc, method="sigmoid", cv=min(3, n_min), ensemble=False)
+        return make_pipeline(StandardScaler(), cal)
 
     @staticmethod
     def training_sets(
@@ -138,14 +141,15 @@ class ResponseModel:
 
     def fit(self, cases: list[FailureCase], fraction: float = 0.1) -> ResponseModel:
         xp, yp, xm, ym = self.training_sets(cases, fraction)
-        self.fitted: dict[str, Any] = {}
-        for name, svm, X, y in (("plus", self.plus, xp, yp), ("minus", self.minus, xm, ym)):
-            present = sorted(set(y.tolist()))
-            if len(present) >= 2:
-                svm.fit(X, y)
-                self.fitted[name] = svm
-            elif len(present) == 1:  # one maneuver only: it gets all the probability
-                self.fitted[name] = present[0]
+        self.fitted = {}
+        for name, X, y in (("plus", xp, yp), ("minus", xm, ym)):
+            counts = {c: int((y == c).sum()) for c in set(y.tolist())}
+            keep = [c for c, n in counts.items() if n >= 2]  # calibration needs 2 per class
+            if len(keep) >= 2:
+                m = np.isin(y, keep)
+                self.fitted[name] = self._svm(min(counts[c] for c in keep)).fit(X[m], y[m])
+            elif len(keep) == 1:  # one maneuver only: it gets all the probability
+                self.fitted[name] = keep[0]
             else:
                 raise CheckpointError(
                     f"no {'recovered' if name == 'plus' else 'failed'} examples to train "
@@ -262,22 +266,29 @@ def main() -> int:  # pragma: no cover - experiment driver
     p.add_argument("--seconds", type=float, default=20.0)
     p.add_argument("--cases", type=Path, default=Path("forest_cases.pkl"))
     p.add_argument("--out", type=Path, default=Path("forest_response.pkl"))
-    p.add_argument("--test-fraction", type=float, default=0.3)
     a = p.parse_args()
     logging.basicConfig(level=logging.INFO)
+    # Pickle the importable classes, not this script's __main__ copies.
+    from sim.forest import response as R  # noqa: PLW0406
+
+    ResponseModel, collect, evaluate = R.ResponseModel, R.collect, R.evaluate  # noqa: N806
     if a.cases.exists():
         cases = pickle.loads(a.cases.read_bytes())
     else:
         cases = collect(a.forests, a.seconds)
         a.cases.write_bytes(pickle.dumps(cases))
+    # Leave one forest out: every failure is predicted by a model that never saw its forest.
     seeds = sorted({c.seed for c in cases})
-    n_test = max(1, int(round(a.test_fraction * len(seeds))))
-    test_seeds = set(seeds[-n_test:])  # held out by forest, not by frame
-    train = [c for c in cases if c.seed not in test_seeds]
-    test = [c for c in cases if c.seed in test_seeds]
-    model = ResponseModel().fit(train)
-    model.save(a.out)
-    res = dict(train_cases=len(train), **evaluate(model, test))
+    chosen_ok: list[bool] = []
+    for s in seeds:
+        train = [c for c in cases if c.seed != s]
+        test = [c for c in cases if c.seed == s]
+        m = ResponseModel().fit(train)
+        chosen_ok += [c.recovered[m.choose(c.images[-1])] for c in test]
+    ResponseModel().fit(cases).save(a.out)
+    res = evaluate(ResponseModel().fit(cases), cases)  # random / oracle / always-X rates
+    res["learned"] = float(np.mean(chosen_ok))  # replace the in-sample rate by the held-out one
+    res["forests"] = len(seeds)
     print(json.dumps(res, indent=1))
     return 0
 
