@@ -458,8 +458,7 @@ class ForestFlight:
                     break
             self.fail_streak = 0
             self.since_resume = 0
-            self.perception.reset()
-            self.memory = []
+            self.perception.reset()  # the fused obstacle points stay: they are in the world frame
             self.ref_pos = self.pos()
             self.ref_heading = self.yaw()
             self.ref_speed = 0.0
