@@ -15,7 +15,7 @@ class InvalidParameterError(F2FError, ValueError):
 
 
 class InvalidNameError(F2FError, KeyError):
-    """A name (scene, fault, model, body, preset...) is unknown; the message lists the valid ones."""
+    """An unknown name (scene, fault, model, body, preset...); the message lists the valid ones."""
 
     def __str__(self) -> str:  # KeyError quotes its message; show it plainly.
         return str(self.args[0]) if self.args else ""
