@@ -108,3 +108,15 @@ def test_table_height_is_read_from_the_file_config(tmp_path: Path) -> None:
         assert _table_height(f) is None
         f.attrs["config"] = json.dumps({"panda": {"scene": {"table_height": 0.55}}})
         assert _table_height(f) == 0.55
+
+
+def test_concat_datasets(h5file: Path) -> None:
+    from learn.dataset import ConcatF2F
+
+    cfg = DataConfig(height=48, width=64)
+    a, b = F2FDataset(h5file, cfg, fk=fake_fk), F2FDataset(h5file, cfg, fk=fake_fk)
+    both = ConcatF2F([a, b])
+    assert len(both) == 48 and both.labels.shape == (48,)
+    assert (both.labels[24:] == b.labels).all()
+    torch.testing.assert_close(both[30][C.KEY_RGB], b[6][C.KEY_RGB])
+    assert int(both[30][C.KEY_INDEX]) == 30

@@ -178,3 +178,13 @@ def test_batch_parallel_matches_one_call() -> None:
     with torch.inference_mode():
         torch.testing.assert_close(batch_parallel(model, x, threads=2), model(*x),
                                    atol=1e-5, rtol=1e-5)
+
+
+def test_aead_two_sided_rule_flags_low_and_high_errors() -> None:
+    model = build_model("aead", FIELDS)
+    err = torch.tensor([0.001, 0.01, 0.1])
+    assert torch.equal(model.to_anomaly(err), err)  # type: ignore[operator]  # one-sided
+    model.center.fill_(float(torch.log(torch.tensor(0.01))))  # type: ignore[operator]
+    dev = model.to_anomaly(err)  # type: ignore[operator]
+    torch.testing.assert_close(dev[0], dev[2])  # 10x below and 10x above: equally abnormal
+    assert float(dev[1]) < 1e-6
