@@ -6,9 +6,8 @@ datasets (Section IV, Table I) and a clean one are fixed; every other fault regi
 ``faults/`` gets a preset of the same name that draws a severity level in {1..5} and maps it
 to parameters with ``faults.params_for`` (the paper's own faults get ``<name>_severity``).
 
-The scene is the same for every preset (:data:`SCENE_OVERRIDES`, the calibrated Panda
-configuration, is applied before the user's ``--set`` overrides), so the failure rates of
-different presets are comparable.
+The scene is the same for every preset (``PandaConfig``'s calibrated defaults, then the
+user's ``--set`` overrides), so the failure rates of different presets are comparable.
 """
 
 from __future__ import annotations
@@ -33,24 +32,6 @@ PAPER_NOISE_MODE = "uint8_wrap"
 BLUR_K_RANGE = (50, 70)  # inclusive integer range
 NOISE_SIGMA_RANGE = (1.5, 3.0)
 SEVERITY_RANGE = (1, 5)  # inclusive: the severity levels of faults.params_for
-
-# The calibrated scene (PandaConfig dotted overrides) shared by every preset, applied before
-# the user's --set; docs/dataset.md, "Calibration", gives the pilot sweeps behind each value.
-SCENE_OVERRIDES: tuple[str, ...] = (
-    # Camera 2 cm lower than the default (0.60 m): the cube's top face grows ~4% in pixels,
-    # so box blur wipes its saturation out at K ~ 64-70 instead of ~60-66.
-    "camera.look_height=0.58",
-    # A wider place target (default 0.04 m): a blurred, rounded cube blob gives a yaw up to
-    # 45 deg off, the grasp then lands ~1.5 cm off-center; 5 cm tolerates that at low K.
-    "scene.cylinder_radius=0.05",
-    # Median 3x3 before HSV instead of a 5x5 opening: the paper's uint8_wrap noise saturates
-    # 25-37% of channel values, which the opening turns into no mask at any sigma. With the
-    # median, the cylinder's mask density falls below min_fill / (pi/4) at sigma ~ 2.35.
-    "perception.median_px=3",
-    "perception.open_kernel_px=0",
-    "perception.min_fill=0.58",
-)
-
 
 @dataclass(frozen=True)
 class FaultDraw:

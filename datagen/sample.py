@@ -21,7 +21,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from datagen.presets import NO_FAULT, SCENE_OVERRIDES, FaultDraw, get_preset
+from datagen.presets import NO_FAULT, FaultDraw, get_preset
 from datagen.schema import make_row
 from sim.config import apply_overrides, to_dict
 from sim.errors import InvalidParameterError
@@ -93,7 +93,7 @@ def make_spec(
         raise InvalidParameterError(f"--seed must be a non-negative integer, got {seed}")
     if wmax < 1:
         raise InvalidParameterError(f"--wmax must be at least 1, got {wmax}")
-    cfg = apply_overrides(PandaConfig(), (*SCENE_OVERRIDES, *overrides))
+    cfg = apply_overrides(PandaConfig(), overrides)
     return JobSpec(scene, preset, n, seed, cfg, wmax, compression, counterfactual)
 
 

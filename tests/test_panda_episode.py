@@ -143,8 +143,9 @@ def _beside_cube(dist: float):  # type: ignore[no-untyped-def]
         ("grasp 4.5 cm beside the cube", _beside_cube(0.045), Outcome.GRASP_FAILURE),
         ("target cube not detected", lambda dets, t: {**dets, t: None}, Outcome.GRASP_FAILURE),
         (
-            "cylinder detected 2.5 cm off",
-            _shift_cylinder((0.025, 0.0, 0.0)),
+            # the cube (4 cm) then overhangs the 5 cm radius top circle, its center still on it
+            "cylinder detected 3.5 cm off",
+            _shift_cylinder((0.035, 0.0, 0.0)),
             Outcome.INACCURATE_PLACE,
         ),
         ("cylinder detected 8 cm off", _shift_cylinder((0.08, 0.0, 0.0)), Outcome.PLACE_FAILURE),

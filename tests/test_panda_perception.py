@@ -100,6 +100,7 @@ def test_blur_degrades_detection(psim: PandaSim) -> None:
     # A strong box blur (the paper's fault) washes saturation out: objects get missed,
     # and the episode reports it as an outcome.
     res = psim.run(0, image_transform=lambda rgb, rng: cv2.blur(rgb, (120, 120)))
-    missed = [c for c, det in res.detections.items() if det is None]
+    # cube top faces (small) vanish; the larger cylinder tops may survive as blobs
+    missed = [c for c, det in res.detections.items() if det is None or det.cube_area_px == 0]
     assert missed, "a 120 px box blur should make detections fail"
-    assert res.failure
+    assert res.target_color in missed and res.failure

@@ -19,7 +19,9 @@ class SceneConfig:
     cube_size: float = 0.04  # [m] cube edge length
     cube_density: float = 800.0  # [kg/m^3] (a 4 cm cube weighs 51 g)
     cube_friction: float = 1.0  # [-] sliding friction coefficient of cubes
-    cylinder_radius: float = 0.04  # [m] static cylinder radius (its top is the place target)
+    # [m] static cylinder radius (its top is the place target). Calibrated (was 0.04): a
+    # blurred cube blob still shifts the grasp ~1.5 cm at low K; 5 cm tolerates that.
+    cylinder_radius: float = 0.05
     cylinder_height: float = 0.03  # [m] static cylinder height; must differ from cube_size
     area_x: tuple[float, float] = (0.36, 0.64)  # [m] world x range of object centers
     area_y: tuple[float, float] = (-0.22, 0.22)  # [m] world y range of object centers
@@ -40,7 +42,10 @@ class CameraConfig:
     width: int = 640  # [px] wrist image columns
     fovy: float = 45.0  # [deg] wrist camera vertical field of view
     look_xy: tuple[float, float] = (0.5, 0.0)  # [m] world xy the look pose centers on
-    look_height: float = 0.6  # [m] wrist camera height above the table top at the look pose
+    # [m] wrist camera height above the table top at the look pose. Calibrated (was 0.60):
+    # the cube's top face is ~4% larger in pixels, so box blur wipes its saturation out at
+    # K ~ 64-70 (the paper's Table I) instead of ~60-66.
+    look_height: float = 0.58
     overview_height: int = 480  # [px] overview camera image rows
     overview_width: int = 640  # [px]
 
@@ -56,13 +61,17 @@ class PerceptionConfig:
     )
     s_min: int = 120  # [0..255] minimum HSV saturation of an object pixel
     v_min: int = 50  # [0..255] minimum HSV value of an object pixel
-    median_px: int = 5  # [px] median-filter aperture on the RGB before HSV (odd; 0: off)
-    open_kernel_px: int = 5  # [px] side of the square kernel of the morphological opening (0: off)
+    # [px] median-filter aperture on the RGB before HSV (odd; 0: off). Calibrated: 3, and no
+    # opening: the paper code's uint8_wrap noise saturates 25-37% of channel values, which a
+    # 5x5 opening turns into no mask at any sigma; after a 3x3 median the cylinder's mask
+    # density falls below min_fill / (pi/4) near sigma 2.35 (docs/dataset.md, Calibration).
+    median_px: int = 3
+    open_kernel_px: int = 0  # [px] side of the square kernel of the morphological opening (0: off)
     close_kernel_px: int = 0  # [px] side of the kernel of a closing after the opening (0: off)
     height_tol: float = 0.006  # [m] a pixel is on a top face if within this of its height
     min_cube_area_px: int = 250  # [px] smallest accepted cube top-face blob
     min_cylinder_area_px: int = 600  # [px] smallest accepted cylinder top-face blob
-    min_fill: float = 0.6  # [-] blob area / min-area-rectangle area (shape check)
+    min_fill: float = 0.58  # [-] blob area / min-area-rectangle area (shape check; calibrated)
     max_aspect: float = 2.0  # [-] longer / shorter side of the min-area rectangle
     # Cube yaw from the clean-depth top face under the RGB blob (a depth camera sees the
     # square outline whatever the RGB fault) instead of from the RGB blob's rectangle,
