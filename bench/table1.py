@@ -2,7 +2,7 @@
 
 Examples::
 
-    f2f bench table1 /work/data/blur.h5 /work/data/noise.h5 --plot table1.png
+    f2f bench table1 data/blur.h5 data/noise.h5 --plot table1.png
     f2f bench table1 combination.h5 --check    # exit 1 unless the calibration targets hold
 
 Blur rows are binned on the kernel size K ([50,55) [55,60) [60,65) [65,70]), noise rows

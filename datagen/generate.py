@@ -2,7 +2,7 @@
 
 Examples::
 
-    f2f generate --scene panda --preset blur --n 2000 --seed 0 --out /work/data/blur.h5
+    f2f generate --scene panda --preset blur --n 2000 --seed 0 --out data/blur.h5
     f2f generate --preset noise --n 2000 --seed 1 --workers 2 --out noise.h5
     f2f generate --preset combination --n 4000 --backend ray --out combination.h5
     f2f generate --preset clean --n 100 --out clean.h5 --set camera.look_height=0.55

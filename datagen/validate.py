@@ -2,7 +2,7 @@
 
 Examples::
 
-    f2f validate /work/data/blur.h5
+    f2f validate data/blur.h5
     f2f validate blur.h5 noise.h5 --quick      # skip reading every image chunk
 
 Prints each problem found and exits 1 when there are any (0 when the file is sound). A file
