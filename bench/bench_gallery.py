@@ -61,6 +61,9 @@ def main(args: argparse.Namespace) -> int:
     rgb = psim.cameras.wrist_rgb(psim.data)
     grid = gallery(rgb, args.severity, args.cols, args.tile_width)
     cv2.imwrite(args.out, cv2.cvtColor(grid, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, 9])
-    log.info("wrote %s (%d faults at severity %d)", args.out, len(grid), args.severity)
+    import faults
+
+    n = len(faults.names())
+    log.info("wrote %s (%d faults at severity %d)", args.out, n, args.severity)
     print(args.out)
     return 0
