@@ -6,6 +6,7 @@ Examples::
     f2f generate --preset noise --n 2000 --seed 1 --workers 2 --out noise.h5
     f2f generate --preset combination --n 4000 --backend ray --out combination.h5
     f2f generate --preset clean --n 100 --out clean.h5 --set camera.look_height=0.55
+    f2f generate --profile naive_rgb --preset blur --n 2000 --out data/blur_rgb.h5
 
 Sample i uses seed SeedSequence([S, i]).generate_state(1)[0], so the same
 (preset, --seed, --n, --set ...) gives the same sample bytes on any worker count or backend.
@@ -26,6 +27,7 @@ from datagen.jobs import DEFAULT_SHARD_SIZE, run_job
 from datagen.presets import presets
 from datagen.sample import SCENES, make_spec
 from datagen.writer import COMPRESSIONS
+from sim.panda.config import PROFILES
 
 log = logging.getLogger(__name__)
 
@@ -40,6 +42,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", default="local", choices=("local", "ray"))
     parser.add_argument("--ray-address", default=None, help="Ray cluster address (ray backend)")
     parser.add_argument("--out", type=Path, help="output HDF5 file")
+    parser.add_argument("--profile", default="calibrated", choices=sorted(PROFILES),
+                        help="scene profile (sim/panda/config.py PROFILES): calibrated = the "
+                             "paper's Table I; naive_rgb = blob-centroid detection, faults "
+                             "move the grasp (the predictor benchmark's datasets)")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE",
                         help="PandaConfig override, e.g. camera.look_height=0.6 (repeatable)")
@@ -70,7 +76,7 @@ def main(args: argparse.Namespace) -> int:
     spec = make_spec(
         scene=args.scene, preset=args.preset, n=args.n, seed=args.seed,
         overrides=tuple(args.overrides), wmax=args.wmax, compression=args.compression,
-        counterfactual=args.counterfactual,
+        counterfactual=args.counterfactual, profile=args.profile,
     )
     res = run_job(
         spec, args.out, workers=args.workers, backend=args.backend, overwrite=args.overwrite,

@@ -82,8 +82,9 @@ class JobSpec:
 def make_spec(
     *, scene: str, preset: str, n: int, seed: int, overrides: tuple[str, ...] = (),
     wmax: int = 256, compression: str = "lzf", counterfactual: Counterfactual = "auto",
+    profile: str = "calibrated",
 ) -> JobSpec:
-    """Validate the job's options and resolve its Panda config (calibration + ``--set``)."""
+    """Validate the job's options and resolve its Panda config (profile, then ``--set``)."""
     if scene not in SCENES:
         raise InvalidParameterError(f"unknown scene {scene!r}; available scenes: {list(SCENES)}")
     get_preset(preset)
@@ -93,7 +94,9 @@ def make_spec(
         raise InvalidParameterError(f"--seed must be a non-negative integer, got {seed}")
     if wmax < 1:
         raise InvalidParameterError(f"--wmax must be at least 1, got {wmax}")
-    cfg = apply_overrides(PandaConfig(), overrides)
+    from sim.panda.config import profile_overrides
+
+    cfg = apply_overrides(PandaConfig(), profile_overrides(profile) + tuple(overrides))
     return JobSpec(scene, preset, n, seed, cfg, wmax, compression, counterfactual)
 
 

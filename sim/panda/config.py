@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from sim.errors import InvalidNameError, InvalidParameterError
+
 # An HSV hue interval on OpenCV's 0..179 scale; lo > hi wraps through 0 (red).
 HueRange = tuple[int, int]
 
@@ -50,8 +52,18 @@ class CameraConfig:
     overview_width: int = 640  # [px]
 
 
+PERCEPTION_METHODS = ("depth_band", "blob_centroid")
+
+
 @dataclass(frozen=True)
 class PerceptionConfig:
+    # How cube and cylinder are found in a color mask (sim/panda/perception.py):
+    # "depth_band": top-face pixels of the clean-depth height bands, shape-checked (a fault
+    #   removes detections, rarely moves them);
+    # "blob_centroid": the paper's naive RGB pipeline: connected blobs of the color mask,
+    #   each named cube or cylinder by the clean depth at its centroid, the largest of each
+    #   kind kept (a fault moves detections: merged, eroded or spurious blobs).
+    method: str = "depth_band"
     # Hue interval per color [OpenCV hue units, 0..179]; lo > hi wraps (red).
     hue: tuple[tuple[str, HueRange], ...] = (
         ("red", (170, 8)),
@@ -77,6 +89,19 @@ class PerceptionConfig:
     # square outline whatever the RGB fault) instead of from the RGB blob's rectangle,
     # which a blur rounds (yaw then 30-45 deg off). Position stays the RGB blob's.
     yaw_from_depth: bool = True
+    # [px] blob_centroid: smallest connected blob that counts as an object
+    min_blob_px: int = 30
+    blob_connectivity: int = 8  # [-] blob_centroid: pixel connectivity of blobs (4 or 8)
+
+    def __post_init__(self) -> None:
+        if self.blob_connectivity not in (4, 8):
+            raise InvalidParameterError(
+                f"perception.blob_connectivity must be 4 or 8, got {self.blob_connectivity}"
+            )
+        if self.method not in PERCEPTION_METHODS:
+            raise InvalidNameError(
+                f"unknown perception.method {self.method!r}; use one of {PERCEPTION_METHODS}"
+            )
 
 
 @dataclass(frozen=True)
@@ -88,6 +113,11 @@ class PlannerConfig:
     validity_resolution: float = 0.005  # [-] edge checking step, fraction of space extent
     simplify: bool = True  # shortcut and smooth the path
     collision_margin: float = 0.008  # [m] obstacle proxies are inflated by this
+    # The straight approach to the grasp and the lift trust the detection: no detected object
+    # is an obstacle there (as a planning scene holding only the table). A wrong grasp point
+    # is then executed and fails in physics (collision, grasp failure) instead of being
+    # refused as collision_in_straight. Off by default; on in the "naive_rgb" profile.
+    approach_ignores_objects: bool = False
     # IK (mink)
     ik_max_iters: int = 300  # iterations per pose
     ik_dt: float = 0.1  # [s] mink integration step
@@ -134,3 +164,28 @@ class PandaConfig:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     executor: ExecutorConfig = field(default_factory=ExecutorConfig)
     labels: LabelConfig = field(default_factory=LabelConfig)
+
+
+# Named scene profiles: dotted overrides of the defaults (applied before any ``--set``).
+# "calibrated" (the defaults) reproduces the paper's Table I with the depth-band detector;
+# its faults remove detections (no plan), which a predictor reads off the empty point
+# images. "naive_rgb" is the paper's own pipeline as its robot ran it: blob centroids of an
+# unfiltered HSV mask, a planning scene that trusts the grasp point, and the 4 cm
+# cylinder; there a fault moves the grasp and place points and the round fails in physics
+# (collision, inaccurate placing, grasp failure) with a plan. Calibration: docs/dataset.md.
+PROFILES: dict[str, tuple[str, ...]] = {
+    "calibrated": (),
+    "naive_rgb": (
+        "perception.method=blob_centroid",
+        "perception.median_px=0",
+        "planner.approach_ignores_objects=true",
+        "scene.cylinder_radius=0.04",
+    ),
+}
+
+
+def profile_overrides(name: str) -> tuple[str, ...]:
+    """The dotted overrides of profile ``name``; the error lists the profiles."""
+    if name not in PROFILES:
+        raise InvalidNameError(f"unknown profile {name!r}; available profiles: {sorted(PROFILES)}")
+    return PROFILES[name]

@@ -13,6 +13,11 @@ depth top face (the connected cube-height region the RGB blob lies on), since a 
 camera sees the square outline whatever the RGB fault; with
 ``PerceptionConfig.yaw_from_depth=False``, of the RGB blob itself.
 
+With ``PerceptionConfig.method="blob_centroid"`` the paper's naive RGB pipeline runs
+instead: blob centroids of the color mask, depth read at the centroid (see
+:func:`_detect_blob_centroid`). There a fault moves a detection (merged, eroded, spurious
+blobs) far more often than it removes one, as on the paper's real robot.
+
 A missed object is a result (NaN fields, or ``None`` for a color when both are missed),
 never an exception. The faulty RGB decides what is detected; depth stays clean (the paper
 injects faults into the RGB stream only).
@@ -119,6 +124,81 @@ def _depth_face(
     return backproject_pixels(K, world_T_cam, depth, np.stack([us, vs], axis=1))
 
 
+def _detect_blob_centroid(
+    on: np.ndarray,
+    depth: np.ndarray,
+    height: np.ndarray,
+    K: np.ndarray,
+    world_T_cam: np.ndarray,
+    cfg: PerceptionConfig,
+    scene: SceneConfig,
+    faces: np.ndarray | None,
+    color: str,
+    reasons: dict[str, str],
+) -> tuple[Detection | None, np.ndarray | None]:
+    """The paper's naive RGB detector for one color mask (``method="blob_centroid"``).
+
+    Every 8-connected blob of at least ``min_blob_px`` pixels is a candidate; the clean
+    height at its (rounded) pixel centroid names it a cube (nearer ``cube_size``) or a
+    cylinder (nearer ``cylinder_height``, which includes the table), and the largest of each
+    kind is kept. When only one kind is seen, the color's largest blob stands for the other
+    too (a detector that only knows colors has no better guess). The 3D point is the clean
+    depth at the centroid pixel, back-projected: a blob merged by blur or eroded by noise
+    gives a wrong point and a plan, not a missed detection. Returns (detection, faces).
+    """
+    n, labels, stats, cents = cv2.connectedComponentsWithStats(
+        on.astype(np.uint8), connectivity=cfg.blob_connectivity
+    )
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    keep = np.nonzero(areas >= cfg.min_blob_px)[0] + 1
+    if keep.size == 0:
+        why = f"no blob of >= {cfg.min_blob_px} px in the color mask"
+        reasons[f"{color}_cube"] = reasons[f"{color}_cylinder"] = why
+        return None, faces
+    h_img, w_img = on.shape
+    uv = np.rint(cents[keep]).astype(np.int64)
+    uv[:, 0] = np.clip(uv[:, 0], 0, w_img - 1)
+    uv[:, 1] = np.clip(uv[:, 1], 0, h_img - 1)
+    h = height[uv[:, 1], uv[:, 0]]
+    is_cube = np.abs(h - scene.cube_size) < np.abs(h - scene.cylinder_height)
+    order = np.argsort(-stats[keep, cv2.CC_STAT_AREA], kind="stable")
+    largest = int(order[0])
+    cubes = [int(i) for i in order if is_cube[i]]
+    cyls = [int(i) for i in order if not is_cube[i]]
+    i_cube = cubes[0] if cubes else largest
+    i_cyl = cyls[0] if cyls else largest
+    if not cubes:
+        reasons[f"{color}_cube"] = "no blob at cube height: the largest blob stands in"
+    if not cyls:
+        reasons[f"{color}_cylinder"] = "no blob at cylinder height: the largest blob stands in"
+
+    def point(i: int) -> tuple[np.ndarray, np.ndarray]:
+        px = uv[i : i + 1]
+        return cents[keep[i]].astype(np.float64), backproject_pixels(K, world_T_cam, depth, px)[0]
+
+    cube_px, cube_xyz = point(i_cube)
+    cyl_px, cyl_xyz = point(i_cyl)
+    vs, us = np.nonzero(labels == keep[i_cube])
+    blob = np.stack([us, vs], axis=1)
+    pts = backproject_pixels(K, world_T_cam, depth, blob)
+    if cfg.yaw_from_depth:
+        if faces is None:
+            band = np.abs(height - scene.cube_size) < cfg.height_tol
+            faces = cv2.connectedComponents(band.astype(np.uint8), connectivity=8)[1]
+        pts = _depth_face(faces, blob, K, world_T_cam, depth, pts)
+    det = Detection(
+        color=color,
+        cube_px=cube_px,
+        cube_xyz=cube_xyz,
+        cube_yaw=_yaw_mod90(pts[:, :2]),
+        cylinder_px=cyl_px,
+        cylinder_xyz=cyl_xyz,
+        cube_area_px=int(stats[keep[i_cube], cv2.CC_STAT_AREA]),
+        cylinder_area_px=int(stats[keep[i_cyl], cv2.CC_STAT_AREA]),
+    )
+    return det, faces
+
+
 def detect(
     rgb: np.ndarray,
     depth: np.ndarray,
@@ -141,6 +221,11 @@ def detect(
         m = hsv_mask(hsv, hue, cfg)
         on = m > 0
         masks[color] = on
+        if cfg.method == "blob_centroid":
+            dets[color], faces = _detect_blob_centroid(
+                on, depth, height, K, world_T_cam, cfg, scene, faces, color, reasons
+            )
+            continue
         cube_pts, why_cube = _best_blob(
             (on & cube_band).astype(np.uint8), cfg.min_cube_area_px, cfg
         )

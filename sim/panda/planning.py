@@ -376,12 +376,15 @@ class MotionPlanner:
             targets[i] = q
             q_prev = q
         q_pre, q_grasp, q_lift, q_preplace, q_place = targets
-        self.set_mode(holding=False, ignore=(tgt_cube,), support_ok=True)
+        trusted: tuple[int, ...] = (tgt_cube,)
+        if self.pcfg.approach_ignores_objects:
+            trusted = tuple(self.cube_geom.values()) + tuple(self.cyl_geom.values())
+        self.set_mode(holding=False, ignore=trusted, support_ok=True)
         approach = self._straight(q_pre, q_grasp)
         if not self._path_valid(approach):
             plan.reason = "collision_in_straight:approach"
             return plan
-        self.set_mode(holding=True, ignore=(tgt_cube,), support_ok=True)
+        self.set_mode(holding=True, ignore=trusted, support_ok=True)
         lift = self._straight(q_grasp, q_lift)
         if not self._path_valid(lift[1:]):
             plan.reason = "collision_in_straight:lift"
