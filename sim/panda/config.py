@@ -180,6 +180,7 @@ PROFILES: dict[str, tuple[str, ...]] = {
         "perception.median_px=0",
         "planner.approach_ignores_objects=true",
         "scene.cylinder_radius=0.04",
+        "perception.s_min=125",
     ),
 }
 
