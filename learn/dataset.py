@@ -392,3 +392,21 @@ class ConcatF2F(Dataset[dict[str, torch.Tensor]]):
     def close(self) -> None:
         for p in self.parts:
             p.close()
+
+
+def open_dataset(
+    paths: str | os.PathLike[str] | list[str] | list[os.PathLike[str]] | tuple[str, ...],
+    config: DataConfig | None = None,
+) -> F2FDataset | ConcatF2F:
+    """One file, or several as one :class:`ConcatF2F` (also a ``"a.h5+b.h5"`` string)."""
+    if isinstance(paths, (str, os.PathLike)):
+        paths = str(paths).split("+")
+    parts = [str(p) for p in paths]
+    if len(parts) == 1:
+        return F2FDataset(parts[0], config)
+    return ConcatF2F([F2FDataset(p, config) for p in parts])
+
+
+def joined_path(paths: str | list[str]) -> str:
+    """The ``"+"``-joined name of several files (what :func:`file_sha256` accepts)."""
+    return paths if isinstance(paths, str) else "+".join(str(p) for p in paths)

@@ -5,6 +5,7 @@ Examples::
     f2f evaluate --checkpoint runs/mfp --data combination.h5
     f2f evaluate --checkpoint runs/mfp --data noise.h5 --split all --json noise_eval.json
     f2f evaluate --checkpoint runs/aead --data blur.h5 --timing-batches 0
+    f2f evaluate --checkpoint runs/comb_mfp --data blur.h5 noise.h5   # Combination
 
 On the file the model was trained on (same SHA-256), ``--split test`` (default) evaluates
 the held-out test samples recorded in the checkpoint; on any other file every sample is
@@ -29,7 +30,7 @@ import torch
 from torch.utils.data import DataLoader, Subset
 
 from learn.checkpoint import load_checkpoint
-from learn.dataset import DataConfig, F2FDataset, collate, file_sha256
+from learn.dataset import DataConfig, collate, file_sha256, joined_path, open_dataset
 from learn.metrics import binary_metrics, format_table
 from learn.models.aead import AEAD
 from learn.models.base import FailurePredictor, example_inputs
@@ -78,7 +79,7 @@ def evaluate(checkpoint: str, data: str, split: str = "test", batch_size: int = 
     dev = resolve_device(device)
     model = ck.model.to(dev)
     anomaly = isinstance(model, AEAD)
-    ds = F2FDataset(data, data_config_of(ck.train_config, with_clean=anomaly))
+    ds = open_dataset(data, data_config_of(ck.train_config, with_clean=anomaly))
     sha = file_sha256(data)
     idx: np.ndarray
     if split != "all" and sha == ck.data_sha256:
@@ -109,7 +110,9 @@ def evaluate(checkpoint: str, data: str, split: str = "test", batch_size: int = 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint", required=True, help="run directory with model.pt")
-    parser.add_argument("--data", required=True, help="f2f HDF5 dataset")
+    parser.add_argument("--data", required=True, nargs="+",
+                        help="f2f HDF5 dataset; several files are evaluated as one "
+                             "(a Combination checkpoint on its Blur and Noise files)")
     parser.add_argument("--split", choices=["test", "val", "train", "all"], default="test")
     parser.add_argument("--json", help="write the result here (default: CHECKPOINT/eval.json)")
     parser.add_argument("--batch-size", type=int, default=64)
@@ -123,6 +126,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     set_threads(args.threads)
+    args.data = joined_path(args.data)
     result = evaluate(args.checkpoint, args.data, args.split, args.batch_size, args.device)
     if args.timing_batches > 0:
         devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])

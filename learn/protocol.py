@@ -6,6 +6,7 @@ Examples::
         --models mfp fino paad cui --seeds 0 1 2 --epochs 6 --height 60 --width 80
     python -m learn.protocol --data combination.h5 --out runs/paper --paper   # 50 epochs,
                                                                               # 240x320
+    python -m learn.protocol --merge runs/a runs/b --out runs/all   # one table of both
 
 Every model gets the same protocol (split, epochs, resolution, subset, optimizer) and the
 split is the same for all (``--split-seed``); only the training seed changes across
@@ -28,6 +29,7 @@ from typing import Any
 from learn.dataset import ConcatF2F, DataConfig, F2FDataset
 from learn.models.registry import MODEL_NAMES
 from learn.train import TrainConfig, train
+from sim.errors import InvalidParameterError
 
 log = logging.getLogger(__name__)
 
@@ -63,7 +65,7 @@ def to_markdown(summary: dict[str, dict[str, dict[str, float]]], protocol: str) 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--data", nargs="+", required=True)
+    parser.add_argument("--data", nargs="+", help="f2f HDF5 files, one dataset each")
     parser.add_argument("--out", required=True)
     parser.add_argument("--models", nargs="+", default=["mfp", "fino", "paad", "cui"],
                         choices=MODEL_NAMES)
@@ -82,11 +84,44 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run on the files together only")
     parser.add_argument("--threads", type=int, default=0,
                         help="torch CPU threads (0: all cores; 1 is faster on a busy machine)")
+    parser.add_argument("--merge", nargs="+", metavar="RUN_DIR",
+                        help="only merge the summary.json of these protocol outputs (e.g. one "
+                             "per process) into --out; trains nothing")
     parser.add_argument("--paper", action="store_true",
                         help="the paper's protocol: 50 epochs at 240x320 on all samples")
 
 
+def merge(dirs: list[str], out: Path) -> str:
+    """Merge protocol outputs (same protocol, disjoint runs) into ``out``; the markdown."""
+    runs: list[dict[str, Any]] = []
+    protocols = set()
+    for d in dirs:
+        p = Path(d) / "summary.json"
+        if not p.is_file():
+            raise InvalidParameterError(f"{p} not found: pass directories written by "
+                                        "python -m learn.protocol --out DIR")
+        doc = json.loads(p.read_text())
+        protocols.add(doc["protocol"].split(", seeds")[0])
+        runs += doc["runs"]
+    if len(protocols) != 1:
+        raise InvalidParameterError(f"these outputs ran different protocols: {sorted(protocols)}")
+    seeds = sorted({int(r["config"]["seed"]) for r in runs})
+    protocol = f"{protocols.pop()}, seeds {seeds}"
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarize(runs)
+    (out / "summary.json").write_text(json.dumps({"protocol": protocol, "summary": summary,
+                                                  "runs": runs}, indent=2, default=str))
+    md = to_markdown(summary, protocol)
+    (out / "summary.md").write_text(md + "\n")
+    return md
+
+
 def main(args: argparse.Namespace) -> int:
+    if args.merge:
+        print(merge(args.merge, Path(args.out)))
+        return 0
+    if not args.data:
+        raise InvalidParameterError("--data FILE [FILE ...] is required (or --merge DIR ...)")
     if args.paper:
         args.epochs, args.height, args.width, args.max_samples = 50, 240, 320, 0
         args.lr, args.batch_size = 5e-5, 32

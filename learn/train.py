@@ -49,6 +49,8 @@ from learn.dataset import (
     F2FDataset,
     collate,
     file_sha256,
+    joined_path,
+    open_dataset,
     split_indices,
 )
 from learn.metrics import best_f1_threshold, binary_metrics, format_table
@@ -219,7 +221,7 @@ def train(cfg: TrainConfig, data_path: str | os.PathLike[str], out: str | os.Pat
             dataclasses.replace(cfg.data, cache=False):
         raise InvalidParameterError("the dataset passed to train() has another DataConfig")
     ds: F2FDataset | ConcatF2F = (dataset if dataset is not None
-                                  else F2FDataset(data_path, cfg.data))
+                                  else open_dataset(data_path, cfg.data))
     split = make_split(ds, cfg)
     if len(split["train"]) == 0 or len(split["val"]) == 0 or len(split["test"]) == 0:
         raise InvalidParameterError(f"split too small: { {k: len(v) for k, v in split.items()} }"
@@ -326,7 +328,9 @@ def train(cfg: TrainConfig, data_path: str | os.PathLike[str], out: str | os.Pat
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     d = TrainConfig()
     parser.add_argument("--model", required=True, choices=MODEL_NAMES)
-    parser.add_argument("--data", required=True, help="f2f HDF5 dataset")
+    parser.add_argument("--data", required=True, nargs="+",
+                        help="f2f HDF5 dataset; several files train on them together "
+                             "(the paper's Combination = Blur + Noise)")
     parser.add_argument("--out", required=True, help="run directory (model.pt, metrics.csv)")
     parser.add_argument("--epochs", type=int, default=d.epochs)
     parser.add_argument("--batch-size", type=int, default=d.batch_size)
@@ -381,8 +385,9 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
 
 def main(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
-    result = train(cfg, args.data, args.out, progress=not args.no_progress)
-    print(format_table(result, f"{cfg.model} on {args.data}: test split "
+    data = joined_path(args.data)
+    result = train(cfg, data, args.out, progress=not args.no_progress)
+    print(format_table(result, f"{cfg.model} on {data}: test split "
                                f"(epoch {result['selected_epoch']} selected on validation)"))
     print(json.dumps({k: result[k] for k in ("precision", "recall", "f1", "roc_auc", "pr_auc",
                                              "confusion_matrix")}))

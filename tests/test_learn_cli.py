@@ -62,3 +62,38 @@ def test_bad_model_field_is_an_error(runs: dict[str, Path]) -> None:
     rc = f2f(["train", "--model", "mfp", "--data", str(runs["data"]), "--out",
               str(runs["mfp"].parent / "bad"), *COMMON, "--set", "model.nope=1"])
     assert rc == 2
+
+
+def test_train_and_evaluate_on_several_files(runs: dict[str, Path], tmp_path: Path) -> None:
+    """The Combination: --data A B trains on both; evaluate on A B reuses the test split."""
+    other = tmp_path / "other.h5"
+    write_synthetic_dataset(other, n=30, seed=5, height=96, width=128)
+    out = tmp_path / "comb"
+    assert f2f(["train", "--model", "mfp", "--data", str(runs["data"]), str(other), "--out",
+                str(out), *COMMON]) == 0
+    res = json.loads((out / "test_metrics.json").read_text())
+    assert res["n_test"] == 14  # 20% of 70
+    assert f2f(["evaluate", "--checkpoint", str(out), "--data", str(runs["data"]), str(other),
+                "--json", str(tmp_path / "e.json"), "--timing-batches", "0"]) == 0
+    ev = json.loads((tmp_path / "e.json").read_text())
+    assert ev["split"] == "test" and ev["trained_on_this_file"] and ev["n"] == 14
+    assert ev["f1"] == pytest.approx(res["f1"])
+
+
+def test_protocol_merge(runs: dict[str, Path], tmp_path: Path) -> None:
+    import argparse
+
+    from learn import protocol
+
+    p = argparse.ArgumentParser()
+    protocol.add_arguments(p)
+    base = ["--data", str(runs["data"]), "--models", "mfp", "--epochs", "1", "--height", "48",
+            "--width", "64", "--batch-size", "8", "--point-source", "xyz"]
+    for s in ("0", "1"):
+        assert protocol.main(p.parse_args(base + ["--seeds", s, "--out", str(tmp_path / s)])) == 0
+    assert protocol.main(p.parse_args(["--merge", str(tmp_path / "0"), str(tmp_path / "1"),
+                                       "--out", str(tmp_path / "m")])) == 0
+    doc = json.loads((tmp_path / "m" / "summary.json").read_text())
+    assert doc["summary"]["tiny"]["mfp"]["n"] == 2 and doc["protocol"].endswith("seeds [0, 1]")
+    with pytest.raises(Exception, match="not found"):
+        protocol.merge([str(tmp_path / "nope")], tmp_path / "x")
