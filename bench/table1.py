@@ -89,7 +89,8 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 def load(files: list[Path]) -> dict[str, dict[str, np.ndarray]]:
     """Per fault: parameter values, failure and failure_clean flags over all files."""
-    acc: dict[str, dict[str, list[float]]] = {f: {"x": [], "y": [], "yc": []} for f in BINS}
+    acc: dict[str, dict[str, list[float]]] = {f: {"x": [], "y": [], "yc": [], "plan": []}
+                                              for f in BINS}
     for path in files:
         try:
             with h5py.File(path, "r") as f:
@@ -98,10 +99,11 @@ def load(files: list[Path]) -> dict[str, dict[str, np.ndarray]]:
                 params = g["fault_params"].asstr()[:]
                 fail = g["failure"][:]
                 fail_clean = g["failure_clean"][:]
+                planned = g["waypoints_len"][:] > 0
         except (OSError, KeyError) as e:
             raise DatasetError(f"{path}: not a readable f2f dataset ({e}); check it with "
                                "`f2f validate`") from None
-        for t, p, y, yc in zip(types, params, fail, fail_clean):
+        for t, p, y, yc, w in zip(types, params, fail, fail_clean, planned):
             if t not in BINS:
                 continue
             pd = json.loads(p)
@@ -110,6 +112,7 @@ def load(files: list[Path]) -> dict[str, dict[str, np.ndarray]]:
             acc[t]["x"].append(float(pd[BINS[t][0]]))
             acc[t]["y"].append(float(y))
             acc[t]["yc"].append(float(yc))
+            acc[t]["plan"].append(float(w))
     return {f: {k: np.asarray(v) for k, v in d.items()} for f, d in acc.items()}
 
 
@@ -142,6 +145,13 @@ def checks(rows: list[BinRow]) -> list[tuple[str, bool]]:
         out.append((f"{LABEL[fault]} in {r.label()}: {100 * r.rate:.1f}% in "
                     f"[{100 * lo:g}%, {100 * hi:g}%]", lo <= r.rate <= hi))
     return out
+
+
+def plan_shares(files: list[Path]) -> dict[str, tuple[int, int]]:
+    """Per fault: (failures that had a plan, failures). A low share is a label leak: a
+    predictor then tells failures from the empty waypoints alone (docs/dataset.md)."""
+    data = load(files)
+    return {f: (int((d["y"] * d["plan"]).sum()), int(d["y"].sum())) for f, d in data.items()}
 
 
 def format_table(rows: list[BinRow]) -> str:
@@ -209,6 +219,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     rows = table(list(args.files))
     print(format_table(rows))
+    print()
+    for fault, (k, n) in plan_shares(list(args.files)).items():
+        if n:
+            print(f"{LABEL[fault].split(',')[0]}: {k} of {n} failures had a plan "
+                  f"({100 * k / n:.1f}%; low = failures readable off empty waypoints)")
     results = checks(rows)
     print()
     for text, ok in results:
