@@ -141,3 +141,22 @@ def test_scene_xml_round_trips() -> None:
         ref.nmocap,
         ref.nu,
     )
+
+
+def test_stuck_layout_restarts_instead_of_stopping_a_job(monkeypatch: pytest.MonkeyPatch
+                                                         ) -> None:
+    """Sample 1042 of job seed 11 paints itself into a corner on its first placement."""
+    import sim.panda.scene as scene
+    from sim.errors import InvalidParameterError
+
+    rng_seed = [861599532, 0]
+    lay = sample_layout(SceneConfig(), np.random.default_rng(rng_seed))
+    pts = np.concatenate([lay.cube_xy, lay.cylinder_xy])
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=-1) + np.eye(len(pts))
+    assert d.min() >= SceneConfig().min_spacing
+    monkeypatch.setattr(scene, "LAYOUT_RESTARTS", 0)
+    with pytest.raises(InvalidParameterError, match="min_spacing"):
+        sample_layout(SceneConfig(), np.random.default_rng(rng_seed))
+    with pytest.raises(InvalidParameterError, match="enlarge the area"):
+        sample_layout(SceneConfig(min_spacing=0.3, layout_max_tries=50),
+                      np.random.default_rng(0))

@@ -47,11 +47,17 @@ def color_rgb(cfg: SceneConfig) -> dict[str, tuple[float, float, float]]:
     return dict(cfg.rgb)
 
 
+LAYOUT_RESTARTS = 20  # fresh placements tried after the first one gets stuck
+
+
 def sample_layout(cfg: SceneConfig, rng: np.random.Generator) -> Layout:
     """Random layout: 2 objects per color, uniform in the area, min center spacing.
 
     Cube and cylinder centers: =U(area_x) x U(area_y), rejected while closer than
-    ``min_spacing`` to any object already placed. Cube yaw: =U(-pi/4, pi/4).
+    ``min_spacing`` to any object already placed. Cube yaw: =U(-pi/4, pi/4). Sequential
+    placement can paint itself into a corner (no room left for the last objects): after
+    ``layout_max_tries`` draws the placement restarts from scratch on the same stream, up
+    to ``LAYOUT_RESTARTS`` times, so a seed that places at once keeps its layout.
     """
     colors = tuple(name for name, _ in cfg.rgb)
     n = 2 * len(colors)
@@ -59,13 +65,16 @@ def sample_layout(cfg: SceneConfig, rng: np.random.Generator) -> Layout:
     hi = np.array([cfg.area_x[1], cfg.area_y[1]])
     pts: list[np.ndarray] = []
     tries = 0
+    restarts = 0
     while len(pts) < n:
         tries += 1
-        if tries > cfg.layout_max_tries:
+        if tries > cfg.layout_max_tries and restarts < LAYOUT_RESTARTS:
+            pts, tries, restarts = [], 1, restarts + 1
+        elif tries > cfg.layout_max_tries:
             raise InvalidParameterError(
                 f"Could not place {n} objects {cfg.min_spacing} m apart in area x={cfg.area_x},"
-                f" y={cfg.area_y} within {cfg.layout_max_tries} draws; enlarge the area or reduce"
-                " scene.min_spacing."
+                f" y={cfg.area_y} in {LAYOUT_RESTARTS + 1} attempts of {cfg.layout_max_tries}"
+                " draws; enlarge the area or reduce scene.min_spacing."
             )
         p = rng.uniform(lo, hi)
         if all(np.linalg.norm(p - q) >= cfg.min_spacing for q in pts):
