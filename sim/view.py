@@ -5,6 +5,7 @@ Examples::
     f2f view --scene panda --seed 0 --out panda.png    # wrist (look pose) | overview, labeled
     f2f view --scene panda --seed 3 --out panda.mp4    # the episode from the overview camera
     f2f view --scene panda --seed 3 --out blur.png --blur 60
+    f2f view --profile naive_rgb --seed 1003 --noise 3.0 --out noise.png
 
 The PNG shows the wrist image used for detection (with the target mask inset and the pick
 and place points) beside the overview camera at the end of the round, with the outcome.
@@ -14,11 +15,16 @@ from __future__ import annotations
 
 import argparse
 import logging
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from sim.errors import InvalidNameError, InvalidParameterError
+
+if TYPE_CHECKING:
+    from sim.panda.episode import PandaSim
 
 log = logging.getLogger(__name__)
 SCENES = ("panda",)
@@ -29,6 +35,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="sample seed (layout, target, planner)")
     parser.add_argument("--out", required=True, help="output file: .png (stills) or .mp4 (episode)")
     parser.add_argument("--blur", type=int, default=0, help="box-blur the detection image, K px")
+    parser.add_argument("--noise", type=float, default=0.0,
+                        help="the paper's uint8_wrap Gaussian noise on the detection image, sigma")
+    parser.add_argument("--profile", default="calibrated",
+                        help="scene profile (calibrated, naive_rgb; see f2f generate --help)")
     parser.add_argument("--fps", type=int, default=30, help="MP4 frame rate")
 
 
@@ -41,21 +51,42 @@ def _annotate(img: np.ndarray, text: str) -> np.ndarray:
     return out
 
 
-def panda_png(seed: int, out: Path, blur: int = 0) -> str:
+def _transform(blur: int = 0, noise: float = 0.0) -> Callable[..., np.ndarray] | None:
+    """The detection-image fault of ``--blur`` then ``--noise`` (None: clean)."""
+    import faults
+
+    steps = []
+    if blur > 0:
+        steps.append(faults.make_transform("blur", k=int(blur)))
+    if noise > 0:
+        steps.append(faults.make_transform("gaussian_noise", sigma=float(noise),
+                                           mode="uint8_wrap"))
+    if not steps:
+        return None
+
+    def tf(rgb: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        for step in steps:
+            rgb = np.asarray(step(rgb, rng))
+        return rgb
+
+    return tf
+
+
+def _sim(profile: str = "calibrated") -> PandaSim:
+    from sim.config import apply_overrides
+    from sim.panda.config import PandaConfig, profile_overrides
+    from sim.panda.episode import PandaSim
+
+    return PandaSim(apply_overrides(PandaConfig(), profile_overrides(profile)))
+
+
+def panda_png(seed: int, out: Path, blur: int = 0, noise: float = 0.0,
+              profile: str = "calibrated") -> str:
     """Write wrist | overview PNG of one round; returns the outcome name."""
     import cv2
 
-    from sim.panda.episode import PandaSim
-
-    tf = None
-    if blur > 0:
-        k = int(blur)
-
-        def tf(rgb: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-            return np.asarray(cv2.blur(rgb, (k, k)))
-
-    sim = PandaSim()
-    res = sim.run(seed, image_transform=tf)
+    sim = _sim(profile)
+    res = sim.run(seed, image_transform=_transform(blur, noise))
     wrist = res.faulty_rgb.copy()
     h, w = wrist.shape[:2]
     inset = cv2.resize(res.mask, (w // 4, h // 4), interpolation=cv2.INTER_AREA)
@@ -79,23 +110,14 @@ def panda_png(seed: int, out: Path, blur: int = 0) -> str:
     return res.outcome.value
 
 
-def panda_mp4(seed: int, out: Path, fps: int = 30, blur: int = 0) -> str:
+def panda_mp4(seed: int, out: Path, fps: int = 30, blur: int = 0, noise: float = 0.0,
+              profile: str = "calibrated") -> str:
     """Write an MP4 of the round from the overview camera; returns the outcome name."""
-    import cv2
     import imageio.v2 as imageio
     import mujoco
 
-    from sim.panda.episode import PandaSim
-
-    sim = PandaSim()
-    tf = None
-    if blur > 0:
-        k = int(blur)
-
-        def tf(rgb: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-            return np.asarray(cv2.blur(rgb, (k, k)))
-
-    res = sim.run(seed, image_transform=tf)  # the outcome; then replay for frames
+    sim = _sim(profile)
+    res = sim.run(seed, image_transform=_transform(blur, noise))  # outcome; replay for frames
     sim.reset(seed)
     frames: list[np.ndarray] = []
     if len(res.waypoints):
@@ -135,9 +157,9 @@ def main(args: argparse.Namespace) -> int:
     out = Path(args.out)
     suffix = out.suffix.lower()
     if suffix == ".png":
-        outcome = panda_png(args.seed, out, args.blur)
+        outcome = panda_png(args.seed, out, args.blur, args.noise, args.profile)
     elif suffix == ".mp4":
-        outcome = panda_mp4(args.seed, out, args.fps, args.blur)
+        outcome = panda_mp4(args.seed, out, args.fps, args.blur, args.noise, args.profile)
     else:
         raise InvalidParameterError(f"--out must end in .png or .mp4, got {out.name!r}.")
     log.info("seed %d: %s -> %s", args.seed, outcome, out)

@@ -34,3 +34,21 @@ def test_view_mp4(tmp_path: Path) -> None:
 def test_view_rejects_unknown_scene_and_suffix(tmp_path: Path) -> None:
     assert main(["view", "--scene", "nope", "--out", str(tmp_path / "x.png")]) == 2
     assert main(["view", "--out", str(tmp_path / "x.gif")]) == 2
+
+
+def test_view_reproduces_a_dataset_failure(tmp_path: Path, caplog: pytest.LogCaptureFixture
+                                           ) -> None:
+    """Sample 0 of `f2f generate --profile naive_rgb --preset blur --seed 11` (K 67): the
+    cube's blob is gone, the cylinder's stands in, the gripper hits the cylinder."""
+    import logging
+
+    from datagen.sample import draw_fault, sample_seed
+
+    seed = sample_seed(11, 0)
+    k = draw_fault("blur", seed).params["k"]
+    out = tmp_path / "blur.png"
+    with caplog.at_level(logging.INFO, logger="sim.view"):
+        assert main(["view", "--profile", "naive_rgb", "--seed", str(seed), "--blur", str(k),
+                     "--out", str(out)]) == 0
+    assert "collision" in caplog.text
+    assert main(["view", "--profile", "nope", "--out", str(out)]) == 2
