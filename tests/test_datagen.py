@@ -280,3 +280,28 @@ def test_table1_prints_and_plots(ref: Path, workdir: Path) -> None:
     assert r.returncode == 0, r.stderr
     assert "Blur, K" in r.stdout and "Noise, V" in r.stdout and "46.54%" in r.stdout
     assert png.stat().st_size > 10_000
+
+
+def test_plan_share_matches_the_file(ref: Path) -> None:
+    from bench.table1 import plan_shares
+
+    with h5py.File(ref, "r") as f:
+        g = f[schema.SAMPLES]
+        y, w = g["failure"][:].astype(bool), g["waypoints_len"][:] > 0
+        types = g["fault_type"].asstr()[:]
+    shares = plan_shares([ref])
+    for fault, (k, n) in shares.items():
+        sel = types == fault
+        assert n == int(y[sel].sum()) and k == int((y & w)[sel].sum())
+
+
+def test_profiles_resolve_before_overrides() -> None:
+    from sim.errors import InvalidNameError
+
+    spec = make_spec(scene="panda", preset="blur", n=2, seed=0, profile="naive_rgb",
+                     overrides=("perception.s_min=110",))
+    assert spec.panda.perception.method == "blob_centroid"
+    assert spec.panda.perception.s_min == 110  # --set wins over the profile
+    assert spec.panda.scene.cylinder_radius == 0.04
+    with pytest.raises(InvalidNameError, match="available profiles"):
+        make_spec(scene="panda", preset="blur", n=2, seed=0, profile="nope")
