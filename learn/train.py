@@ -18,9 +18,12 @@ weights, full config, data hash, split), ``OUT/metrics.csv`` (per epoch) and
 ``OUT/test_metrics.json``.
 
 AEAD: trained on clean frames of the train split only (pixel MSE); the kept epoch has the
-lowest validation reconstruction loss; the anomaly threshold is the ``--quantile`` of the
-validation clean frames' errors (``--threshold quantile``, default, needs no faulty data),
-or the max-F1 threshold on validation faulty-vs-clean frames (``--threshold max_f1``).
+lowest validation reconstruction loss. Anomaly threshold, from validation data only:
+``--threshold two_sided`` (default, needs no faulty data) flags a frame whose log
+reconstruction error is unusually high *or low* (``--quantile`` of |log error - median|
+over clean validation frames); ``quantile`` is the paper's one-sided rule (the
+``--quantile`` of clean validation errors); ``max_f1`` the best-F1 threshold on validation
+faulty-vs-clean frames.
 """
 
 from __future__ import annotations
@@ -80,7 +83,10 @@ class TrainConfig:
     num_workers: int = 0
     threads: int = 0  # torch CPU threads; 0: all cores
     device: str = "auto"
-    threshold: Literal["quantile", "max_f1", "two_sided"] = "quantile"  # AEAD threshold rule
+    # AEAD threshold rule. two_sided (default): measured ROC AUC 1.0 on sim Blur and Noise,
+    # where the paper's one-sided "quantile" rule scored 0.0 (faulty frames reconstruct
+    # *better*: docs/models.md, AEAD on sim data); the paper's rule stays one option away.
+    threshold: Literal["quantile", "max_f1", "two_sided"] = "two_sided"
     quantile: float = 0.99  # AEAD: quantile of validation clean errors
     data: DataConfig = DataConfig()
     model_fields: tuple[tuple[str, Any], ...] = ()  # extra model config fields (--set model.x=)

@@ -38,7 +38,7 @@ def test_train_writes_checkpoint_csv_and_test_metrics(runs: dict[str, Path]) -> 
     assert not set(split["test"]) & (set(split["train"]) | set(split["val"]))
     assert ck.train_config["data"]["height"] == 48
     ae = load_checkpoint(runs["aead"])
-    assert ae.extra["threshold_rule"] == "quantile" and float(ae.model.threshold) > 0
+    assert ae.extra["threshold_rule"] == "two_sided" and float(ae.model.threshold) > 0
 
 
 def test_evaluate_and_predict(runs: dict[str, Path], capsys: pytest.CaptureFixture[str]
