@@ -25,7 +25,7 @@ from datagen.presets import NO_FAULT, FaultDraw, get_preset
 from datagen.schema import make_row
 from sim.config import apply_overrides, to_dict
 from sim.errors import InvalidParameterError
-from sim.panda.config import PandaConfig
+from sim.panda.config import PandaConfig, profile_overrides
 from sim.panda.types import Detection, EpisodeResult
 
 Counterfactual = Literal["auto", "always"]
@@ -94,8 +94,6 @@ def make_spec(
         raise InvalidParameterError(f"--seed must be a non-negative integer, got {seed}")
     if wmax < 1:
         raise InvalidParameterError(f"--wmax must be at least 1, got {wmax}")
-    from sim.panda.config import profile_overrides
-
     cfg = apply_overrides(PandaConfig(), profile_overrides(profile) + tuple(overrides))
     return JobSpec(scene, preset, n, seed, cfg, wmax, compression, counterfactual)
 

@@ -25,6 +25,8 @@ injects faults into the RGB stream only).
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -124,6 +126,21 @@ def _depth_face(
     return backproject_pixels(K, world_T_cam, depth, np.stack([us, vs], axis=1))
 
 
+def _cube_yaw(
+    blob: np.ndarray,
+    pts: np.ndarray,
+    faces: Callable[[], np.ndarray],
+    K: np.ndarray,
+    world_T_cam: np.ndarray,
+    depth: np.ndarray,
+    cfg: PerceptionConfig,
+) -> float:
+    """Cube yaw of a blob (pixels ``blob``, world points ``pts``); see the module docstring."""
+    if cfg.yaw_from_depth:
+        pts = _depth_face(faces(), blob, K, world_T_cam, depth, pts)
+    return _yaw_mod90(pts[:, :2])
+
+
 def _detect_blob_centroid(
     on: np.ndarray,
     depth: np.ndarray,
@@ -132,10 +149,10 @@ def _detect_blob_centroid(
     world_T_cam: np.ndarray,
     cfg: PerceptionConfig,
     scene: SceneConfig,
-    faces: np.ndarray | None,
+    faces: Callable[[], np.ndarray],
     color: str,
     reasons: dict[str, str],
-) -> tuple[Detection | None, np.ndarray | None]:
+) -> Detection | None:
     """The paper's naive RGB detector for one color mask (``method="blob_centroid"``).
 
     Every 8-connected blob of at least ``min_blob_px`` pixels is a candidate; the clean
@@ -144,9 +161,9 @@ def _detect_blob_centroid(
     kind is kept. When only one kind is seen, the color's largest blob stands for the other
     too (a detector that only knows colors has no better guess). The 3D point is the clean
     depth at the centroid pixel, back-projected: a blob merged by blur or eroded by noise
-    gives a wrong point and a plan, not a missed detection. Returns (detection, faces).
+    gives a wrong point and a plan, not a missed detection.
     """
-    n, labels, stats, cents = cv2.connectedComponentsWithStats(
+    _, labels, stats, cents = cv2.connectedComponentsWithStats(
         on.astype(np.uint8), connectivity=cfg.blob_connectivity
     )
     areas = stats[1:, cv2.CC_STAT_AREA]
@@ -154,7 +171,7 @@ def _detect_blob_centroid(
     if keep.size == 0:
         why = f"no blob of >= {cfg.min_blob_px} px in the color mask"
         reasons[f"{color}_cube"] = reasons[f"{color}_cylinder"] = why
-        return None, faces
+        return None
     h_img, w_img = on.shape
     uv = np.rint(cents[keep]).astype(np.int64)
     uv[:, 0] = np.clip(uv[:, 0], 0, w_img - 1)
@@ -181,22 +198,16 @@ def _detect_blob_centroid(
     vs, us = np.nonzero(labels == keep[i_cube])
     blob = np.stack([us, vs], axis=1)
     pts = backproject_pixels(K, world_T_cam, depth, blob)
-    if cfg.yaw_from_depth:
-        if faces is None:
-            band = np.abs(height - scene.cube_size) < cfg.height_tol
-            faces = cv2.connectedComponents(band.astype(np.uint8), connectivity=8)[1]
-        pts = _depth_face(faces, blob, K, world_T_cam, depth, pts)
-    det = Detection(
+    return Detection(
         color=color,
         cube_px=cube_px,
         cube_xyz=cube_xyz,
-        cube_yaw=_yaw_mod90(pts[:, :2]),
+        cube_yaw=_cube_yaw(blob, pts, faces, K, world_T_cam, depth, cfg),
         cylinder_px=cyl_px,
         cylinder_xyz=cyl_xyz,
         cube_area_px=int(stats[keep[i_cube], cv2.CC_STAT_AREA]),
         cylinder_area_px=int(stats[keep[i_cyl], cv2.CC_STAT_AREA]),
     )
-    return det, faces
 
 
 def detect(
@@ -213,7 +224,11 @@ def detect(
     height = height_map(K, world_T_cam, depth) - scene.table_height  # (H, W) [m], clean depth
     cube_band = np.abs(height - scene.cube_size) < cfg.height_tol
     cyl_band = np.abs(height - scene.cylinder_height) < cfg.height_tol
-    faces: np.ndarray | None = None  # connected components of the cube-height band
+
+    @functools.cache
+    def faces() -> np.ndarray:  # components of the cube-height band, computed on first use
+        return np.asarray(cv2.connectedComponents(cube_band.astype(np.uint8), connectivity=8)[1])
+
     masks: dict[str, np.ndarray] = {}
     dets: dict[str, Detection | None] = {}
     reasons: dict[str, str] = {}
@@ -222,7 +237,7 @@ def detect(
         on = m > 0
         masks[color] = on
         if cfg.method == "blob_centroid":
-            dets[color], faces = _detect_blob_centroid(
+            dets[color] = _detect_blob_centroid(
                 on, depth, height, K, world_T_cam, cfg, scene, faces, color, reasons
             )
             continue
@@ -242,12 +257,8 @@ def detect(
         if cube_pts is not None:
             p = backproject_pixels(K, world_T_cam, depth, cube_pts)
             cube_px, cube_xyz = cube_pts.mean(axis=0), p.mean(axis=0)
-            yaw_pts = p
-            if cfg.yaw_from_depth:
-                if faces is None:
-                    faces = cv2.connectedComponents(cube_band.astype(np.uint8), connectivity=8)[1]
-                yaw_pts = _depth_face(faces, cube_pts, K, world_T_cam, depth, p)
-            cube_yaw, cube_area = _yaw_mod90(yaw_pts[:, :2]), len(cube_pts)
+            cube_yaw = _cube_yaw(cube_pts, p, faces, K, world_T_cam, depth, cfg)
+            cube_area = len(cube_pts)
         else:
             cube_px, cube_xyz, cube_yaw, cube_area = _NAN2.copy(), _NAN3.copy(), float("nan"), 0
         if cyl_pts is not None:
