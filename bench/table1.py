@@ -116,9 +116,11 @@ def load(files: list[Path]) -> dict[str, dict[str, np.ndarray]]:
     return {f: {k: np.asarray(v) for k, v in d.items()} for f, d in acc.items()}
 
 
-def table(files: list[Path]) -> list[BinRow]:
-    """Table I rows (every bin of every fault, empty bins included)."""
-    data = load(files)
+def table(files: list[Path], data: dict[str, dict[str, np.ndarray]] | None = None
+          ) -> list[BinRow]:
+    """Table I rows (every bin of every fault, empty bins included); ``data``: ``load(files)``
+    when the caller already has it."""
+    data = load(files) if data is None else data
     rows = []
     for fault, (_, bins) in BINS.items():
         x, y, yc = data[fault]["x"], data[fault]["y"], data[fault]["yc"]
@@ -147,10 +149,10 @@ def checks(rows: list[BinRow]) -> list[tuple[str, bool]]:
     return out
 
 
-def plan_shares(files: list[Path]) -> dict[str, tuple[int, int]]:
-    """Per fault: (failures that had a plan, failures). A low share is a label leak: a
-    predictor then tells failures from the empty waypoints alone (docs/dataset.md)."""
-    data = load(files)
+def plan_shares(data: dict[str, dict[str, np.ndarray]]) -> dict[str, tuple[int, int]]:
+    """Per fault of ``load(files)``: (failures that had a plan, failures). A low share is a
+    label leak: a predictor then tells failures from the empty waypoints alone
+    (docs/dataset.md)."""
     return {f: (int((d["y"] * d["plan"]).sum()), int(d["y"].sum())) for f, d in data.items()}
 
 
@@ -217,10 +219,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    rows = table(list(args.files))
+    data = load(list(args.files))
+    rows = table(list(args.files), data)
     print(format_table(rows))
     print()
-    for fault, (k, n) in plan_shares(list(args.files)).items():
+    for fault, (k, n) in plan_shares(data).items():
         if n:
             print(f"{LABEL[fault].split(',')[0]}: {k} of {n} failures had a plan "
                   f"({100 * k / n:.1f}%; low = failures readable off empty waypoints)")

@@ -283,13 +283,13 @@ def test_table1_prints_and_plots(ref: Path, workdir: Path) -> None:
 
 
 def test_plan_share_matches_the_file(ref: Path) -> None:
-    from bench.table1 import plan_shares
+    from bench.table1 import load, plan_shares
 
     with h5py.File(ref, "r") as f:
         g = f[schema.SAMPLES]
         y, w = g["failure"][:].astype(bool), g["waypoints_len"][:] > 0
         types = g["fault_type"].asstr()[:]
-    shares = plan_shares([ref])
+    shares = plan_shares(load([ref]))
     for fault, (k, n) in shares.items():
         sel = types == fault
         assert n == int(y[sel].sum()) and k == int((y & w)[sel].sum())
