@@ -55,21 +55,13 @@ def _transform(blur: int = 0, noise: float = 0.0) -> Callable[..., np.ndarray] |
     """The detection-image fault of ``--blur`` then ``--noise`` (None: clean)."""
     import faults
 
-    steps = []
+    events = []
     if blur > 0:
-        steps.append(faults.make_transform("blur", k=int(blur)))
+        events.append(faults.FaultEvent("blur", {"k": int(blur)}))
     if noise > 0:
-        steps.append(faults.make_transform("gaussian_noise", sigma=float(noise),
-                                           mode="uint8_wrap"))
-    if not steps:
-        return None
-
-    def tf(rgb: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        for step in steps:
-            rgb = np.asarray(step(rgb, rng))
-        return rgb
-
-    return tf
+        events.append(faults.FaultEvent("gaussian_noise",
+                                        {"sigma": float(noise), "mode": "uint8_wrap"}))
+    return faults.FaultSchedule(events).as_transform() if events else None
 
 
 def _sim(profile: str = "calibrated") -> PandaSim:
