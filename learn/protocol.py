@@ -7,6 +7,7 @@ Examples::
     python -m learn.protocol --data combination.h5 --out runs/paper --paper   # 50 epochs,
                                                                               # 240x320
     python -m learn.protocol --merge runs/a runs/b --out runs/all   # one table of both
+    python -m learn.protocol --merge runs/all --out runs/all --plot f1.png  # and a figure
 
 Every model gets the same protocol (split, epochs, resolution, subset, optimizer) and the
 split is the same for all (``--split-seed``); only the training seed changes across
@@ -32,6 +33,28 @@ from learn.train import TrainConfig, train
 from sim.errors import InvalidParameterError
 
 log = logging.getLogger(__name__)
+
+# The paper's Table II and III F1 [%] (real robot), drawn beside the sim results by ``--plot``.
+PAPER_F1: dict[str, dict[str, float]] = {
+    "blur": {"fino": 96.90, "paad": 97.88, "cui": 98.70, "mfp": 99.00},
+    "noise": {"fino": 83.04, "paad": 84.03, "cui": 78.08, "mfp": 87.75},
+    "combination": {"fino": 74.82, "paad": 92.85, "cui": 89.59, "mfp": 94.11,
+                    # Table III: the ablations, on Combination
+                    "mfp_rgb": 91.56, "mfp_rgb_mask": 92.75, "mfp_rgb_point": 93.71,
+                    "mfp_no_w2i": 92.70},
+}
+MODEL_LABELS: dict[str, str] = {"mfp": "MFP", "fino": "FINO-Net", "paad": "PAAD",
+                                "cui": "Cui et al.", "mfp_rgb": "RGB only",
+                                "mfp_rgb_mask": "RGB + mask", "mfp_rgb_point": "RGB + point",
+                                "mfp_no_w2i": "w/o W2I"}
+
+
+def _paper_key(dataset: str) -> str | None:
+    """'blur_2000' -> 'blur': the Table II column a dataset name stands for, if any."""
+    for k in PAPER_F1:
+        if dataset.lower().startswith(k):
+            return k
+    return None
 
 
 def summarize(results: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, float]]]:
@@ -64,6 +87,53 @@ def to_markdown(summary: dict[str, dict[str, dict[str, float]]], protocol: str) 
     return "\n".join(lines)
 
 
+def plot_summary(summary: dict[str, dict[str, dict[str, float]]], protocol: str,
+                 path: Path) -> None:
+    """Grouped bars of test F1 (mean, error bar one std over seeds) per dataset and model,
+    with the paper's Tables II/III F1 as a black marker where the dataset names a column."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    datasets = list(summary)
+    models = list(dict.fromkeys(m for ds in datasets for m in summary[ds]))
+    if not models:
+        raise InvalidParameterError("the summary has no runs to plot")
+    width = 0.8 / max(len(summary[ds]) for ds in datasets)
+    fig, ax = plt.subplots(figsize=(2.5 + 0.5 * sum(len(summary[ds]) for ds in datasets), 4.2))
+    labelled: set[str] = set()
+    for i, ds in enumerate(datasets):
+        here = [m for m in models if m in summary[ds]]
+        key = _paper_key(ds)
+        for j, m in enumerate(here):
+            x, st = i + (j - (len(here) - 1) / 2) * width, summary[ds][m]
+            ax.bar([x], [100 * st["f1_mean"]], width * 0.92, yerr=[100 * st["f1_std"]],
+                   capsize=2, color=f"C{models.index(m) % 10}",
+                   label=None if m in labelled else MODEL_LABELS.get(m, m))
+            labelled.add(m)
+            ax.text(x, 1, f"n={int(st['n'])}", ha="center", va="bottom", fontsize=6,
+                    rotation=90, color="white")
+            if key is not None and m in PAPER_F1[key]:
+                ax.plot([x], [PAPER_F1[key][m]], "kd", ms=5,
+                        label=None if "paper" in labelled else "paper (real robot)")
+                labelled.add("paper")
+    ax.set_xticks(range(len(datasets)), datasets)
+    ax.set_ylabel("test F1 [%] (mean ± std over seeds)")
+    ax.set_ylim(0, 105)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax.set_title("\n".join(_wrap(protocol, 110)), fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _wrap(text: str, n: int) -> list[str]:
+    import textwrap
+
+    return textwrap.wrap(text, n) or [""]
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", nargs="+", help="f2f HDF5 files, one dataset each")
     parser.add_argument("--out", required=True)
@@ -87,12 +157,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--merge", nargs="+", metavar="RUN_DIR",
                         help="only merge the summary.json of these protocol outputs (e.g. one "
                              "per process) into --out; trains nothing")
+    parser.add_argument("--plot", type=Path, metavar="PNG",
+                        help="also draw test F1 per dataset and model (with the paper's "
+                             "Table II) to this PNG")
     parser.add_argument("--paper", action="store_true",
                         help="the paper's protocol: 50 epochs at 240x320 on all samples")
 
 
-def merge(dirs: list[str], out: Path) -> str:
-    """Merge protocol outputs (same protocol, disjoint runs) into ``out``; the markdown."""
+def merge(dirs: list[str], out: Path, plot: Path | None = None) -> str:
+    """Merge protocol outputs (same protocol, disjoint runs) into ``out``; the markdown.
+    With ``plot``, also draw the merged F1 there (``plot_summary``)."""
     runs: list[dict[str, Any]] = []
     protocols = set()
     for d in dirs:
@@ -113,12 +187,14 @@ def merge(dirs: list[str], out: Path) -> str:
                                                   "runs": runs}, indent=2, default=str))
     md = to_markdown(summary, protocol)
     (out / "summary.md").write_text(md + "\n")
+    if plot is not None:
+        plot_summary(summary, protocol, plot)
     return md
 
 
 def main(args: argparse.Namespace) -> int:
     if args.merge:
-        print(merge(args.merge, Path(args.out)))
+        print(merge(args.merge, Path(args.out), args.plot))
         return 0
     if not args.data:
         raise InvalidParameterError("--data FILE [FILE ...] is required (or --merge DIR ...)")
@@ -168,6 +244,8 @@ def main(args: argparse.Namespace) -> int:
                 (out / "summary.md").write_text(to_markdown(summary, protocol) + "\n")
     for d in opened.values():
         d.close()
+    if args.plot is not None:
+        plot_summary(summarize(results), protocol, args.plot)
     print(to_markdown(summarize(results), protocol))
     return 0
 

@@ -91,9 +91,12 @@ def test_protocol_merge(runs: dict[str, Path], tmp_path: Path) -> None:
             "--width", "64", "--batch-size", "8", "--point-source", "xyz"]
     for s in ("0", "1"):
         assert protocol.main(p.parse_args(base + ["--seeds", s, "--out", str(tmp_path / s)])) == 0
+    png = tmp_path / "f1.png"
     assert protocol.main(p.parse_args(["--merge", str(tmp_path / "0"), str(tmp_path / "1"),
-                                       "--out", str(tmp_path / "m")])) == 0
+                                       "--out", str(tmp_path / "m"), "--plot", str(png)])) == 0
     doc = json.loads((tmp_path / "m" / "summary.json").read_text())
     assert doc["summary"]["tiny"]["mfp"]["n"] == 2 and doc["protocol"].endswith("seeds [0, 1]")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
+    assert protocol._paper_key("blur_2000") == "blur" and protocol._paper_key("tiny") is None
     with pytest.raises(Exception, match="not found"):
         protocol.merge([str(tmp_path / "nope")], tmp_path / "x")
