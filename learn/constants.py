@@ -21,6 +21,8 @@ COL_PICK_XYZ: Final = "pick_xyz"  # (N,3) float32 [m]
 COL_PLACE_XYZ: Final = "place_xyz"  # (N,3) float32 [m]
 COL_FAULT_TYPE: Final = "fault_type"  # (N,) str
 COL_FAILURE: Final = "failure"  # (N,) bool
+COL_OUTCOME: Final = "outcome"  # (N,) int8, attribute `names` (code -> name); optional here
+COL_FAILURE_CLEAN: Final = "failure_clean"  # (N,) bool, same seed with the clean image; optional
 ATTR_NAMES: Final = "names"
 
 IK_GRASP: Final = "grasp"  # row of ik_targets used as the pick action point

@@ -235,6 +235,16 @@ class F2FDataset(Dataset[dict[str, torch.Tensor]]):
             self.fault_types = _decode_strings(g[C.COL_FAULT_TYPE][()])
         else:
             self.fault_types = np.full(n, "unknown", dtype=object)
+        # Ground-truth outcome names and the clean-image counterfactual, for per-outcome
+        # evaluation only (never a model input); "unknown" / False where a file lacks them.
+        self.outcomes = np.full(n, "unknown", dtype=object)
+        if C.COL_OUTCOME in g and C.ATTR_NAMES in g[C.COL_OUTCOME].attrs:
+            outcome_names = _decode_strings(g[C.COL_OUTCOME].attrs[C.ATTR_NAMES])
+            codes = np.asarray(g[C.COL_OUTCOME][()], dtype=np.int64)
+            ok = (codes >= 0) & (codes < len(outcome_names))
+            self.outcomes[ok] = outcome_names[codes[ok]]
+        self.failure_clean = (np.asarray(g[C.COL_FAILURE_CLEAN][()]).astype(bool)
+                              if C.COL_FAILURE_CLEAN in g else np.zeros(n, bool))
         wp = np.asarray(g[C.COL_WAYPOINTS][()], dtype=np.float32)
         wl = np.asarray(g[C.COL_WAYPOINTS_LEN][()], dtype=np.int64)
         if wp.ndim != 3 or wp.shape[-1] != 7:
@@ -362,7 +372,8 @@ def collate(items: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
 class ConcatF2F(Dataset[dict[str, torch.Tensor]]):
     """Several f2f files as one dataset (e.g. the paper's Combination = Blur + Noise).
 
-    Rows are numbered file after file; ``labels`` and ``fault_types`` are concatenated. All
+    Rows are numbered file after file; ``labels``, ``fault_types``, ``outcomes`` and
+    ``failure_clean`` are concatenated. All
     parts must share one :class:`DataConfig`.
     """
 
@@ -376,6 +387,8 @@ class ConcatF2F(Dataset[dict[str, torch.Tensor]]):
         self.n = int(self.offsets[-1])
         self.labels = np.concatenate([p.labels for p in parts])
         self.fault_types = np.concatenate([p.fault_types for p in parts])
+        self.outcomes = np.concatenate([p.outcomes for p in parts])
+        self.failure_clean = np.concatenate([p.failure_clean for p in parts])
 
     def __len__(self) -> int:
         return self.n

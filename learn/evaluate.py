@@ -10,10 +10,12 @@ Examples::
 On the file the model was trained on (same SHA-256), ``--split test`` (default) evaluates
 the held-out test samples recorded in the checkpoint; on any other file every sample is
 unseen and ``all`` is used. Failure predictors: precision, recall, F1, confusion matrix,
-ROC AUC and PR AUC at probability 0.5. AEAD: the same metrics for faulty-vs-clean frames at
-its calibrated threshold. Timing follows the paper: the mean time of one batch of 64 over
-100 batches, on CPU and on CUDA when present (``--timing-budget-s`` caps slow models and
-the report says how many batches were timed).
+ROC AUC and PR AUC at probability 0.5, and the share flagged per ground-truth outcome
+(recall of each failure kind, false-positive rate on successes, and recall on failures the
+fault caused vs those that happen with the clean image too). AEAD: the same metrics for
+faulty-vs-clean frames at its calibrated threshold. Timing follows the paper: the mean time
+of one batch of 64 over 100 batches, on CPU and on CUDA when present
+(``--timing-budget-s`` caps slow models and the report says how many batches were timed).
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from torch.utils.data import DataLoader, Subset
 
 from learn.checkpoint import load_checkpoint
 from learn.dataset import DataConfig, collate, file_sha256, joined_path, open_dataset
-from learn.metrics import binary_metrics, format_table
+from learn.metrics import binary_metrics, by_outcome, format_table
 from learn.models.aead import AEAD
 from learn.models.base import FailurePredictor, example_inputs
 from learn.models.mfp import MFP
@@ -101,7 +103,8 @@ def evaluate(checkpoint: str, data: str, split: str = "test", batch_size: int = 
         assert isinstance(model, FailurePredictor)
         yt, pt, lt = predict_scores(model, dl, dev)
         result = binary_metrics(yt, pt)
-        result.update(task="failure prediction", loss=lt)
+        result.update(task="failure prediction", loss=lt,
+                      by_outcome=by_outcome(pt, ds.outcomes[idx], ds.failure_clean[idx]))
     result.update(model=ck.name, checkpoint=str(checkpoint), data=str(data), split=split,
                   trained_on_this_file=sha == ck.data_sha256)
     ds.close()

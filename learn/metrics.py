@@ -64,6 +64,35 @@ def best_f1_threshold(y_true: npt.ArrayLike, score: npt.ArrayLike) -> float:
     return best_t
 
 
+def by_outcome(
+    score: npt.ArrayLike,
+    outcomes: npt.ArrayLike,
+    failure_clean: npt.ArrayLike,
+    threshold: float = 0.5,
+) -> dict[str, dict[str, float]]:
+    """What share of each ground-truth group a predictor flags as failing.
+
+    Groups: every outcome name (``success``: the false-positive rate; a failure outcome:
+    its recall), and the failures split by the clean-image counterfactual into
+    ``fault-caused`` (the same seed succeeds with the clean image) and ``also-clean`` (it
+    fails without the fault too). Each group: ``n`` and ``flagged`` (share with
+    ``score >= threshold``).
+    """
+    s = np.asarray(score, dtype=np.float64).ravel()
+    o = np.asarray(outcomes, dtype=object).ravel()
+    fc = np.asarray(failure_clean, dtype=bool).ravel()
+    if not len(s) == len(o) == len(fc):
+        raise ValueError(f"lengths differ: {len(s)} scores, {len(o)} outcomes, {len(fc)} flags")
+    flagged = s >= threshold
+    groups: dict[str, np.ndarray] = {str(name): o == name for name in dict.fromkeys(o)}
+    failed = o != "success"
+    if "unknown" not in groups:
+        groups["fault-caused"] = failed & ~fc
+        groups["also-clean"] = failed & fc
+    return {k: {"n": int(m.sum()), "flagged": float(flagged[m].mean()) if m.any() else math.nan}
+            for k, m in groups.items()}
+
+
 def format_table(metrics: dict[str, Any], title: str = "") -> str:
     """A plain-text table of one metrics dict (as from :func:`binary_metrics`)."""
     rows = [(k, metrics[k]) for k in ("n", "n_positive", "threshold", "precision", "recall",
@@ -76,4 +105,9 @@ def format_table(metrics: dict[str, Any], title: str = "") -> str:
         lines += ["  confusion     pred 0  pred 1",
                   f"    true 0    {cm[0][0]:>7} {cm[0][1]:>7}",
                   f"    true 1    {cm[1][0]:>7} {cm[1][1]:>7}"]
+    groups = metrics.get("by_outcome")
+    if groups:
+        lines.append("  flagged as failing, by ground truth:")
+        lines += [f"    {k:<17} {g['flagged']:>7.1%} of {g['n']}" for k, g in groups.items()
+                  if g["n"]]
     return "\n".join(lines)

@@ -56,7 +56,7 @@ from learn.dataset import (
     open_dataset,
     split_indices,
 )
-from learn.metrics import best_f1_threshold, binary_metrics, format_table
+from learn.metrics import best_f1_threshold, binary_metrics, by_outcome, format_table
 from learn.models.aead import AEAD
 from learn.models.base import FailurePredictor, inputs_from_batch
 from learn.models.registry import MODEL_NAMES, build_model, entry
@@ -318,6 +318,8 @@ def train(cfg: TrainConfig, data_path: str | os.PathLike[str], out: str | os.Pat
     else:
         yt, pt, lt = predict_scores(model, dl_test, device)  # type: ignore[arg-type]
         result = binary_metrics(yt, pt)
+        t_idx = np.asarray(split["test"], dtype=np.int64)
+        result["by_outcome"] = by_outcome(pt, ds.outcomes[t_idx], ds.failure_clean[t_idx])
         result["test_loss"] = lt
         result["task"] = "failure prediction"
     result.update(model=cfg.model, data=str(data_path), data_sha256=sha,

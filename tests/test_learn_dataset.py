@@ -120,3 +120,23 @@ def test_concat_datasets(h5file: Path) -> None:
     assert (both.labels[24:] == b.labels).all()
     torch.testing.assert_close(both[30][C.KEY_RGB], b[6][C.KEY_RGB])
     assert int(both[30][C.KEY_INDEX]) == 30
+
+
+def test_outcomes_and_by_outcome_breakdown(h5file: Path) -> None:
+    """Outcome names come from the file's code -> name attribute; by_outcome counts per group."""
+    from learn.metrics import by_outcome
+
+    ds = F2FDataset(h5file, DataConfig(height=48, width=64, point_source="xyz"))
+    (fail_name,) = set(ds.outcomes) - {"success"}  # the synthetic file's one failure kind
+    assert np.array_equal(ds.outcomes != "success", ds.labels)
+    score = ds.labels.astype(float)  # a perfect predictor
+    score[np.flatnonzero(ds.labels)[0]] = 0.0  # ... that misses one failure
+    g = by_outcome(score, ds.outcomes, ds.failure_clean)
+    n_fail = int(ds.labels.sum())
+    assert g["success"] == {"n": len(ds) - n_fail, "flagged": 0.0}
+    assert g[fail_name]["flagged"] == pytest.approx((n_fail - 1) / n_fail)
+    assert g["fault-caused"]["n"] == n_fail and g["also-clean"]["n"] == 0
+    fc = ds.labels.copy()  # now every failure happens with the clean image too
+    assert by_outcome(score, ds.outcomes, fc)["also-clean"]["n"] == n_fail
+    with pytest.raises(ValueError, match="lengths differ"):
+        by_outcome(score[:-1], ds.outcomes, fc)
