@@ -70,6 +70,13 @@ def summarize(results: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, fl
                 v = [float(r[k]) for r in rs]
                 s[f"{k}_mean"] = statistics.fmean(v)
                 s[f"{k}_std"] = statistics.stdev(v) if len(v) > 1 else 0.0
+            if all("by_outcome" in r for r in rs):  # runs of older versions lack it
+                groups = dict.fromkeys(g for r in rs for g in r["by_outcome"])
+                for g in groups:
+                    v = [float(r["by_outcome"][g]["flagged"]) for r in rs
+                         if r["by_outcome"].get(g, {}).get("n")]
+                    if v:
+                        s[f"flagged:{g}"] = statistics.fmean(v)
             models[m] = s
     return out
 
@@ -84,6 +91,18 @@ def to_markdown(summary: dict[str, dict[str, dict[str, float]]], protocol: str) 
                 f"| {ds} | {m} | {100 * s['precision_mean']:.2f} | {100 * s['recall_mean']:.2f}"
                 f" | {100 * s['f1_mean']:.2f} ± {100 * s['f1_std']:.2f} | "
                 f"{s['roc_auc_mean']:.3f} | {int(s['n'])} |")
+    groups = list(dict.fromkeys(k.split(":", 1)[1] for ms in summary.values()
+                                for st in ms.values() for k in st if k.startswith("flagged:")))
+    if groups:
+        lines += ["", "Share flagged as failing at p = 0.5 by ground truth (mean over seeds; "
+                  "success = false-positive rate, a failure kind = its recall):", "",
+                  "| dataset | model | " + " | ".join(groups) + " |",
+                  "|---|---|" + "---|" * len(groups)]
+        for ds, models in summary.items():
+            for m, st in models.items():
+                cells = [f"{100 * st[f'flagged:{g}']:.1f}%" if f"flagged:{g}" in st else "-"
+                         for g in groups]
+                lines.append(f"| {ds} | {m} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

@@ -96,6 +96,8 @@ def test_protocol_merge(runs: dict[str, Path], tmp_path: Path) -> None:
                                        "--out", str(tmp_path / "m"), "--plot", str(png)])) == 0
     doc = json.loads((tmp_path / "m" / "summary.json").read_text())
     assert doc["summary"]["tiny"]["mfp"]["n"] == 2 and doc["protocol"].endswith("seeds [0, 1]")
+    assert 0.0 <= doc["summary"]["tiny"]["mfp"]["flagged:success"] <= 1.0
+    assert "| tiny | mfp |" in (tmp_path / "m" / "summary.md").read_text().split("ground truth")[1]
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
     assert protocol._paper_key("blur_2000") == "blur" and protocol._paper_key("tiny") is None
     with pytest.raises(Exception, match="not found"):
