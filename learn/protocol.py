@@ -23,6 +23,7 @@ import dataclasses
 import json
 import logging
 import statistics
+import textwrap
 import time
 from pathlib import Path
 from typing import Any
@@ -141,16 +142,10 @@ def plot_summary(summary: dict[str, dict[str, dict[str, float]]], protocol: str,
     ax.set_ylabel("test F1 [%] (mean ± std over seeds)")
     ax.set_ylim(0, 105)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    ax.set_title("\n".join(_wrap(protocol, 110)), fontsize=7)
+    ax.set_title(textwrap.fill(protocol, 110), fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
-
-
-def _wrap(text: str, n: int) -> list[str]:
-    import textwrap
-
-    return textwrap.wrap(text, n) or [""]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
