@@ -1,7 +1,10 @@
 # f2f: the two commands of the README, and a few more.
 #   make demo   -- set up everything, then generate a small dataset, print Table I, draw a picture
 #   make test   -- set up everything, then run the test suite
-# Set-up is a virtual environment in .venv with a CPU build of torch (no multi-GB CUDA download).
+#   make test-latest -- maintainers: the suite against the newest releases (no constraints), in .venv-latest
+#   make constraints -- maintainers: refresh constraints.txt from a passing unconstrained venv
+# Set-up is a virtual environment in .venv with a CPU build of torch (no multi-GB CUDA download),
+# every package at the exact version in constraints.txt (the versions CI tested).
 # GPU users: make TORCH_SPEC="torch==2.13.0" TORCH_INDEX=https://download.pytorch.org/whl/cu128 ...
 
 PYTHON ?= python3
@@ -11,13 +14,16 @@ TORCH_INDEX ?=
 BIN := $(VENV)/bin
 export MUJOCO_GL ?= egl
 
-.PHONY: setup demo test lint bench clean
+CONSTRAINTS ?= constraints.txt
+EXTRAS ?= test,dev,ray
 
-$(BIN)/.f2f-installed: pyproject.toml
+.PHONY: setup demo test lint bench clean test-latest constraints
+
+$(BIN)/.f2f-installed: pyproject.toml $(CONSTRAINTS)
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q "$(TORCH_SPEC)" $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX))
-	$(BIN)/python -m pip install -q -e ".[test,dev,ray]"
+	$(BIN)/python -m pip install -q $(if $(CONSTRAINTS),-c $(CONSTRAINTS)) "$(TORCH_SPEC)" $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX))
+	$(BIN)/python -m pip install -q $(if $(CONSTRAINTS),-c $(CONSTRAINTS)) -e ".[$(EXTRAS)]"
 	touch $@
 
 setup: $(BIN)/.f2f-installed
@@ -39,6 +45,16 @@ lint: setup
 bench: setup
 	$(BIN)/f2f bench episode
 	$(BIN)/f2f bench faults
+
+# The newest releases inside pyproject's ranges, without constraints: catches the next upstream
+# break before it reaches users. Not part of .ci/run.
+test-latest:
+	$(MAKE) test VENV=.venv-latest CONSTRAINTS=
+
+# Refresh constraints.txt: the suite must pass in a fresh unconstrained venv first.
+constraints: test-latest
+	{ head -n 2 constraints.txt; .venv-latest/bin/python -m pip freeze --exclude-editable | grep -v '^#' | sed -E 's/^(torch==[0-9.]+)\+.*/\1/'; } > constraints.txt.new
+	mv constraints.txt.new constraints.txt
 
 clean:
 	rm -rf out .pytest_cache .mypy_cache .ruff_cache
