@@ -103,7 +103,7 @@ def main(args: argparse.Namespace) -> int:
     if args.image:
         bgr = cv2.imread(args.image, cv2.IMREAD_COLOR)
         if bgr is None:
-            from sim.errors import InvalidParameterError
+            from f2f.errors import InvalidParameterError
 
             raise InvalidParameterError(f"cannot read image {args.image!r}: give a PNG or JPEG")
         frame = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)

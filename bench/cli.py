@@ -49,7 +49,7 @@ def _top_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``f2f`` console script."""
-    from sim.errors import F2FError
+    from f2f.errors import F2FError
 
     argv = list(sys.argv[1:] if argv is None else argv)
     top = _top_parser()

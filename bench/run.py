@@ -38,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from sim.errors import InvalidNameError
+    from f2f.errors import InvalidNameError
 
     names = _available()
     if args.list or not args.name:

@@ -23,7 +23,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from sim.errors import DatasetError
+from datagen.errors import DatasetError
 
 log = logging.getLogger(__name__)
 

@@ -70,7 +70,7 @@ def main(args: argparse.Namespace) -> int:
             print(f"{name:<24} {p.description}")
         return 0
     if args.out is None:
-        from sim.errors import InvalidParameterError
+        from f2f.errors import InvalidParameterError
 
         raise InvalidParameterError("--out FILE.h5 is required")
     spec = make_spec(

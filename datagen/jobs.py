@@ -38,6 +38,7 @@ import h5py
 from tqdm import tqdm
 
 from datagen import schema
+from datagen.errors import DatasetError
 from datagen.sample import SEED_RULE, JobSpec, maker_for
 from datagen.writer import (
     ShardWriter,
@@ -46,8 +47,8 @@ from datagen.writer import (
     scan_shards,
     shard_path,
 )
+from f2f.errors import F2FError
 from sim.config import to_dict
-from sim.errors import DatasetError, F2FError
 
 log = logging.getLogger(__name__)
 

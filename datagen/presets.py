@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from sim.errors import InvalidNameError
+from f2f.errors import InvalidNameError
 
 NO_FAULT = "none"  # fault_type of a clean sample
 BLUR = "blur"  # faults/ name of the paper's box blur (parameter KERNEL_PARAM)

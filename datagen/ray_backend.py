@@ -18,9 +18,10 @@ import time
 from typing import TYPE_CHECKING, Any
 
 from datagen import schema
+from datagen.errors import DatasetError
 from datagen.sample import JobSpec, maker_for
 from datagen.writer import ShardWriter
-from sim.errors import DatasetError, F2FError
+from f2f.errors import F2FError
 
 if TYPE_CHECKING:
     from tqdm import tqdm

@@ -23,8 +23,8 @@ import numpy as np
 
 from datagen.presets import NO_FAULT, FaultDraw, get_preset
 from datagen.schema import make_row
+from f2f.errors import InvalidParameterError
 from sim.config import apply_overrides, to_dict
-from sim.errors import InvalidParameterError
 from sim.panda.config import PandaConfig, profile_overrides
 from sim.panda.types import Detection, EpisodeResult
 

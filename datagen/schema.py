@@ -16,7 +16,7 @@ from typing import Any, Literal
 import h5py
 import numpy as np
 
-from sim.errors import DatasetError
+from datagen.errors import DatasetError
 from sim.panda.types import OUTCOME_NAMES, EpisodeResult, Outcome
 
 SCHEMA_VERSION = 1

@@ -20,8 +20,8 @@ import h5py
 import numpy as np
 
 from datagen import schema
+from datagen.errors import DatasetError
 from datagen.sample import sample_seed
-from sim.errors import DatasetError
 from sim.panda.types import OUTCOME_NAMES
 
 log = logging.getLogger(__name__)

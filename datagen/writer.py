@@ -25,6 +25,7 @@ from typing import Any
 import h5py
 import numpy as np
 
+from datagen.errors import DatasetError
 from datagen.schema import (
     ATTR_DETERMINISTIC,
     ATTR_NAMES,
@@ -32,7 +33,6 @@ from datagen.schema import (
     SAMPLES,
     Column,
 )
-from sim.errors import DatasetError
 from sim.panda.types import OUTCOME_NAMES
 
 log = logging.getLogger(__name__)

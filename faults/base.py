@@ -21,7 +21,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from sim.errors import InvalidNameError, InvalidParameterError
+from faults.errors import InvalidNameError, InvalidParameterError
 
 FaultFn = Callable[[np.ndarray, Mapping[str, Any], np.random.Generator], np.ndarray]
 ImageTransform = Callable[[np.ndarray, np.random.Generator], np.ndarray]

@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 
 from faults.base import FaultSpec, Param, register
-from sim.errors import F2FError
+from faults.errors import CodecError
 
 # ---------------------------------------------------------------------------------------------
 
@@ -22,7 +22,7 @@ def jpeg_compression(image: np.ndarray, p: Mapping[str, Any], rng: np.random.Gen
     ok, buf = cv2.imencode(".jpg", image if gray else cv2.cvtColor(image, cv2.COLOR_RGB2BGR), q)
     dec = cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE if gray else cv2.IMREAD_COLOR) if ok else None
     if dec is None:
-        raise F2FError("OpenCV failed to JPEG-encode/decode the frame (opencv build lacks JPEG?)")
+        raise CodecError("OpenCV failed to JPEG-encode/decode the frame (opencv build lacks JPEG?)")
     return np.asarray(dec if gray else cv2.cvtColor(dec, cv2.COLOR_BGR2RGB))
 
 

@@ -35,8 +35,8 @@ from typing import Any
 import numpy as np
 
 from faults.base import ImageTransform, _run, check_image, spec
+from faults.errors import InvalidParameterError
 from faults.temporal import FROZEN_FRAME
-from sim.errors import InvalidParameterError
 
 _EPS = 1e-9  # [s] tolerance on window boundaries (frame times are i / fps)
 

@@ -19,8 +19,9 @@ from typing import Any, NamedTuple
 import torch
 from torch import nn
 
+from f2f.errors import F2FError
+from learn.errors import CheckpointError
 from learn.models.registry import build_model, entry
-from sim.errors import CheckpointError, F2FError
 
 CHECKPOINT_FILE = "model.pt"
 FORMAT_VERSION = 1

@@ -29,6 +29,8 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from datagen.errors import DatasetError
+from f2f.errors import InvalidParameterError
 from learn import constants as C
 from learn.waypoints2img import (
     FKFunction,
@@ -37,7 +39,6 @@ from learn.waypoints2img import (
     dot_image,
     project_points,
 )
-from sim.errors import DatasetError, InvalidParameterError
 
 log = logging.getLogger(__name__)
 

@@ -22,11 +22,11 @@ import torch
 from learn import constants as C
 from learn.checkpoint import load_checkpoint
 from learn.dataset import F2FDataset, collate
+from learn.errors import CheckpointError
 from learn.evaluate import data_config_of
 from learn.models.aead import AEAD
 from learn.models.base import FailurePredictor, inputs_from_batch
 from learn.train import set_threads
-from sim.errors import CheckpointError
 
 
 def predict(aead_dir: str, mfp_dir: str, data: str, index: int,

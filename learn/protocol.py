@@ -28,10 +28,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from f2f.errors import InvalidParameterError
 from learn.dataset import ConcatF2F, DataConfig, F2FDataset
 from learn.models.registry import MODEL_NAMES
 from learn.train import TrainConfig, train
-from sim.errors import InvalidParameterError
 
 log = logging.getLogger(__name__)
 

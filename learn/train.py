@@ -44,6 +44,7 @@ import torch
 from torch.utils.data import DataLoader, Subset
 from tqdm import tqdm
 
+from f2f.errors import InvalidParameterError
 from learn import constants as C
 from learn.checkpoint import save_checkpoint
 from learn.dataset import (
@@ -61,7 +62,6 @@ from learn.models.aead import AEAD
 from learn.models.base import FailurePredictor, inputs_from_batch
 from learn.models.registry import MODEL_NAMES, build_model, entry
 from sim.config import apply_overrides, to_dict
-from sim.errors import InvalidParameterError
 
 log = logging.getLogger(__name__)
 

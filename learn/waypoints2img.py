@@ -21,8 +21,9 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import numpy.typing as npt
 
+from datagen.errors import DatasetError
+from f2f.errors import InvalidParameterError
 from learn.constants import DOT_SIZE_RAW, IK_GRASP, IK_PLACE, RAW_HEIGHT, RAW_WIDTH
-from sim.errors import DatasetError, InvalidParameterError
 
 FKFunction = Callable[[np.ndarray], np.ndarray]  # qpos (7,) [rad] -> tcp position (3,) [m]
 

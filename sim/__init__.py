@@ -1,16 +1,11 @@
 """f2f simulators: the Panda color-match scene and the forest quadrotor.
 
-Importing ``sim`` selects a headless GL backend for MuJoCo (see :mod:`sim.gl`) before
-``mujoco`` is imported, so import ``sim`` (or any f2f module) before ``mujoco``.
+Importing ``sim`` does nothing but define the package: the headless GL backend is chosen
+where MuJoCo is first imported by a simulator module (:mod:`sim._mujoco`), because MuJoCo
+binds its GL backend at import time. ``sim`` imports nothing of the layers above it.
 """
 
-from sim import gl as _gl
-
-_gl.configure()
-
-from sim.errors import (  # noqa: E402
-    CheckpointError,
-    DatasetError,
+from sim.errors import (
     F2FError,
     InvalidNameError,
     InvalidParameterError,
@@ -19,8 +14,6 @@ from sim.errors import (  # noqa: E402
 )
 
 __all__ = [
-    "CheckpointError",
-    "DatasetError",
     "F2FError",
     "InvalidNameError",
     "InvalidParameterError",

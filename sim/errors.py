@@ -1,24 +1,21 @@
-"""The project's exceptions. Every message names the fix.
+"""The simulators' exceptions. Every message names the fix.
 
-All f2f errors derive from :class:`F2FError`, so a caller (or the CLI) can catch one type.
+The generic kinds (:class:`F2FError`, :class:`InvalidParameterError`,
+:class:`InvalidNameError`) come from the root kernel :mod:`f2f.errors` and are re-exported
+here for the simulators' callers; the errors below are the simulators' own.
 """
 
 from __future__ import annotations
 
+from f2f.errors import F2FError, InvalidNameError, InvalidParameterError
 
-class F2FError(Exception):
-    """Base class of every error raised by f2f on purpose."""
-
-
-class InvalidParameterError(F2FError, ValueError):
-    """A parameter is out of its valid range or of the wrong type."""
-
-
-class InvalidNameError(F2FError, KeyError):
-    """An unknown name (scene, fault, model, body, preset...); the message lists the valid ones."""
-
-    def __str__(self) -> str:  # KeyError quotes its message; show it plainly.
-        return str(self.args[0]) if self.args else ""
+__all__ = [
+    "F2FError",
+    "InvalidNameError",
+    "InvalidParameterError",
+    "PlanningError",
+    "RenderBackendError",
+]
 
 
 class RenderBackendError(F2FError, RuntimeError):
@@ -27,11 +24,3 @@ class RenderBackendError(F2FError, RuntimeError):
 
 class PlanningError(F2FError, RuntimeError):
     """A planner was misconfigured (a planner that finds no path is an outcome, not this)."""
-
-
-class DatasetError(F2FError, OSError):
-    """A dataset file is missing, truncated, corrupt or has the wrong schema."""
-
-
-class CheckpointError(F2FError, OSError):
-    """A model checkpoint is missing, corrupt or incompatible."""

@@ -3,7 +3,8 @@
 MuJoCo reads ``MUJOCO_GL`` once, when ``mujoco`` is first imported, so the backend must be
 chosen before that. :func:`select_gl_backend` is a pure function of the environment and of
 which libraries load (both injectable, so it is tested without a GPU or display);
-:func:`configure` applies it to ``os.environ``. ``import sim`` calls :func:`configure`.
+:func:`configure` applies it to ``os.environ``; :mod:`sim._mujoco` calls it just before the
+first ``import mujoco`` of a simulator module (the physics and render path).
 
 Order: an explicit ``MUJOCO_GL`` wins; otherwise EGL (works headless with Mesa), then
 OSMesa (needs Debian's ``libosmesa6``), then GLFW only when a ``DISPLAY`` is set.
@@ -108,7 +109,7 @@ def deferred_error(env: Mapping[str, str] | None = None) -> RenderBackendError |
 
 def make_renderer(model: Any, height: int, width: int) -> Any:
     """Create a ``mujoco.Renderer``; turn backend failures into :class:`RenderBackendError`."""
-    import mujoco
+    from sim._mujoco import mujoco
 
     err = deferred_error()
     if err is not None:

@@ -106,7 +106,8 @@ def panda_mp4(seed: int, out: Path, fps: int = 30, blur: int = 0, noise: float =
               profile: str = "calibrated") -> str:
     """Write an MP4 of the round from the overview camera; returns the outcome name."""
     import imageio.v2 as imageio
-    import mujoco
+
+    from sim._mujoco import mujoco
 
     sim = _sim(profile)
     res = sim.run(seed, image_transform=_transform(blur, noise))  # outcome; replay for frames

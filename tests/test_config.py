@@ -7,8 +7,8 @@ from typing import Literal
 
 import pytest
 
+from f2f.errors import InvalidParameterError
 from sim.config import apply_overrides, from_dict, to_dict, to_json
-from sim.errors import InvalidParameterError
 
 
 class Mode(str, Enum):

@@ -23,11 +23,11 @@ import numpy as np
 import pytest
 
 from datagen import schema
+from datagen.errors import DatasetError
 from datagen.jobs import run_job, shards_dir
 from datagen.sample import make_spec, sample_seed
 from datagen.validate import check_file
 from datagen.validate import main as validate_main
-from sim.errors import DatasetError
 
 N = 6
 SEED = 11
@@ -296,7 +296,7 @@ def test_plan_share_matches_the_file(ref: Path) -> None:
 
 
 def test_profiles_resolve_before_overrides() -> None:
-    from sim.errors import InvalidNameError
+    from f2f.errors import InvalidNameError
 
     spec = make_spec(scene="panda", preset="blur", n=2, seed=0, profile="naive_rgb",
                      overrides=("perception.s_min=110",))

@@ -7,7 +7,7 @@ import pytest
 
 from datagen.presets import get_preset, presets
 from datagen.sample import draw_fault, make_spec, sample_seed
-from sim.errors import InvalidNameError, InvalidParameterError
+from f2f.errors import InvalidNameError, InvalidParameterError
 
 
 def test_sample_seed_rule() -> None:

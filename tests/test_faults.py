@@ -13,7 +13,7 @@ from scipy.special import ndtr, pdtr
 
 import faults
 import faults.noise
-from sim.errors import F2FError, InvalidNameError, InvalidParameterError
+from f2f.errors import F2FError, InvalidNameError, InvalidParameterError
 
 H, W = 480, 640
 X86 = platform.machine().lower() in ("x86_64", "amd64", "i386", "i686")

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import faults
+from f2f.errors import InvalidNameError, InvalidParameterError
 from faults import FaultEvent, FaultSchedule
-from sim.errors import InvalidNameError, InvalidParameterError
 
 FPS = 16
 H, W = 60, 80

@@ -7,14 +7,11 @@ import dataclasses
 import json
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
-import sim  # noqa: F401  (selects the GL backend: import sim before mujoco)
-
-# isort: split
-import mujoco
-
+import sim
 from sim.forest import constants as C
 from sim.forest import failure as F
 from sim.forest import maneuvers as M

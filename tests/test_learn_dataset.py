@@ -10,10 +10,10 @@ import pytest
 import torch
 from torch.utils.data import DataLoader
 
+from datagen.errors import DatasetError
 from learn import constants as C
 from learn.dataset import DataConfig, F2FDataset, collate, resample_waypoints, split_indices
 from learn.synthetic import fake_fk, write_synthetic_dataset
-from sim.errors import DatasetError
 
 
 @pytest.fixture(scope="module")

@@ -8,14 +8,15 @@ import pytest
 import torch
 from torch import nn
 
+from f2f.errors import InvalidNameError, InvalidParameterError
 from learn import constants as C
 from learn.checkpoint import load_checkpoint, save_checkpoint
 from learn.dataset import DataConfig, F2FDataset, collate
+from learn.errors import CheckpointError
 from learn.models import MODEL_NAMES, PREDICTOR_NAMES, build_model, example_inputs
 from learn.models.mfp import MFP, MFPConfig
 from learn.models.mfp_fast import FastMFP, maxpool2_nhwc
 from learn.synthetic import fake_fk, write_synthetic_dataset
-from sim.errors import CheckpointError, InvalidNameError, InvalidParameterError
 
 H, W, K = 48, 64, 8
 FIELDS = {"height": H, "width": W, "n_waypoints": K}

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from datagen.errors import DatasetError
 from learn.synthetic import camera, fake_fk
 from learn.waypoints2img import action_points_world, dot_image, ik_row, project_points
-from sim.errors import DatasetError
 
 NAMES = ["pregrasp", "grasp", "lift", "preplace", "place"]
 

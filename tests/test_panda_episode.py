@@ -12,7 +12,6 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import sim  # noqa: F401
 from sim.panda.config import PandaConfig
 from sim.panda.episode import PandaSim, detections_equal, offset_detection, run_episode
 from sim.panda.planning import grasp_yaw
@@ -111,7 +110,7 @@ def test_equal_detections_give_equal_outcome(psim: PandaSim) -> None:
 
 
 def test_bad_image_transform_is_rejected(psim: PandaSim) -> None:
-    from sim.errors import InvalidParameterError
+    from f2f.errors import InvalidParameterError
 
     with pytest.raises(InvalidParameterError, match="uint8"):
         psim.run(0, image_transform=lambda rgb, rng: rgb.astype(np.float32))

@@ -6,9 +6,8 @@ import numpy as np
 import pytest
 
 import faults
-import sim  # noqa: F401
+from f2f.errors import InvalidNameError, InvalidParameterError
 from sim.config import apply_overrides
-from sim.errors import InvalidNameError, InvalidParameterError
 from sim.panda.config import PROFILES, PandaConfig, PerceptionConfig, profile_overrides
 from sim.panda.episode import PandaSim
 from sim.panda.perception import detect

@@ -6,7 +6,6 @@ import cv2
 import numpy as np
 import pytest
 
-import sim  # noqa: F401
 from sim.panda.episode import PandaSim
 from sim.panda.perception import detect
 

@@ -7,8 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import sim  # noqa: F401
-from sim.errors import InvalidNameError
+from f2f.errors import InvalidNameError
 from sim.panda.config import PandaConfig
 from sim.panda.kinematics import tcp_position
 from sim.panda.planning import (

@@ -9,7 +9,6 @@ import sys
 import numpy as np
 import pytest
 
-import sim  # noqa: F401  (GL backend before mujoco)
 from sim.gl import library_loads
 from sim.panda import constants as C
 from sim.panda.camera import project
@@ -147,7 +146,7 @@ def test_stuck_layout_restarts_instead_of_stopping_a_job(monkeypatch: pytest.Mon
                                                          ) -> None:
     """Sample 1042 of job seed 11 paints itself into a corner on its first placement."""
     import sim.panda.scene as scene
-    from sim.errors import InvalidParameterError
+    from f2f.errors import InvalidParameterError
 
     rng_seed = [861599532, 0]
     lay = sample_layout(SceneConfig(), np.random.default_rng(rng_seed))

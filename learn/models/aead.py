@@ -20,8 +20,8 @@ import dataclasses
 import torch
 from torch import nn
 
+from f2f.errors import InvalidParameterError
 from learn import constants as C
-from sim.errors import InvalidParameterError
 
 
 @dataclasses.dataclass(frozen=True)

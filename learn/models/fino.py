@@ -17,9 +17,9 @@ import dataclasses
 import torch
 from torch import nn
 
+from f2f.errors import InvalidParameterError
 from learn import constants as C
 from learn.models.base import FailurePredictor, conv_out
-from sim.errors import InvalidParameterError
 
 
 @dataclasses.dataclass(frozen=True)

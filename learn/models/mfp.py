@@ -21,9 +21,9 @@ import dataclasses
 import torch
 from torch import nn
 
+from f2f.errors import InvalidParameterError
 from learn import constants as C
 from learn.models.base import FailurePredictor, conv_out
-from sim.errors import InvalidParameterError
 
 BRANCH_CHANNELS: dict[str, int] = {C.KEY_RGB: 3, C.KEY_MASK: 3, C.KEY_PICK: 1, C.KEY_PLACE: 1}
 WAYPOINT_BRANCH = C.KEY_WAYPOINTS

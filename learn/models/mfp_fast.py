@@ -37,10 +37,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from f2f.errors import InvalidParameterError
 from learn import constants as C
 from learn.models.mfp import MFP, WAYPOINT_BRANCH, BranchCNN
 from learn.parallel import batch_parallel
-from sim.errors import InvalidParameterError
 
 
 def channels_last(x: torch.Tensor) -> torch.Tensor:

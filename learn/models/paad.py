@@ -19,10 +19,10 @@ import dataclasses
 import torch
 from torch import nn
 
+from f2f.errors import InvalidParameterError
 from learn import constants as C
 from learn.models.backbones import ResNet18
 from learn.models.base import FailurePredictor, conv_out, inputs_from_batch
-from sim.errors import InvalidParameterError
 
 
 @dataclasses.dataclass(frozen=True)

@@ -11,6 +11,7 @@ from typing import Any, Literal, NamedTuple
 
 from torch import nn
 
+from f2f.errors import InvalidNameError
 from learn import constants as C
 from learn.models.aead import AEAD
 from learn.models.cui import CuiNet
@@ -18,7 +19,6 @@ from learn.models.fino import FINONet
 from learn.models.mfp import MFP
 from learn.models.paad import PAAD
 from sim.config import from_dict
-from sim.errors import InvalidNameError
 
 Kind = Literal["predictor", "anomaly"]
 

@@ -31,10 +31,10 @@ from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import cv2
-import mujoco
 import numpy as np
 
 import sim  # noqa: F401
+from sim._mujoco import mujoco
 from sim.forest import constants as C
 from sim.forest import failure as F
 from sim.forest import maneuvers as M

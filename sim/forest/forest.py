@@ -13,11 +13,11 @@ import logging
 import math
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 
 import assets
 import sim  # noqa: F401  (selects the GL backend before mujoco is imported)
+from sim._mujoco import mujoco
 from sim.forest import constants as C
 from sim.forest.config import ForestConfig
 

@@ -12,10 +12,10 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import mujoco
 import numpy as np
 
 import sim  # noqa: F401
+from sim._mujoco import mujoco
 from sim.forest import constants as C
 from sim.forest.config import ControllerConfig
 

@@ -30,7 +30,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from sim.errors import CheckpointError
+from learn.errors import CheckpointError
 from sim.forest.constants import MANEUVERS
 
 log = logging.getLogger(__name__)

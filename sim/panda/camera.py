@@ -8,10 +8,10 @@ Depth is MuJoCo's z-depth in meters (distance along the optical axis).
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from sim._mujoco import mujoco
 from sim.gl import make_renderer
 from sim.panda import constants as C
 from sim.panda.config import CameraConfig

@@ -25,9 +25,9 @@ import time
 from collections.abc import Callable
 from dataclasses import replace
 
-import mujoco
 import numpy as np
 
+from sim._mujoco import mujoco
 from sim.errors import InvalidParameterError
 from sim.panda import constants as C
 from sim.panda.camera import Cameras, project

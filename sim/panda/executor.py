@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import mujoco
 import numpy as np
 
+from sim._mujoco import mujoco
 from sim.panda import constants as C
 from sim.panda.config import PandaConfig
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import functools
 from dataclasses import replace
 
-import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from sim._mujoco import mujoco
 from sim.panda import constants as C
 from sim.panda.config import PandaConfig
 from sim.panda.scene import build_robot_model

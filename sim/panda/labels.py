@@ -16,9 +16,9 @@ Decision order, first match wins (thresholds in :class:`~sim.panda.config.LabelC
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
 
+from sim._mujoco import mujoco
 from sim.panda import constants as C
 from sim.panda.config import PandaConfig
 from sim.panda.executor import ExecutionLog

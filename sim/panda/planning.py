@@ -28,12 +28,12 @@ import logging
 from dataclasses import dataclass, field
 
 import mink
-import mujoco
 import numpy as np
 from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
+from sim._mujoco import mujoco
 from sim.errors import InvalidNameError, InvalidParameterError
 from sim.panda import constants as C
 from sim.panda.config import ExecutorConfig, PandaConfig, PlannerConfig

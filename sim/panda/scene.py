@@ -18,9 +18,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 
+from sim._mujoco import mujoco
 from sim.errors import InvalidParameterError
 from sim.panda import constants as C
 from sim.panda.config import PandaConfig, SceneConfig
