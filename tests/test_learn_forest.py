@@ -1,0 +1,316 @@
+"""learn.forest: L1 thinning, the Platt-ratio response policy, the bandits, DAgger, the
+introspection network, and the bootstrap intervals, on synthetic problems with known answers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sklearn.metrics import roc_auc_score
+from sklearn.neighbors import KNeighborsRegressor
+
+from f2f.errors import InvalidParameterError
+from learn.errors import CheckpointError
+from learn.forest.bandit import (
+    ContextMap,
+    LinearThompson,
+    LinUCB,
+    regret_exponent,
+    run_online,
+)
+from learn.forest.dagger import dagger
+from learn.forest.data import FailureSet, FrameSet
+from learn.forest.introspection import (
+    Frames,
+    IntrospectionConfig,
+    Introspector,
+    LinearScore,
+    TrainConfig,
+    embed,
+    lead_times,
+    train_net,
+)
+from learn.forest.policies import (
+    ConstantPolicy,
+    OraclePolicy,
+    PerManeuver,
+    RandomPolicy,
+    SVMPair,
+    expected_recovery,
+    group_cv_select,
+)
+from learn.forest.stats import bootstrap_mean, paired_difference, wilson
+from learn.forest.thinning import keep_count, l1_thin, l1_thin_groups
+
+
+# -- thinning (Eq. 1) ----------------------------------------------------------------------
+@pytest.mark.parametrize("n", [1, 9, 10, 37, 200])
+def test_l1_thinning_keeps_ten_percent_and_no_kept_pair_is_closer_than_epsilon(n: int) -> None:
+    rng = np.random.default_rng(n)
+    # A maneuver's frames: a slow drift with noise, so neighbours are redundant.
+    X = np.cumsum(rng.normal(0, 0.1, (n, 32)), axis=0) + rng.normal(0, 0.01, (n, 32))
+    th = l1_thin(X, 0.1)
+    assert len(th.indices) == keep_count(n, 0.1) == max(1, int(np.ceil(0.1 * n)))
+    assert len(set(th.indices.tolist())) == len(th.indices)
+    kept = X[th.indices]
+    d = np.abs(kept[:, None] - kept[None]).sum(-1)
+    off = d[~np.eye(len(kept), dtype=bool)]
+    assert (off >= th.epsilon - 1e-9).all()
+    if len(kept) > 1:
+        # epsilon is tight (a kept pair sits at it) and every dropped frame is within it.
+        assert np.isclose(off.min(), th.epsilon)
+        to_kept = np.abs(X[:, None] - kept[None]).sum(-1).min(axis=1)
+        assert (to_kept <= th.epsilon + 1e-9).all()
+
+
+def test_l1_thinning_per_group_and_bad_input() -> None:
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(95, 8))
+    g = np.repeat([0, 1, 2], [50, 30, 15])
+    mask = l1_thin_groups(X, g, 0.1)
+    assert [int(mask[g == k].sum()) for k in range(3)] == [5, 3, 2]
+    with pytest.raises(InvalidParameterError, match="keep ratio"):
+        l1_thin(X, 0.0)
+    with pytest.raises(InvalidParameterError, match=r"\(n, d\)"):
+        l1_thin(X[0], 0.1)
+
+
+# -- response policies ---------------------------------------------------------------------
+BEST = np.array([2, 0, 3, 1])  # the best maneuver of each latent failure cause
+
+
+def synthetic_failures(n: int, rng: np.random.Generator, frames_per: int = 6):
+    """Four latent causes, each with one maneuver that recovers 90% (others 25%); the
+    flight executed rotate_left (3) 55% of the time, so p+ alone is biased towards it."""
+    d = 8
+    cause = rng.integers(0, 4, n)
+    x = np.eye(4, d)[cause] * 3.0 + rng.normal(0, 1.0, (n, d))
+    p = np.full((n, 4), 0.25)
+    p[np.arange(n), BEST[cause]] = 0.9
+    rec = rng.random((n, 4)) < p
+    executed = rng.choice(4, n, p=[0.15, 0.15, 0.15, 0.55])
+    fs = FailureSet(x, rec, np.arange(n) // 20, np.array(["synthetic"] * n), executed)
+    rows = np.repeat(np.arange(n), 4 * frames_per)
+    arms = np.tile(np.repeat(np.arange(4), frames_per), n)
+    fx = x[rows] + rng.normal(0, 0.3, (len(rows), d))
+    return fs, FrameSet(fx, rows, arms, rec[rows, arms]), BEST[cause]
+
+
+@pytest.fixture(scope="module")
+def synth():
+    rng = np.random.default_rng(0)
+    train, frames, _ = synthetic_failures(400, rng)
+    test, _, best = synthetic_failures(400, rng)
+    return train, frames, test, best
+
+
+def test_platt_ratio_policy_picks_the_known_best_maneuver(synth) -> None:
+    train, frames, test, best = synth
+    # The paper's information: one executed maneuver per failure, frames during it.
+    pol = SVMPair(C=0.1, executed_only=True).fit(train, frames)
+    s = pol.scores(test.x)
+    assert s.shape == (len(test), 4) and np.isfinite(s).all()
+    ratio_pick = np.argmax(s, axis=1)
+    plus_pick = np.argmax(pol.plus.predict_proba(test.x), axis=1)
+    assert (ratio_pick == best).mean() >= 0.75
+    # p+ alone follows the over-executed maneuver; dividing by p- (Eq. 2) corrects it.
+    assert (ratio_pick == best).mean() >= (plus_pick == best).mean() + 0.2
+    # With every maneuver's counterfactual frames it is nearly perfect.
+    full = SVMPair(C=0.1).fit(train, frames)
+    assert (np.argmax(full.scores(test.x), axis=1) == best).mean() >= 0.9
+
+
+def test_policies_rank_as_expected_on_the_synthetic_problem(synth) -> None:
+    train, frames, test, best = synth
+    rate = {p.name: expected_recovery(p.fit(train, frames), test).mean()
+            for p in (RandomPolicy(), ConstantPolicy(), OraclePolicy(),
+                      PerManeuver(C=1.0), SVMPair(C=0.1, source="trigger"))}
+    assert rate["oracle"] >= rate["per_maneuver"] > rate["best_constant"]
+    assert rate["per_maneuver"] > 0.8 and rate["svm_pair"] > 0.8
+    assert 0.3 < rate["random"] < 0.5
+    C, table = group_cv_select(lambda c: PerManeuver(C=c), [0.001, 1.0], train, None)
+    assert C == 1.0 and table[1.0] > table[0.001]
+
+
+def test_svm_pair_without_frames_names_the_fix(synth) -> None:
+    train = synth[0]
+    with pytest.raises(InvalidParameterError, match="maneuver frames"):
+        SVMPair().fit(train, None)
+    with pytest.raises(InvalidParameterError, match="fit"):
+        ConstantPolicy().action_probs(train)
+
+
+# -- bandits -----------------------------------------------------------------------------
+@pytest.mark.parametrize("kind", ["linucb", "thompson"])
+def test_bandit_regret_is_sublinear_on_a_linear_problem(kind: str) -> None:
+    rng = np.random.default_rng(1)
+    T, d, k = 4000, 5, 4
+    theta = rng.normal(0, 0.2, (k, d))
+    X = np.concatenate([rng.normal(0, 1, (T, d - 1)) / 2.0, np.ones((T, 1))], axis=1)
+    P = np.clip(0.5 + X @ theta.T, 0.02, 0.98)  # reward probabilities (known: pseudo-regret)
+    Y = (rng.random(P.shape) < P).astype(float)
+    b = LinUCB(k, d, alpha=0.5) if kind == "linucb" else LinearThompson(k, d, rng)
+    run = run_online(b, X, Y, expected=P)
+    rand = np.cumsum(P.max(1) - P.mean(1))  # a uniformly random choice: linear regret
+    assert run.regret_oracle[-1] < 0.15 * rand[-1]
+    assert regret_exponent(run.regret_oracle, start=200) < 0.6
+    assert regret_exponent(rand, start=200) > 0.95
+    # The later half of the stream adds less regret than the first half.
+    half = run.regret_oracle[T // 2 - 1]
+    assert run.regret_oracle[-1] - half < 0.7 * half
+
+
+def test_context_map_is_bounded_with_a_bias_column() -> None:
+    x = np.random.default_rng(0).normal(size=(50, 30)) * 100
+    cm = ContextMap(k=8).fit(x)
+    z = cm(x)
+    assert z.shape == (50, cm.dim) == (50, 9)
+    assert np.allclose(z[:, -1], 1.0) and np.abs(z[:, :-1]).max() <= 5.0 / np.sqrt(8)
+
+
+# -- DAgger ------------------------------------------------------------------------------
+def test_dagger_recovers_what_behaviour_cloning_loses() -> None:
+    """An unstable 1-D plant (s' = 2 s + a) whose expert cancels the state exactly; the
+    learner (3-NN) acts on a noisy observation. Cloning the expert's narrow demonstrations
+    diverges; DAgger's aggregated on-policy states fix it."""
+    A, sensor, horizon = 2.0, 0.03, 40
+
+    def expert(s: float) -> float:
+        return -A * s
+
+    def make_rollout(seed: int):
+        rng = np.random.default_rng(seed)
+
+        def rollout(act, beta, it):
+            obs, lab = [], []
+            for _ in range(5):
+                s = rng.normal(0, 0.05)
+                for _t in range(horizon):
+                    obs.append([s])
+                    lab.append(expert(s))
+                    use_expert = act is None or rng.random() < beta
+                    s = A * s + (expert(s) if use_expert else act(s + rng.normal(0, sensor)))
+                    if abs(s) > 3:
+                        break
+            return np.array(obs), np.array(lab)
+
+        return rollout
+
+    def fit(o, lab):
+        m = KNeighborsRegressor(3).fit(o, lab)
+        return lambda s: float(m.predict([[s]])[0])
+
+    def cost(act) -> float:
+        rng = np.random.default_rng(99)
+        tot = []
+        for _ in range(40):
+            s, c = rng.normal(0, 0.05), 0.0
+            for t in range(horizon):
+                s = A * s + act(s + rng.normal(0, sensor))
+                if abs(s) > 3:
+                    c += (horizon - t) * 3
+                    break
+                c += abs(s)
+            tot.append(c / horizon)
+        return float(np.mean(tot))
+
+    res = dagger(make_rollout(0), fit, iterations=4, beta0=0.5)
+    assert res.sizes == [200, 400, 600, 800]
+    assert cost(res.policies[0]) > 1.0  # behaviour cloning diverges
+    assert cost(res.policy) < 0.1  # DAgger flies like the expert (0.048)
+    with pytest.raises(InvalidParameterError):
+        dagger(make_rollout(0), fit, iterations=0)
+
+
+# -- introspection ---------------------------------------------------------------------------
+def synthetic_frames(n_seq: int, length: int, rng: np.random.Generator) -> Frames:
+    """Textured frames drifting sideways; in a random window of each sequence the frame
+    loses its contrast (the failure), labelled on both label columns."""
+    imgs, seg, lab = [], [], []
+    for q in range(n_seq):
+        tex = rng.integers(0, 255, (60, 160, 3)).astype(np.float32)
+        a = int(rng.integers(5, length - 10))
+        for t in range(length):
+            f = tex[:, t : t + 80]
+            bad = a <= t < a + 8
+            if bad:
+                f = 128 + (f - 128) * 0.08
+            imgs.append(np.clip(f, 0, 255).astype(np.uint8))
+            seg.append(q)
+            lab.append([float(bad), float(bad)])
+    seg_a = np.array(seg)
+    return Frames(np.stack(imgs), Frames.prev_from_segments(seg_a), np.array(lab, np.float32),
+                  np.array(["s"] * len(seg)), seg_a)
+
+
+@pytest.fixture(scope="module")
+def introspector(tmp_path_factory):
+    rng = np.random.default_rng(0)
+    cfg = IntrospectionConfig(channels=(8, 16, 16, 16), fc6=32, feat=16)
+    train = synthetic_frames(12, 30, rng)
+    net, hist = train_net(train, cfg, TrainConfig(epochs=4, batch=32, lr=3e-3))
+    cal = synthetic_frames(6, 30, rng)
+    ftr, _ = embed(net, train)
+    fcal, _ = embed(net, cal)
+    score = LinearScore.fit(ftr, train.labels[:, 1], fcal, cal.labels[:, 1], C=0.1)
+    intro = Introspector(net, {"trajectory": score}, "trajectory", {"note": "test"})
+    path = intro.save(tmp_path_factory.mktemp("intro") / "introspection.pt")
+    return intro, path, hist
+
+
+def test_introspection_net_learns_failure_frames_and_scores_held_out_ones(introspector) -> None:
+    intro, _, hist = introspector
+    assert len(hist.loss) == 4 and hist.loss[-1] < hist.loss[0]
+    test = synthetic_frames(6, 30, np.random.default_rng(5))
+    f, probs = embed(intro.net, test)
+    assert f.shape == (len(test.images), 32) and probs.shape == (len(test.images), 2)
+    s = intro.scores["trajectory"](f)
+    assert ((0 <= s) & (s <= 1)).all()
+    assert roc_auc_score(test.labels[:, 1], s) > 0.9
+
+
+def test_introspector_online_matches_batch_and_round_trips(introspector, tmp_path) -> None:
+    intro, path, _ = introspector
+    test = synthetic_frames(1, 20, np.random.default_rng(7))
+    f, _ = embed(intro.net, test)
+    batch = intro.scores["trajectory"](f)
+    intro.reset()
+    online = [intro.push(im)["trajectory"] for im in test.images]
+    assert np.allclose(online, batch, atol=1e-5)
+    again = Introspector.load(path)
+    again.reset()
+    assert np.allclose([again.push(im)["trajectory"] for im in test.images], batch, atol=1e-5)
+    bad = tmp_path / "x.pt"
+    bad.write_bytes(b"not a model")
+    with pytest.raises(CheckpointError, match="corrupt"):
+        Introspector.load(bad)
+    with pytest.raises(CheckpointError, match="no introspection model"):
+        Introspector.load(tmp_path / "missing.pt")
+
+
+def test_lead_times_count_frames_before_each_onset() -> None:
+    label = np.array([0, 0, 0, 0, 1, 1, 1, 0, 0, 0, 0, 1, 1, 1, 0, 0, 1, 1, 1, 1], float)
+    score = np.array([0, 0, .9, .9, .9, .9, 0, 0, 0, 0, 0, 0, .9, .9, 0, 0, 0, 0, 0, 0])
+    prev = Frames.prev_from_segments(np.zeros(len(label), int))
+    on = lead_times(score, label, prev, threshold=0.5, late=3)
+    assert on.lead.tolist() == [2, -1, -4] and on.detected.tolist() == [True, True, False]
+    # A segment start is no onset and breaks an alarm run.
+    prev2 = Frames.prev_from_segments(np.repeat([0, 1], [3, 17]))
+    on2 = lead_times(score, label, prev2, threshold=0.5, late=3)
+    assert on2.lead.tolist()[0] == 1
+
+
+# -- intervals ---------------------------------------------------------------------------
+def test_paired_difference_and_cluster_bootstrap() -> None:
+    rng = np.random.default_rng(0)
+    a = rng.random(300) < 0.7
+    b = rng.random(300) < 0.4
+    d = paired_difference(a, b, np.random.default_rng(1))
+    assert d.lo > 0 and d.lo < d.mean < d.hi
+    same = paired_difference(a, a, np.random.default_rng(1))
+    assert same.mean == same.lo == same.hi == 0
+    g = np.repeat(np.arange(10), 30)
+    flat = bootstrap_mean(np.repeat(rng.random(10), 30), np.random.default_rng(2))
+    clus = bootstrap_mean(np.repeat(rng.random(10), 30), np.random.default_rng(2), groups=g)
+    assert clus.hi - clus.lo > 2 * (flat.hi - flat.lo)  # correlated rows: wider, honestly
+    w = wilson(7, 10)
+    assert 0.39 < w.lo < 0.40 and 0.89 < w.hi < 0.90
