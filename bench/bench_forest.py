@@ -42,11 +42,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def throughput(condition_name: str, seed: int, seconds: float) -> dict[str, float]:
+    from datagen.forest import make_flight
     from sim.forest.config import SimConfig, condition
-    from sim.forest.flight import ForestFlight
 
     cfg = condition(condition_name, SimConfig())
-    fl = ForestFlight(cfg, seed=seed, distance=seconds * cfg.flight.speed + 5.0)
+    fl = make_flight(cfg, seed=seed, distance=seconds * cfg.flight.speed + 5.0)
     n = int(seconds * cfg.camera.fps)
     t0 = time.perf_counter()
     for _ in range(n):
@@ -74,8 +74,8 @@ def failure_rates(
     """Per-frame failure rate of each condition (planner on true depth)."""
     from tqdm import tqdm
 
+    from datagen.forest import make_flight
     from sim.forest.config import SimConfig, condition
-    from sim.forest.flight import ForestFlight
 
     out: dict[str, dict[str, float]] = {}
     for name in tqdm(conditions, desc="conditions", leave=False):
@@ -85,7 +85,7 @@ def failure_rates(
             cfg = dataclasses.replace(
                 cfg, planner=dataclasses.replace(cfg.planner, depth_source="true")
             )
-            fl = ForestFlight(cfg, seed=seed, distance=seconds * cfg.flight.speed + 5.0)
+            fl = make_flight(cfg, seed=seed, distance=seconds * cfg.flight.speed + 5.0)
             for k in range(skip + int(seconds * cfg.camera.fps)):
                 obs = fl.step(None, record=False)
                 if k >= skip:
@@ -103,11 +103,11 @@ def failure_rates(
 
 
 def main(args: argparse.Namespace) -> int:
-    from sim.forest.camera_faults import available
+    import faults
     from sim.forest.constants import CONDITIONS
 
     if args.failure_table:
-        conds = args.conditions or [*CONDITIONS, *(f"fault:{n}" for n in available())]
+        conds = args.conditions or [*CONDITIONS, *(f"fault:{n}" for n in faults.names())]
         res = failure_rates(conds, args.seeds, args.seconds, args.skip)
         print("| condition | failure rate | median rel. error | mean coverage | frames |")
         print("|---|---|---|---|---|")

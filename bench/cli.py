@@ -25,13 +25,13 @@ from collections.abc import Sequence
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "view": ("sim.view", "render a scene and its episode to PNG or MP4"),
+    "view": ("bench.commands.view", "render a scene and its episode to PNG or MP4"),
     "generate": ("datagen.generate", "generate a FAULT-to-FAILURE dataset to HDF5"),
     "validate": ("datagen.validate", "check a dataset file's schema, counts and readability"),
     "train": ("learn.train", "train a failure predictor or anomaly detector"),
     "evaluate": ("learn.evaluate", "evaluate a checkpoint on a dataset"),
     "predict": ("learn.predict", "run AEAD then MFP on one sample: proceed or terminate"),
-    "fly": ("sim.forest.fly", "fly the forest quadrotor and log failures and recoveries"),
+    "fly": ("bench.commands.fly", "fly the forest quadrotor and log failures and recoveries"),
     "bench": ("bench.run", "benchmarks and the paper's tables from generated data"),
 }
 

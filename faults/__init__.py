@@ -34,7 +34,7 @@ from faults.base import (
     sample_params,
     spec,
 )
-from faults.schedule import FaultEvent, FaultSchedule
+from faults.schedule import FaultEvent, FaultSchedule, camera_schedule, scale_pixel_params
 
 __all__ = [
     "SEVERITIES",
@@ -44,9 +44,11 @@ __all__ = [
     "ImageTransform",
     "Param",
     "apply",
+    "camera_schedule",
     "make_transform",
     "names",
     "params_for",
     "sample_params",
+    "scale_pixel_params",
     "spec",
 ]

@@ -20,6 +20,9 @@ State: only ``frozen_frame`` keeps state (the held frame); events later in the l
 the held frame, earlier ones fed it. Put ``frozen_frame`` last to freeze the faulty frame, as
 the paper's code did. One schedule per camera stream (or call ``reset()`` between streams).
 
+A camera stream with one fault at a severity (the forest flight's ``frame_transform``):
+``camera_schedule(name, severity, seed, width)``, pixel-sized parameters scaled to the width.
+
 Single frames (the Panda episode's ``image_transform`` hook): ``sched.as_transform(t)``
 returns ``(rgb, rng) -> rgb`` evaluating the events at time ``t`` with the episode's ``rng``.
 """
@@ -34,8 +37,8 @@ from typing import Any
 
 import numpy as np
 
-from faults.base import ImageTransform, _run, check_image, spec
-from faults.errors import InvalidParameterError
+from faults.base import ImageTransform, _run, check_image, names, params_for, spec
+from faults.errors import InvalidNameError, InvalidParameterError
 from faults.temporal import FROZEN_FRAME
 
 _EPS = 1e-9  # [s] tolerance on window boundaries (frame times are i / fps)
@@ -212,3 +215,37 @@ class FaultSchedule:
 
     def __repr__(self) -> str:
         return f"FaultSchedule(seed={self.seed}, events={list(self.events)!r})"
+
+
+def scale_pixel_params(name: str, params: Mapping[str, Any], scale: float) -> dict[str, Any]:
+    """Scale the pixel-sized parameters of a fault defined for 640-wide frames by ``scale``.
+
+    Severities are defined for 480x640 frames (docs/faults.md); for another width, blur
+    kernels and radii, motion lengths and occlusion radii scale with it.
+    """
+    keys: tuple[str, ...] = ("k", "sigma", "radius", "length") if "blur" in name else ()
+    if name == "lens_occlusion":
+        keys = ("radius",)
+    out = dict(params)
+    for k in keys:
+        v = out.get(k)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            continue
+        out[k] = max(1, int(round(v * scale))) if isinstance(v, int) else float(v) * scale
+    return out
+
+
+def camera_schedule(name: str, severity: int, seed: int = 0, width: int = 640) -> FaultSchedule:
+    """One fault ``name`` acting on every frame of a camera stream ``width`` pixels wide.
+
+    The parameters are ``params_for(name, severity)`` with the pixel-sized ones scaled to
+    ``width`` (:func:`scale_pixel_params`); the schedule keeps the stream state frozen
+    frames need and draws from ``seed`` and the frame time, so a branch replays exactly.
+
+    Raises:
+        InvalidNameError: ``name`` is not a registered fault (the message lists them).
+    """
+    if name not in names():
+        raise InvalidNameError(f"unknown camera fault {name!r}; faults.names() gives {names()}")
+    params = scale_pixel_params(name, dict(params_for(name, severity)), width / 640.0)
+    return FaultSchedule([FaultEvent(fault=name, params=params)], seed=seed)

@@ -198,7 +198,7 @@ def test_branching_replays_bit_exactly(flight):
 
 
 def test_fly_cli_writes_logs(tmp_path):
-    from sim.forest import fly
+    from bench.commands import fly
 
     p = argparse.ArgumentParser()
     fly.add_arguments(p)

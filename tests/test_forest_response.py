@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from learn.forest_response import FailureCase, ResponseModel, features, greedy_l1_subset
 from sim.forest.constants import MANEUVERS
-from sim.forest.response import FailureCase, ResponseModel, features, greedy_l1_subset
 
 
 def test_greedy_l1_keeps_a_tenth_and_spreads():
@@ -38,3 +38,27 @@ def test_response_model_learns_which_way_to_turn():
     assert features(cases[0].images[0]).ndim == 1
     for c in cases[30:]:
         assert c.recovered[model.choose(c.images[0])]
+
+
+def test_model_pickled_under_the_old_module_path_still_loads(tmp_path):
+    """Models saved when the response lived in sim.forest.response still load as policies."""
+    import pickle
+
+    from learn.forest_response import load_policy
+
+    rng = np.random.default_rng(2)
+    cases = []
+    for k in range(12):
+        ok = {m: m == ("rotate_right" if k % 2 == 0 else "rotate_left") for m in MANEUVERS}
+        cases.append(FailureCase([_image(rng, k % 2) for _ in range(4)], ok, "glare", k))
+    model = ResponseModel().fit(cases)
+    old = pickle.dumps(model, protocol=0).replace(b"learn.forest_response",
+                                                  b"sim.forest.response")
+    assert b"sim.forest.response" in old
+    (tmp_path / "old.pkl").write_bytes(old)
+    policy = load_policy(tmp_path / "old.pkl")
+
+    class _Obs:
+        image = cases[0].images[0]
+
+    assert policy(None, _Obs()) == model.choose(cases[0].images[0])

@@ -47,7 +47,7 @@ def test_view_reproduces_a_dataset_failure(tmp_path: Path, caplog: pytest.LogCap
     seed = sample_seed(11, 0)
     k = draw_fault("blur", seed).params["k"]
     out = tmp_path / "blur.png"
-    with caplog.at_level(logging.INFO, logger="sim.view"):
+    with caplog.at_level(logging.INFO, logger="bench.commands.view"):
         assert main(["view", "--profile", "naive_rgb", "--seed", str(seed), "--blur", str(k),
                      "--out", str(out)]) == 0
     assert "collision" in caplog.text

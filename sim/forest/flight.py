@@ -33,19 +33,19 @@ from typing import Any, NamedTuple
 import cv2
 import numpy as np
 
-import sim  # noqa: F401
 from sim._mujoco import mujoco
+from sim.errors import InvalidParameterError
 from sim.forest import constants as C
 from sim.forest import failure as F
 from sim.forest import maneuvers as M
 from sim.forest.camera import CameraPose, ForestCamera
-from sim.forest.camera_faults import FaultStream
 from sim.forest.config import SimConfig
 from sim.forest.forest import Forest, build_forest, sun_direction
 from sim.forest.illumination import apply_illumination, sun_pixel, sun_visibility
 from sim.forest.perception import DepthEstimate, DepthFromMotion
 from sim.forest.planner import PrimitivePlanner
 from sim.forest.quadrotor import Quadrotor, Reference, yaw_of
+from sim.forest.transform import FrameTransform
 
 log = logging.getLogger(__name__)
 
@@ -106,8 +106,23 @@ Policy = Callable[["ForestFlight", Observation], str]
 class ForestFlight:
     """One forest, one quadrotor, one camera pipeline (see module docstring)."""
 
-    def __init__(self, cfg: SimConfig, seed: int, distance: float = 100.0) -> None:
+    def __init__(
+        self,
+        cfg: SimConfig,
+        seed: int,
+        distance: float = 100.0,
+        frame_transform: FrameTransform | None = None,
+    ) -> None:
+        """``frame_transform``: the camera fault, built by the caller (``sim`` builds no
+        faults): ``faults.camera_schedule(cfg.fault.name, cfg.fault.severity, seed,
+        cfg.camera.width)``, or ``datagen.forest.make_flight(cfg, seed, distance)``."""
         cfg.validate()
+        if cfg.fault.name and frame_transform is None:
+            raise InvalidParameterError(
+                f"cfg.fault names {cfg.fault.name!r} but no frame_transform was given: pass "
+                "faults.camera_schedule(cfg.fault.name, cfg.fault.severity, seed, "
+                "cfg.camera.width), or build the flight with datagen.forest.make_flight"
+            )
         self.cfg = cfg
         self.seed = seed
         self.route = float(distance)
@@ -123,7 +138,7 @@ class ForestFlight:
         self.perception = DepthFromMotion(cfg.perception, self.camera.K)
         self.planner = PrimitivePlanner(cfg.planner)
         self.monitor = F.FailureMonitor(cfg.failure)
-        self.faults = FaultStream(cfg.fault, seed=seed, width=cfg.camera.width)
+        self.frame_transform = frame_transform
         self.dt = float(self.model.opt.timestep)
         self.steps_per_frame = max(1, int(round(1.0 / (cfg.camera.fps * self.dt))))
         self.frame_dt = self.steps_per_frame * self.dt
@@ -198,7 +213,9 @@ class ForestFlight:
         f = self.camera.K[0, 0]
         motion = (f * gyro[2] * il.exposure_s, f * gyro[1] * il.exposure_s)
         img = apply_illumination(rgb, il, self.rng, sun_px=px, sun_visible=vis, motion_px=motion)
-        return self.faults(img, float(self.data.time) + ahead_s)
+        if self.frame_transform is None:
+            return img
+        return np.asarray(self.frame_transform(img, float(self.data.time) + ahead_s), np.uint8)
 
     def _render(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray, CameraPose, float]:
         t0 = time.perf_counter()
@@ -299,7 +316,7 @@ class ForestFlight:
             perception=self.perception.get_state(),
             monitor=self.monitor.get_state(),
             rng=copy.deepcopy(self.rng.bit_generator.state),
-            faults=self.faults.get_state(),
+            faults=None if self.frame_transform is None else self.frame_transform.get_state(),
             memory=list(self.memory),
         )
         return Snapshot(st, py)
@@ -314,7 +331,8 @@ class ForestFlight:
         self.perception.set_state(p["perception"])
         self.monitor.set_state(p["monitor"])
         self.rng.bit_generator.state = copy.deepcopy(p["rng"])
-        self.faults.set_state(p["faults"])
+        if self.frame_transform is not None and p["faults"] is not None:
+            self.frame_transform.set_state(p["faults"])
         self.memory = list(p["memory"])
 
     # -- maneuvers -------------------------------------------------------------------------

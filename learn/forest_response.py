@@ -180,14 +180,30 @@ class ResponseModel:
             pickle.dump(self, fh)
 
 
+_OLD_MODULE = "sim.forest.response"  # where this module lived: pickles written then name it
+
+
+class _Unpickler(pickle.Unpickler):
+    """Reads pickles of this module's classes, also those written under its old path."""
+
+    def find_class(self, module: str, name: str) -> Any:
+        return super().find_class(__name__ if module == _OLD_MODULE else module, name)
+
+
+def load_pickle(data: bytes) -> Any:
+    """``pickle.loads`` that maps :data:`_OLD_MODULE` to this module (models, cases)."""
+    import io
+
+    return _Unpickler(io.BytesIO(data)).load()
+
+
 def load_policy(path: Path) -> Any:
     """A flight policy (flight, observation) -> maneuver from a saved :class:`ResponseModel`."""
     try:
-        with open(path, "rb") as fh:
-            model = pickle.load(fh)
+        model = load_pickle(Path(path).read_bytes())
     except (OSError, pickle.UnpicklingError, EOFError) as e:
         raise CheckpointError(f"cannot read response model {path}: {e}; train one with "
-                              "`python -m sim.forest.response --out model.pkl`") from e
+                              "`python -m learn.forest_response --out model.pkl`") from e
 
     def policy(flight: Any, obs: Any) -> str:
         return str(model.choose(obs.image))
@@ -218,13 +234,13 @@ def collect(
     """Fly ``n_forests`` sampled forests; at each triggered failure replay all maneuvers."""
     from tqdm import tqdm
 
-    from sim.forest.flight import ForestFlight
+    from datagen.forest import make_flight
 
     cases: list[FailureCase] = []
     for k in tqdm(range(n_forests), desc="forests", leave=False):
         seed = seed0 + k
         name, cfg = sample_config(np.random.default_rng(seed))
-        fl = ForestFlight(cfg, seed=seed, distance=seconds * cfg.flight.speed + 10.0)
+        fl = make_flight(cfg, seed=seed, distance=seconds * cfg.flight.speed + 10.0)
         recent: list[np.ndarray] = []
         n_frames = int(seconds * cfg.camera.fps)
         found = 0
@@ -269,11 +285,11 @@ def main() -> int:  # pragma: no cover - experiment driver
     a = p.parse_args()
     logging.basicConfig(level=logging.INFO)
     # Pickle the importable classes, not this script's __main__ copies.
-    from sim.forest import response as R  # noqa: PLW0406
+    from learn import forest_response as R  # noqa: PLW0406
 
     ResponseModel, collect, evaluate = R.ResponseModel, R.collect, R.evaluate  # noqa: N806
     if a.cases.exists():
-        cases = pickle.loads(a.cases.read_bytes())
+        cases = load_pickle(a.cases.read_bytes())
     else:
         cases = collect(a.forests, a.seconds)
         a.cases.write_bytes(pickle.dumps(cases))

@@ -1,11 +1,5 @@
-"""Render a scene and its episode so a person can see what happened.
-
-Examples::
-
-    f2f view --scene panda --seed 0 --out panda.png    # wrist (look pose) | overview, labeled
-    f2f view --scene panda --seed 3 --out panda.mp4    # the episode from the overview camera
-    f2f view --scene panda --seed 3 --out blur.png --blur 60
-    f2f view --profile naive_rgb --seed 1003 --noise 3.0 --out noise.png
+"""Pictures of a Panda round so a person can see what happened (``f2f view``:
+:mod:`bench.commands.view`).
 
 The PNG shows the wrist image used for detection (with the target mask inset and the pick
 and place points) beside the overview camera at the end of the round, with the outcome.
@@ -13,34 +7,14 @@ and place points) beside the overview camera at the end of the round, with the o
 
 from __future__ import annotations
 
-import argparse
-import logging
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sim.errors import InvalidNameError, InvalidParameterError
-
 if TYPE_CHECKING:
     from sim.panda.episode import PandaSim
-
-log = logging.getLogger(__name__)
-SCENES = ("panda",)
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scene", default="panda", help=f"scene name, one of {SCENES}")
-    parser.add_argument("--seed", type=int, default=0, help="sample seed (layout, target, planner)")
-    parser.add_argument("--out", required=True, help="output file: .png (stills) or .mp4 (episode)")
-    parser.add_argument("--blur", type=int, default=0, help="box-blur the detection image, K px")
-    parser.add_argument("--noise", type=float, default=0.0,
-                        help="the paper's uint8_wrap Gaussian noise on the detection image, sigma")
-    parser.add_argument("--profile", default="calibrated",
-                        help="scene profile (calibrated, naive_rgb; see f2f generate --help)")
-    parser.add_argument("--fps", type=int, default=30, help="MP4 frame rate")
-
 
 def _annotate(img: np.ndarray, text: str) -> np.ndarray:
     import cv2
@@ -142,18 +116,3 @@ def panda_mp4(seed: int, out: Path, fps: int = 30, blur: int = 0, noise: float =
         for frame in frames:
             writer.append_data(frame)  # type: ignore[attr-defined]
     return res.outcome.value
-
-
-def main(args: argparse.Namespace) -> int:
-    if args.scene not in SCENES:
-        raise InvalidNameError(f"Unknown scene {args.scene!r}; available: {', '.join(SCENES)}.")
-    out = Path(args.out)
-    suffix = out.suffix.lower()
-    if suffix == ".png":
-        outcome = panda_png(args.seed, out, args.blur, args.noise, args.profile)
-    elif suffix == ".mp4":
-        outcome = panda_mp4(args.seed, out, args.fps, args.blur, args.noise, args.profile)
-    else:
-        raise InvalidParameterError(f"--out must end in .png or .mp4, got {out.name!r}.")
-    log.info("seed %d: %s -> %s", args.seed, outcome, out)
-    return 0

@@ -1,0 +1,52 @@
+"""Render a scene and its episode so a person can see what happened.
+
+Examples::
+
+    f2f view --scene panda --seed 0 --out panda.png    # wrist (look pose) | overview, labeled
+    f2f view --scene panda --seed 3 --out panda.mp4    # the episode from the overview camera
+    f2f view --scene panda --seed 3 --out blur.png --blur 60
+    f2f view --profile naive_rgb --seed 1003 --noise 3.0 --out noise.png
+
+The PNG shows the wrist image used for detection (with the target mask inset and the pick
+and place points) beside the overview camera at the end of the round, with the outcome.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+from f2f.errors import InvalidNameError, InvalidParameterError
+
+log = logging.getLogger(__name__)
+SCENES = ("panda",)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scene", default="panda", help=f"scene name, one of {SCENES}")
+    parser.add_argument("--seed", type=int, default=0, help="sample seed (layout, target, planner)")
+    parser.add_argument("--out", required=True, help="output file: .png (stills) or .mp4 (episode)")
+    parser.add_argument("--blur", type=int, default=0, help="box-blur the detection image, K px")
+    parser.add_argument("--noise", type=float, default=0.0,
+                        help="the paper's uint8_wrap Gaussian noise on the detection image, sigma")
+    parser.add_argument("--profile", default="calibrated",
+                        help="scene profile (calibrated, naive_rgb; see f2f generate --help)")
+    parser.add_argument("--fps", type=int, default=30, help="MP4 frame rate")
+
+
+def main(args: argparse.Namespace) -> int:
+    from bench.view import panda_mp4, panda_png
+
+    if args.scene not in SCENES:
+        raise InvalidNameError(f"Unknown scene {args.scene!r}; available: {', '.join(SCENES)}.")
+    out = Path(args.out)
+    suffix = out.suffix.lower()
+    if suffix == ".png":
+        outcome = panda_png(args.seed, out, args.blur, args.noise, args.profile)
+    elif suffix == ".mp4":
+        outcome = panda_mp4(args.seed, out, args.fps, args.blur, args.noise, args.profile)
+    else:
+        raise InvalidParameterError(f"--out must end in .png or .mp4, got {out.name!r}.")
+    log.info("seed %d: %s -> %s", args.seed, outcome, out)
+    return 0

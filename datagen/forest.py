@@ -1,0 +1,173 @@
+"""The forest flight with its camera fault, and a logged flight run (``f2f fly``:
+:mod:`bench.commands.fly`).
+
+Where ``sim`` and ``faults`` meet for the quadrotor, as :mod:`datagen.sample` is for the
+Panda: ``sim`` takes a frame transform and builds no faults, so :func:`make_flight` builds
+the configured fault's stream (``faults.camera_schedule``) and hands it to
+:class:`~sim.forest.flight.ForestFlight`. :func:`fly` flies a route and writes to ``out``:
+``frames.csv`` (one row per frame: pose, failure flags and reasons, chosen primitive,
+maneuver, events), ``summary.json`` (distance, interventions by kind, maneuvers and
+recoveries, failure rate, timings), ``config.json`` (the whole SimConfig) and, with
+``video``, ``flight.mp4`` from the camera with overlays (estimated points coloured by depth
+error, failure flag, mode, primitive).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import cv2
+import numpy as np
+
+from sim.config import to_dict
+from sim.forest.config import SimConfig
+
+if TYPE_CHECKING:
+    from sim.forest.flight import ForestFlight, Policy
+    from sim.forest.transform import FrameTransform
+
+log = logging.getLogger(__name__)
+
+
+def fault_stream(cfg: SimConfig, seed: int) -> FrameTransform | None:
+    """The camera stream of ``cfg.fault`` for the flight of ``seed`` (None: no fault).
+
+    Raises:
+        InvalidNameError: ``cfg.fault.name`` is not a fault of ``faults`` (listed).
+    """
+    if not cfg.fault.name:
+        return None
+    import faults
+
+    return faults.camera_schedule(
+        cfg.fault.name, cfg.fault.severity, seed=seed, width=cfg.camera.width
+    )
+
+
+def make_flight(cfg: SimConfig, seed: int, distance: float = 100.0) -> ForestFlight:
+    """A :class:`~sim.forest.flight.ForestFlight` with the camera fault ``cfg.fault``."""
+    from sim.forest.flight import ForestFlight
+
+    return ForestFlight(cfg, seed=seed, distance=distance,
+                        frame_transform=fault_stream(cfg, seed))
+
+
+def overlay(image: np.ndarray, obs: Any, row: dict[str, Any]) -> np.ndarray:
+    """The camera frame with estimated points (green good, red bad) and a status line."""
+    from sim.forest.failure import point_errors
+
+    img = np.ascontiguousarray(image.copy())
+    err = point_errors(obs.estimate, obs.depth)
+    for (u, v), e in zip(obs.estimate.uv, err):
+        col = (0, 255, 0) if e < 0.1 else (255, 0, 0)
+        cv2.circle(img, (int(u), int(v)), 2, col, -1)
+    flag = "FAIL" if row.get("failed") else "ok"
+    mode = f"{row['mode']} {row.get('maneuver') or ''}"
+    text = f"{mode} f{row['frame']} {flag} cov {row['coverage']:.2f}"
+    if row.get("primitive", -1) >= 0:
+        text += f" prim {row['primitive']}"
+    cv2.rectangle(img, (0, 0), (img.shape[1], 14), (0, 0, 0), -1)
+    cv2.putText(
+        img,
+        text,
+        (2, 11),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.35,
+        (255, 80, 80) if row.get("failed") else (255, 255, 255),
+        1,
+        cv2.LINE_AA,
+    )
+    if row.get("event"):
+        cv2.putText(
+            img,
+            row["event"],
+            (2, img.shape[0] - 6),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.5,
+            (255, 255, 0),
+            1,
+            cv2.LINE_AA,
+        )
+    return img
+
+
+def fly(
+    cfg: SimConfig,
+    seed: int,
+    distance: float,
+    policy: Policy | None,
+    out: Path,
+    *,
+    video: bool = True,
+    max_frames: int = 0,
+    condition: str = "",
+    policy_name: str = "",
+) -> dict[str, Any]:
+    """Fly ``distance`` meters of forest ``seed`` with ``policy`` (None: no maneuvers),
+    at most ``max_frames`` frames (0: no limit); write the logs to ``out``.
+
+    ``condition`` and ``policy_name`` are recorded in ``summary.json``; returns the summary.
+    """
+    import imageio.v2 as imageio
+    from tqdm import tqdm
+
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(to_dict(cfg), indent=1, sort_keys=True))
+    flight = make_flight(cfg, seed=seed, distance=distance)
+    writer = None
+    if video:
+        writer = imageio.get_writer(str(out / "flight.mp4"), fps=cfg.camera.fps,
+                                    macro_block_size=8)
+
+        def on_frame(obs: Any, row: dict[str, Any]) -> None:
+            writer.append_data(overlay(obs.image, obs, row))
+
+        flight.on_frame = on_frame
+    t0 = time.perf_counter()
+    bar = tqdm(total=int(distance), unit="m", desc="fly", leave=False)
+    last = 0
+    try:
+        while flight.progress() < distance:
+            flight.step(policy)
+            x = int(max(flight.progress(), 0))
+            bar.update(max(x - last, 0))
+            last = max(last, x)
+            if max_frames and flight.frame >= max_frames:
+                break
+    finally:
+        bar.close()
+        if writer is not None:
+            writer.close()
+    flight.stats.wall_s = time.perf_counter() - t0
+    n = max(flight.stats.flight_frames, 1)
+    flight.stats.render_ms /= n
+    flight.stats.perception_ms /= n
+    rows = flight.log
+    if rows:
+        with open(out / "frames.csv", "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+    summary = dict(
+        seed=seed,
+        condition=condition,
+        policy=policy_name,
+        route=distance,
+        **flight.stats.as_dict(),
+    )
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    log.info(
+        "flew %.1f m, %d interventions, %d/%d maneuvers recovered, failure rate %.2f",
+        flight.stats.distance,
+        flight.stats.interventions,
+        flight.stats.recovered,
+        flight.stats.maneuvers,
+        summary["failure_rate"],
+    )
+    flight.close()
+    return summary
