@@ -1,4 +1,4 @@
-"""Binary classification metrics (scikit-learn), as a dict, a table and JSON."""
+"""Binary classification metrics (scikit-learn), as a dict, a table and JSON; calibration."""
 
 from __future__ import annotations
 
@@ -7,9 +7,12 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from sklearn.calibration import calibration_curve
 from sklearn.metrics import (
     average_precision_score,
+    brier_score_loss,
     confusion_matrix,
+    precision_recall_curve,
     precision_recall_fscore_support,
     roc_auc_score,
 )
@@ -51,17 +54,61 @@ def binary_metrics(
 
 
 def best_f1_threshold(y_true: npt.ArrayLike, score: npt.ArrayLike) -> float:
-    """The score threshold that maximizes F1 (ties: the lowest such threshold)."""
+    """The score threshold that maximizes F1 of ``score >= threshold`` (ties: the lowest).
+
+    One ``sklearn.metrics.precision_recall_curve`` pass (every distinct score is a candidate
+    threshold), so it costs a sort, not one metric call per distinct score. F1 values within
+    1e-12 of the best count as ties. Without positives every threshold scores F1 0 and the
+    lowest score is returned; without samples, 0.0.
+    """
     y = np.asarray(y_true).astype(int).ravel()
     s = np.asarray(score, dtype=np.float64).ravel()
-    best_t, best_f = float(np.max(s)) if len(s) else 0.0, -1.0
-    for t in np.unique(s):
-        f = precision_recall_fscore_support(
-            y, (s >= t).astype(int), average="binary", zero_division=0
-        )[2]
-        if f > best_f:
-            best_f, best_t = float(f), float(t)
-    return best_t
+    if len(s) == 0:
+        return 0.0
+    if not y.any():
+        return float(s.min())
+    precision, recall, thresholds = precision_recall_curve(y, s)
+    p, r = precision[: len(thresholds)], recall[: len(thresholds)]  # the last point has none
+    denom = p + r
+    f1 = np.divide(2 * p * r, denom, out=np.zeros_like(denom), where=denom > 0)
+    best = np.flatnonzero(f1 >= f1.max() - 1e-12)
+    return float(thresholds[best].min())
+
+
+def calibration(y_true: npt.ArrayLike, prob: npt.ArrayLike, n_bins: int = 10
+                ) -> dict[str, Any]:
+    """Brier score, expected calibration error and the reliability diagram of probabilities.
+
+    Bins are ``n_bins`` equal-width bins of [0, 1], assigned as
+    ``sklearn.calibration.calibration_curve(strategy="uniform")`` assigns them (its
+    ``prob_true`` / ``prob_pred`` are the diagram). ECE = sum over non-empty bins of
+    (bin count / n) * |observed failure rate - mean predicted probability|.
+
+    Returns:
+        ``brier``, ``ece``, ``n_bins`` and ``reliability``: one dict per non-empty bin with
+        ``lo``, ``hi`` (bin edges), ``n``, ``mean_prob``, ``failure_rate``.
+    """
+    y = np.asarray(y_true).astype(int).ravel()
+    p = np.clip(np.asarray(prob, dtype=np.float64).ravel(), 0.0, 1.0)
+    if len(y) != len(p):
+        raise ValueError(f"lengths differ: {len(y)} labels, {len(p)} probabilities")
+    if len(y) == 0:
+        return {"brier": math.nan, "ece": math.nan, "n_bins": n_bins, "reliability": []}
+    edges = np.linspace(0.0, 1.0, n_bins + 1)
+    ids = np.searchsorted(edges[1:-1], p)  # calibration_curve's own bin assignment
+    counts = np.bincount(ids, minlength=n_bins)
+    prob_true, prob_pred = calibration_curve(y, p, n_bins=n_bins, strategy="uniform",
+                                             pos_label=1)
+    nz = np.flatnonzero(counts)
+    w = counts[nz] / len(p)
+    return {
+        "brier": float(brier_score_loss(y, p, pos_label=1)),
+        "ece": float(np.sum(w * np.abs(prob_true - prob_pred))),
+        "n_bins": n_bins,
+        "reliability": [{"lo": float(edges[b]), "hi": float(edges[b + 1]), "n": int(counts[b]),
+                         "mean_prob": float(mp), "failure_rate": float(ft)}
+                        for b, mp, ft in zip(nz, prob_pred, prob_true)],
+    }
 
 
 def by_outcome(
