@@ -70,6 +70,10 @@ class FailurePredictor(nn.Module):
         target = batch[C.KEY_LABEL].to(logits.dtype)
         return nn.functional.binary_cross_entropy_with_logits(logits, target), logits
 
+    def init_from(self, trained: nn.Module) -> None:
+        """Take weights from the model this one's registry entry names as ``pretrained_by``."""
+        raise NotImplementedError(f"{type(self).__name__} takes no pretrained part")
+
     @torch.no_grad()
     def predict_proba(self, *inputs: torch.Tensor) -> torch.Tensor:
         """Failure probabilities (B,) in [0,1]: the sigmoid of the logits."""

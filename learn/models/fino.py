@@ -3,7 +3,8 @@
 Written from the FINO-Net paper's description and its published conv stack, without the
 ConvLSTM (one frame per execution here): the RGB and "depth" images are stacked as one
 input (here RGB + masked image, 6 channels) and go through three blocks of
-[conv 3x3 (no padding), BN, ReLU, conv 3x3, BN, ReLU, MaxPool 2] with 64/128/128 filters.
+[conv 3x3 (no padding), BN, ReLU, conv 3x3, BN, ReLU, MaxPool 2, Dropout 0.4] with
+64/128/128 filters (the original drops out 0.4 after every conv block).
 The audio branch (two convolutions over an MFCC sequence, then a max over time, 64
 features) reads the planned waypoints instead: conv (k x 7) over (time, joint), conv (k x 1),
 ReLU, global max over time. Features are concatenated, then Linear -> 1024, ReLU,
@@ -31,7 +32,8 @@ class FINOConfig:
     audio_filters: int = 64  # FINO-Net's audio CNN width
     audio_kernel: int = 8  # temporal kernel of the waypoint ("audio") convolutions
     hidden: int = 1024
-    dropout: float = 0.4
+    dropout: float = 0.4  # after Linear 1024
+    block_dropout: float = 0.4  # after every conv block (FINO-Net's original)
 
 
 class FINONet(FailurePredictor):
@@ -47,7 +49,7 @@ class FINONet(FailurePredictor):
         for f in cfg.filters:
             layers += [nn.Conv2d(c, f, 3), nn.BatchNorm2d(f), nn.ReLU(inplace=True),
                        nn.Conv2d(f, f, 3), nn.BatchNorm2d(f), nn.ReLU(inplace=True),
-                       nn.MaxPool2d(2)]
+                       nn.MaxPool2d(2), nn.Dropout(cfg.block_dropout)]
             c = f
             h, w = (h - 4) // 2, (w - 4) // 2
         if h < 1 or w < 1:

@@ -8,8 +8,23 @@ features (here a CNN SVAE on the masked image instead of an MLP on the LiDAR sca
 and SVAE features attend to each other (8-head attention, residual), are concatenated with
 the trajectory features, then Linear -> 128, ReLU, dropout 0.5, Linear -> 1 (horizon one).
 
-Loss (PAAD's): BCE(prediction) + beta * KL(q(z|mask) || N(0,I)) + reconstruction MSE.
+Loss, as the original's ``loss_fn`` computes it (sums over the batch, divided by B):
+``(sum of squared reconstruction errors + sum of KL(q(z|mask) || N(0,I)) + alpha * sum of
+BCE) / B`` with ``alpha = 0.01 x the training batches per epoch`` (the original's
+``alpha = 0.01 * len(train_loader)``; the trainer passes ``n_train_batches``). Summed over
+pixels, the reconstruction term is the largest by far, as in the original.
 Prediction uses the latent mean and log-variance only, so it is deterministic.
+
+Backbone. The original's image branch is the feature part of its own navigation network
+(VisionNavNet: a torchvision ResNet-18 without pooling and classifier, then a 3x3 stride-2
+conv 512 -> 64), pretrained on the robot's heading/distance regression and frozen by default
+(``freeze_features=True``). Neither those weights nor that task exist for the Panda, and
+nothing may be downloaded here, so f2f offers both readings: ``paad`` trains the whole
+network from scratch, and ``paad_frozen`` (``freeze_backbone=True``) freezes ResNet-18 and
+the 512 -> 64 conv after loading them from ``paad_backbone`` (:class:`PAADBackbone`: the same
+layers with VisionNavNet's head, fc 64, dropout 0.5, one output), trained first on the same
+f2f train split. Frozen layers keep their BatchNorm statistics (eval mode) while the rest
+trains.
 """
 
 from __future__ import annotations
@@ -36,8 +51,16 @@ class PAADConfig:
     heads: int = 8  # attention heads (PAAD: 8)
     hidden: int = 128
     dropout: float = 0.5
-    beta: float = 1.0  # weight of the KL term
-    recon_weight: float = 1.0  # weight of the reconstruction term
+    beta: float = 1.0  # weight of the summed KL term (original: 1)
+    recon_weight: float = 1.0  # weight of the summed reconstruction term (original: 1)
+    alpha_per_batch: float = 0.01  # alpha = this x n_train_batches (original: 0.01)
+    n_train_batches: int = 45  # training batches per epoch, set by the trainer (1440 / 32)
+    freeze_backbone: bool = False  # ResNet-18 + the 512->64 conv frozen (original's default)
+
+    @property
+    def alpha(self) -> float:
+        """Weight of the summed BCE term: 0.01 x batches per epoch in the original."""
+        return self.alpha_per_batch * max(self.n_train_batches, 1)
 
 
 def _size_after(h: int, w: int, specs: list[tuple[int, int, int]]) -> tuple[int, int]:
@@ -113,6 +136,33 @@ class PAAD(FailurePredictor):
         if 2 * cfg.latent != cfg.feat:
             raise InvalidParameterError(
                 "PAAD needs 2*latent == feat (mean and log-variance form one token)")
+        if cfg.freeze_backbone:
+            for p in self.frozen_parameters():
+                p.requires_grad_(False)
+
+    def frozen_modules(self) -> list[nn.Module]:
+        """The layers the original takes from its pretrained navigation network."""
+        return [self.resnet, self.img_conv[0]]
+
+    def frozen_parameters(self) -> list[nn.Parameter]:
+        return [p for m in self.frozen_modules() for p in m.parameters()]
+
+    def train(self, mode: bool = True) -> PAAD:
+        """As ``nn.Module.train``, but a frozen backbone stays in eval mode (its BatchNorm
+        statistics are part of the pretrained weights)."""
+        super().train(mode)
+        if self.config.freeze_backbone:
+            for m in self.frozen_modules():
+                m.eval()
+        return self
+
+    def init_from(self, trained: nn.Module) -> None:
+        """Copy ResNet-18 and the 512->64 conv from a trained :class:`PAADBackbone`."""
+        if not isinstance(trained, PAADBackbone):
+            raise InvalidParameterError(
+                f"PAAD takes its backbone from a PAADBackbone, not {type(trained).__name__}")
+        self.resnet.load_state_dict(trained.resnet.state_dict())
+        self.img_conv[0].load_state_dict(trained.down.state_dict())
 
     def _predict(
         self, rgb: torch.Tensor, mask: torch.Tensor, pick: torch.Tensor, place: torch.Tensor
@@ -140,9 +190,51 @@ class PAAD(FailurePredictor):
         rgb, mask, pick, place, _ = inputs_from_batch(batch)
         logits, mu, logvar = self._predict(rgb, mask, pick, place)
         target = batch[C.KEY_LABEL].to(logits.dtype)
-        bce = nn.functional.binary_cross_entropy_with_logits(logits, target)
+        bce = nn.functional.binary_cross_entropy_with_logits(logits, target, reduction="sum")
         z = mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
-        recon = nn.functional.mse_loss(self.svae.decode(z), mask)
-        kl = -0.5 * torch.mean(torch.sum(1 + logvar - mu.pow(2) - logvar.exp(), dim=1))
+        recon = nn.functional.mse_loss(self.svae.decode(z), mask, reduction="sum")
+        kl = -0.5 * torch.sum(1 + logvar - mu.pow(2) - logvar.exp())
         cfg = self.config
-        return bce + cfg.beta * kl + cfg.recon_weight * recon, logits
+        total = cfg.recon_weight * recon + cfg.beta * kl + cfg.alpha * bce
+        return total / len(target), logits
+
+
+@dataclasses.dataclass(frozen=True)
+class PAADBackboneConfig:
+    height: int = C.INPUT_HEIGHT
+    width: int = C.INPUT_WIDTH
+    n_waypoints: int = 32  # unused (the common predictor config)
+    feat: int = 64  # VisionNavNet's fc width
+    dropout: float = 0.5  # VisionNavNet's dropout
+
+
+class PAADBackbone(FailurePredictor):
+    """PAAD's pretrained image layers with VisionNavNet's head, as a failure classifier on
+    RGB: ResNet-18 -> conv 3x3 s2 512->64 -> flatten -> fc 64 -> dropout 0.5 -> 1.
+
+    The pretraining stage of ``paad_frozen`` (see the module docstring); trained with the
+    same protocol as every predictor, so it is also a plain ResNet-18 baseline on RGB.
+    """
+
+    config_cls = PAADBackboneConfig
+
+    def __init__(self, config: PAADBackboneConfig | None = None) -> None:
+        super().__init__()
+        self.config = cfg = config or PAADBackboneConfig()
+        self.resnet = ResNet18(3)
+        self.down = nn.Conv2d(512, 64, 3, 2, 1)
+        h, w = _size_after(cfg.height, cfg.width, [(7, 2, 3), (3, 2, 1)] + [(3, 2, 1)] * 4)
+        self.fc = nn.Linear(64 * h * w, cfg.feat)
+        self.dropout = nn.Dropout(cfg.dropout)
+        self.out = nn.Linear(cfg.feat, 1)
+
+    def forward(  # noqa: PLR0913
+        self,
+        rgb: torch.Tensor,
+        mask: torch.Tensor,
+        pick: torch.Tensor,
+        place: torch.Tensor,
+        waypoints: torch.Tensor,
+    ) -> torch.Tensor:
+        x = torch.flatten(self.down(self.resnet(rgb)), 1)
+        return self.out(self.dropout(self.fc(x))).squeeze(1)

@@ -17,7 +17,7 @@ from learn.models.aead import AEAD
 from learn.models.cui import CuiNet
 from learn.models.fino import FINONet
 from learn.models.mfp import MFP
-from learn.models.paad import PAAD
+from learn.models.paad import PAAD, PAADBackbone
 from sim.config import from_dict
 
 Kind = Literal["predictor", "anomaly"]
@@ -28,6 +28,9 @@ class Entry(NamedTuple):
     fixed: dict[str, Any]  # config fields this name pins (e.g. MFP branches)
     kind: Kind
     description: str
+    # A model trained first, on the same split and seed, whose weights initialize part of
+    # this one (``model.init_from(trained)``); "" for none.
+    pretrained_by: str = ""
 
 
 REGISTRY: dict[str, Entry] = {
@@ -41,8 +44,18 @@ REGISTRY: dict[str, Entry] = {
     "mfp_no_w2i": Entry(MFP, {"branches": (C.KEY_RGB, C.KEY_MASK, C.KEY_WAYPOINTS)},
                         "predictor", "ablation: w/o Waypoints2Img (FC on raw waypoints)"),
     "fino": Entry(FINONet, {}, "predictor", "FINO-Net baseline without ConvLSTM"),
-    "paad": Entry(PAAD, {}, "predictor", "PAAD baseline (point images, RGB, CNN SVAE on masks)"),
-    "cui": Entry(CuiNet, {}, "predictor", "Cui et al. baseline (MobileNetV2 + waypoint MLP)"),
+    "paad": Entry(PAAD, {}, "predictor",
+                  "PAAD baseline (point images, RGB, CNN SVAE on masks), trained from scratch"),
+    "paad_frozen": Entry(PAAD, {"freeze_backbone": True}, "predictor",
+                         "PAAD with its ResNet-18 + conv frozen after paad_backbone training "
+                         "(the original's default)", pretrained_by="paad_backbone"),
+    "paad_backbone": Entry(PAADBackbone, {}, "predictor",
+                           "PAAD's image layers + VisionNavNet head on RGB (paad_frozen's "
+                           "pretraining stage)"),
+    "cui": Entry(CuiNet, {}, "predictor",
+                 "Cui et al. baseline (MobileNetV2, global-average-pooled, + waypoint MLP)"),
+    "cui_flatten": Entry(CuiNet, {"head": "flatten"}, "predictor",
+                         "Cui et al. with the original's flattened MobileNetV2 features"),
     "aead": Entry(AEAD, {}, "anomaly", "autoencoder anomaly detector (clean images only)"),
 }
 MODEL_NAMES: tuple[str, ...] = tuple(REGISTRY)
