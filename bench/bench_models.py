@@ -23,20 +23,22 @@ the eager output of the same weights (max abs difference in the table).
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import logging
 import os
 import time
+from collections.abc import Callable
 from typing import Any
 
 import torch
 
+from f2f.errors import InvalidParameterError
 from learn.inference import APPLIED, FORMS, inference_form
 from learn.models import build_model, example_inputs
 from learn.models.mfp import MFP
 from learn.models.mfp_fast import FastMFP, channels_last
 from learn.timing import time_batches
-from sim.errors import InvalidParameterError
 
 log = logging.getLogger(__name__)
 
@@ -78,10 +80,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             if isinstance(model, MFP) and dev == "cpu" and args.fast_mfp:
                 variants.append((FAST_MFP, "fast"))
             for label, form in variants:
+                fn: Callable[[], Any]
                 if form == "fast":
                     fast = FastMFP(model)  # type: ignore[arg-type]
-                    xc = tuple(channels_last(t) for t in x)
-                    fn = (lambda f=fast, a=xc: f(*a))  # noqa: E731
+                    fn = functools.partial(fast, *(channels_last(t) for t in x))
                 else:
                     fn = inference_form(model, form, x)
                 t0 = time.perf_counter()

@@ -4,12 +4,12 @@ Each form computes the same function as ``model.eval()`` and changes only how it
 same form is applied to every model, so a ratio between two models compares architectures,
 not optimisation effort:
 
-| form | what is applied |
-|---|---|
-| ``eager`` | the module as built (NCHW), torch's intra-op threads |
-| ``eager_channels_last`` | module and inputs in channels_last (NHWC) memory |
-| ``optimised`` | BatchNorm folded into the preceding convolutions (``torch.fx`` ``fuse``), channels_last, and on CPU the batch split over single-threaded workers (``learn.parallel``) |
-| ``compiled`` | ``torch.compile`` (inductor) of the BN-folded channels_last module |
+- ``eager``: the module as built (NCHW), torch's intra-op threads;
+- ``eager_channels_last``: module and inputs in channels_last (NHWC) memory;
+- ``optimised``: BatchNorm folded into the preceding convolutions (``torch.fx``'s
+  ``fuse``), channels_last, and on CPU the batch split over single-threaded workers
+  (``learn.parallel``);
+- ``compiled``: ``torch.compile`` (inductor) of the BN-folded channels_last module.
 
 ``FastMFP`` (``learn.models.mfp_fast``) is an MFP-only schedule on top of these (micro-
 batches, ReLU after pooling, pooling as strided maxima); benchmarks list it apart.
@@ -28,9 +28,9 @@ import torch
 from torch import nn
 from torch.fx.experimental.optimization import fuse
 
+from f2f.errors import InvalidParameterError
 from learn.models.mfp_fast import channels_last
 from learn.parallel import batch_parallel
-from sim.errors import InvalidParameterError
 
 Form = Literal["eager", "eager_channels_last", "optimised", "compiled"]
 FORMS: tuple[str, ...] = ("eager", "eager_channels_last", "optimised", "compiled")

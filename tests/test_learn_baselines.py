@@ -11,12 +11,12 @@ import pytest
 import torch
 from torch import nn
 
+from f2f.errors import InvalidParameterError
 from learn import constants as C
 from learn.models import build_model, entry, example_inputs
 from learn.models.backbones import MobileNetV2, ResNet18
 from learn.models.fino import FINONet
 from learn.models.paad import PAAD, PAADBackbone, PAADConfig
-from sim.errors import InvalidParameterError
 
 
 def conv(cin: int, cout: int, k: int | tuple[int, int], bias: bool = True) -> int:

@@ -13,16 +13,15 @@ on a CPU. Both are stated wherever a result is reported.
 from __future__ import annotations
 
 import dataclasses
+from typing import Literal
 
 import torch
 from torch import nn
 
-from typing import Literal
-
+from f2f.errors import InvalidParameterError
 from learn import constants as C
 from learn.models.backbones import MobileNetV2
 from learn.models.base import FailurePredictor, conv_out
-from sim.errors import InvalidParameterError
 
 
 @dataclasses.dataclass(frozen=True)
