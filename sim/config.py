@@ -6,21 +6,167 @@ Every component's configuration is a frozen dataclass with defaults. Users chang
     f2f generate ... --set scene.cube_size=0.04 --set planner.name=RRTstar
 
 The whole configuration is serialized with :func:`to_dict` into every dataset produced.
+
+Values are checked by the dataclass itself: a config class derives from :class:`Checked`,
+whose ``__post_init__`` checks every numeric field (tuple fields element-wise) against the
+class's ``RANGES`` (a :class:`Range` per field name) and requires an undeclared numeric field
+to be finite and non-negative (sizes, times, counts, gains, thresholds), then runs the
+class's own cross-field :meth:`Checked.check`. Construction, ``dataclasses.replace``,
+:func:`from_dict` and :func:`replace_path` all build through ``__init__``, so every command
+gets the same error: ``camera.fovy=-5.0 is out of range; valid: (0, 180) deg``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
+import math
+import numbers
 import types
 import typing
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator, Mapping
 from enum import Enum
-from typing import Any, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 from sim.errors import InvalidParameterError
 
 T = TypeVar("T")
+
+
+class ConfigValueError(InvalidParameterError):
+    """A config field holds a value outside its valid range; names the field and the range.
+
+    ``field`` is dotted relative to ``owner`` (the class that refused the value) until
+    :func:`replace_path` names it from the root of the config the user addressed.
+    """
+
+    def __init__(self, field: str, value: Any, valid: str, owner: str = ""):
+        name = f"{owner}.{field}" if owner else field
+        super().__init__(f"{name}={value!r} is out of range; valid: {valid}")
+        self.field, self.value, self.valid, self.owner = field, value, valid, owner
+
+    def within(self, section: str) -> ConfigValueError:
+        """The same error with the field named from ``section`` (``camera`` + ``fovy``)."""
+        return ConfigValueError(f"{section}.{self.field}", self.value, self.valid)
+
+    def relative(self) -> ConfigValueError:
+        """The same error without the class name (the field as a dotted override names it)."""
+        return ConfigValueError(self.field, self.value, self.valid)
+
+
+@dataclasses.dataclass(frozen=True)
+class Range:
+    """Valid values of a numeric config field (each element of a tuple field)."""
+
+    low: float = 0.0
+    high: float = math.inf
+    low_open: bool = False  # ``low`` itself is not valid
+    high_open: bool = False  # ``high`` itself is not valid
+    unit: str = ""
+    integer: bool = False  # the value must be a whole number (an int field is one anyway)
+
+    def contains(self, x: float) -> bool:
+        if not math.isfinite(x):
+            return False
+        if self.integer and x != math.floor(x):
+            return False
+        lo_ok = x > self.low if self.low_open else x >= self.low
+        hi_ok = x < self.high if self.high_open else x <= self.high
+        return lo_ok and hi_ok
+
+    def __str__(self) -> str:
+        def num(v: float) -> str:
+            return str(int(v)) if float(v).is_integer() else repr(v)
+
+        if self.high == math.inf and self.low == -math.inf:
+            text = "any finite number"
+        elif self.high == math.inf:
+            text = f"{'>' if self.low_open else '>='} {num(self.low)}"
+        elif self.low == -math.inf:
+            text = f"{'<' if self.high_open else '<='} {num(self.high)}"
+        else:
+            text = (f"{'(' if self.low_open else '['}{num(self.low)}, {num(self.high)}"
+                    f"{')' if self.high_open else ']'}")
+        return text + (f" {self.unit}" if self.unit else "")
+
+
+def positive(unit: str = "") -> Range:
+    """``> 0``: lengths, durations, rates, gains that cannot be zero."""
+    return Range(0.0, low_open=True, unit=unit)
+
+
+def at_least(low: float, unit: str = "") -> Range:
+    return Range(low, unit=unit)
+
+
+def between(low: float, high: float, unit: str = "", *, low_open: bool = False,
+            high_open: bool = False) -> Range:
+    return Range(low, high, low_open, high_open, unit)
+
+
+ANY = Range(-math.inf, math.inf)
+FRACTION = Range(0.0, 1.0)
+NON_NEGATIVE = Range()  # the rule of every numeric field that declares no range
+
+
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _leaves(value: Any) -> Iterator[float]:
+    """The numbers inside a field value (tuples and lists recursively; bools and str skipped)."""
+    if isinstance(value, bool) or value is None or isinstance(value, (str, Enum)):
+        return
+    if isinstance(value, numbers.Real):
+        yield float(value)
+    elif isinstance(value, (tuple, list)):
+        for v in value:
+            yield from _leaves(v)
+
+
+class Checked:
+    """Mixin of a frozen config dataclass: its values are checked when it is built.
+
+    ``RANGES`` maps field names to their :class:`Range`; every other numeric field must be
+    finite and non-negative (so a new field is checked too). Subclasses add cross-field
+    rules in :meth:`check`, raising :class:`ConfigValueError` for the field at fault.
+    """
+
+    RANGES: ClassVar[Mapping[str, Range]] = {}
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+        self.check()
+
+    def check(self) -> None:
+        """Cross-field rules (none by default)."""
+
+
+def check_fields(cfg: Any) -> None:
+    """Check every field of dataclass ``cfg`` against its class's ``RANGES`` (or >= 0).
+
+    Raises:
+        ConfigValueError: naming ``Class.field``, the value and its valid range.
+    """
+    cls = type(cfg)
+    ranges: Mapping[str, Range] = getattr(cls, "RANGES", {})
+    hints = _hints(cls)
+    for f in dataclasses.fields(cfg):
+        value = getattr(cfg, f.name)
+        hint = hints.get(f.name)
+        if typing.get_origin(hint) is typing.Literal and value not in typing.get_args(hint):
+            raise ConfigValueError(f.name, value, "one of " + ", ".join(
+                map(repr, typing.get_args(hint))), owner=cls.__name__)
+        if dataclasses.is_dataclass(value):
+            continue  # a section checked itself when it was built
+        r = ranges.get(f.name, NON_NEGATIVE)
+        if hint is int and not isinstance(value, bool) and isinstance(value, numbers.Real):
+            r = dataclasses.replace(r, integer=True)
+        for x in _leaves(value):
+            if not r.contains(x):
+                raise ConfigValueError(f.name, value, str(r), owner=cls.__name__)
 
 
 def to_dict(cfg: Any) -> Any:
@@ -121,6 +267,16 @@ def from_dict(cls: type[T], data: dict[str, Any]) -> T:
     return cls(**kwargs)
 
 
+def _json_object(value: Any) -> Any:
+    """``value``, or the JSON it holds when it is a string (None when it is not JSON)."""
+    if not isinstance(value, str):
+        return value
+    try:
+        return json.loads(value)
+    except json.JSONDecodeError:
+        return None
+
+
 def replace_path(cfg: T, path: str, value: Any) -> T:
     """Return ``cfg`` with the (dotted) field ``path`` set to ``value`` (converted to its type)."""
     head, _, rest = path.partition(".")
@@ -132,12 +288,24 @@ def replace_path(cfg: T, path: str, value: Any) -> T:
             f"unknown config field {head!r} in {type(cfg).__name__}; valid fields: {names}"
         )
     current = getattr(cfg, head)
-    if rest:
-        new = replace_path(current, rest, value)
-    else:
-        hints = typing.get_type_hints(type(cfg))
-        new = _coerce(value, hints[head], f"{type(cfg).__name__}.{head}")
-    return dataclasses.replace(cfg, **{head: new})  # type: ignore[type-var]
+    try:
+        if rest:
+            new = replace_path(current, rest, value)
+        else:
+            if dataclasses.is_dataclass(current) and not isinstance(_json_object(value), dict):
+                sub = [f.name for f in dataclasses.fields(current)]
+                raise InvalidParameterError(
+                    f"{head} is a section ({type(current).__name__}), not a value; set one of "
+                    f"its fields, e.g. {head}.{sub[0]}=...; its fields: {sub}"
+                )
+            hints = typing.get_type_hints(type(cfg))
+            new = _coerce(value, hints[head], f"{type(cfg).__name__}.{head}")
+    except ConfigValueError as e:  # refused inside the section: name it from here
+        raise (e.within(head) if rest or e.owner else e) from None
+    try:
+        return dataclasses.replace(cfg, **{head: new})  # type: ignore[type-var]
+    except ConfigValueError as e:  # refused by cfg itself (a field or a cross-field rule)
+        raise e.relative() from None
 
 
 def apply_overrides(cfg: T, overrides: Iterable[str]) -> T:

@@ -11,14 +11,26 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import ClassVar, Literal
 
-from sim.errors import InvalidNameError, InvalidParameterError
+from sim.config import (
+    ANY,
+    FRACTION,
+    Checked,
+    ConfigValueError,
+    Range,
+    at_least,
+    between,
+    positive,
+)
+from sim.errors import InvalidNameError
 from sim.forest.constants import CONDITIONS
+
+IMAGE_PX = between(32, 4096, "px")  # smaller images leave GFTT no room for corners
 
 
 @dataclass(frozen=True)
-class ForestConfig:
+class ForestConfig(Checked):
     """A procedural forest patch; the route runs along +x from x=0 to x=length."""
 
     length: float = 120.0  # route length the trees cover [m]
@@ -39,17 +51,37 @@ class ForestConfig:
     ambient: float = 0.35  # ambient intensity
     cull_distance: float = 25.0  # hide forest geoms farther than this from the camera [m]
 
+    RANGES: ClassVar[dict[str, Range]] = {
+        "length": positive("m"), "width": positive("m"),
+        "density": between(0, 2, "trees/m^2", low_open=True, high_open=True),
+        "trunk_radius": positive("m"), "trunk_height": positive("m"),
+        "canopy_prob": FRACTION, "sun_azimuth": between(-360, 360, "deg"),
+        "sun_elevation": between(-90, 90, "deg"), "cull_distance": positive("m"),
+    }
+
+    def check(self) -> None:
+        for name in ("trunk_radius", "trunk_height", "branches_per_tree"):
+            lo, hi = getattr(self, name)
+            if lo > hi:
+                raise ConfigValueError(name, (lo, hi), "(low, high) with low <= high",
+                                       owner="ForestConfig")
+
 
 @dataclass(frozen=True)
-class CameraConfig:
+class CameraConfig(Checked):
     width: int = 320  # [px]
     height: int = 240  # [px]
     fps: float = 16.0  # the paper's frame rate [Hz]
     fovy: float = 60.0  # vertical field of view [deg] (must match the MJCF camera)
 
+    RANGES: ClassVar[dict[str, Range]] = {
+        "width": IMAGE_PX, "height": IMAGE_PX, "fps": positive("Hz"),
+        "fovy": between(0, 180, "deg", low_open=True, high_open=True),
+    }
+
 
 @dataclass(frozen=True)
-class IlluminationConfig:
+class IlluminationConfig(Checked):
     """Post-processing of the rendered image for effects MuJoCo does not render."""
 
     gain: float = 2.5  # exposure gain before clipping at white (2.5: the forest well exposed)
@@ -61,9 +93,14 @@ class IlluminationConfig:
     veil: float = 0.0  # veiling glare added everywhere when the sun is in view (0..1)
     exposure_s: float = 0.004  # exposure time for rotational motion blur [s]
 
+    RANGES: ClassVar[dict[str, Range]] = {
+        "gain": positive(), "light_scale": positive(), "bloom_radius": positive(),
+        "veil": FRACTION,
+    }
+
 
 @dataclass(frozen=True)
-class PerceptionConfig:
+class PerceptionConfig(Checked):
     """Sparse monocular depth from motion: GFTT corners, pyramidal LK, triangulation."""
 
     max_corners: int = 600
@@ -79,9 +116,16 @@ class PerceptionConfig:
     max_depth: float = 20.0  # reject points farther than this [m]
     odometry_noise: float = 0.0  # std of the reference-pose translation error [m]
 
+    RANGES: ClassVar[dict[str, Range]] = {
+        "max_corners": at_least(1), "quality": between(0, 1, low_open=True),
+        "lk_window": at_least(3, "px"), "lk_levels": at_least(0),
+        "fb_max_px": positive("px"), "max_lookback": at_least(1),
+        "max_reproj_px": positive("px"), "max_depth": positive("m"),
+    }
+
 
 @dataclass(frozen=True)
-class FailureConfig:
+class FailureConfig(Checked):
     """Ground-truth perception failure per frame, against rendered true depth."""
 
     max_rel_error: float = 0.08  # fail when the median relative depth error exceeds this
@@ -91,9 +135,13 @@ class FailureConfig:
     structure_depth: float = 20.0  # a cell has structure when its median true depth is below
     hold_frames: int = 0  # keep the flag raised this many frames after it clears
 
+    RANGES: ClassVar[dict[str, Range]] = {
+        "min_coverage": FRACTION, "grid": at_least(1), "structure_depth": positive("m"),
+    }
+
 
 @dataclass(frozen=True)
-class PlannerConfig:
+class PlannerConfig(Checked):
     """Receding-horizon selection among motion primitives (the paper's weighted cost)."""
 
     n_primitives: int = 78
@@ -113,9 +161,16 @@ class PlannerConfig:
     memory_frames: int = 16  # fuse estimated points of this many frames
     depth_source: Literal["estimate", "true"] = "estimate"  # "true": oracle depth (survey)
 
+    RANGES: ClassVar[dict[str, Range]] = {
+        "n_primitives": at_least(2), "length": positive("m"),
+        "max_turn_deg": between(0, 180, "deg"), "samples": at_least(2),
+        "resolution": positive("m"), "extent": positive("m"), "robot_radius": positive("m"),
+        "sigma": positive("m"), "memory_frames": at_least(1),
+    }
+
 
 @dataclass(frozen=True)
-class ControllerConfig:
+class ControllerConfig(Checked):
     """Cascaded position -> thrust vector -> SO(3) attitude controller."""
 
     kp: tuple[float, float, float] = (6.0, 6.0, 8.0)  # position gains [1/s^2]
@@ -124,9 +179,12 @@ class ControllerConfig:
     kr: tuple[float, float, float] = (2.0, 2.0, 0.6)  # attitude gains [N m / rad]
     kw: tuple[float, float, float] = (0.25, 0.25, 0.12)  # rate gains [N m s / rad]
 
+    RANGES: ClassVar[dict[str, Range]] = {"max_tilt_deg": between(0, 90, "deg",
+                                                                  low_open=True)}
+
 
 @dataclass(frozen=True)
-class ManeuverConfig:
+class ManeuverConfig(Checked):
     """The paper's recovery maneuvers, sandwiched between hovers."""
 
     hover_before: float = 1.0  # [s]
@@ -137,9 +195,13 @@ class ManeuverConfig:
     probe_baseline: float = 0.3  # forward baseline of the probe view that judges recovery [m]
     probe_every: int = 2  # judge recovery every this many frames
 
+    RANGES: ClassVar[dict[str, Range]] = {
+        "duration": positive("s"), "rotate_deg": ANY, "probe_every": at_least(1),
+    }
+
 
 @dataclass(frozen=True)
-class FlightConfig:
+class FlightConfig(Checked):
     speed: float = 1.5  # [m/s] (the paper)
     altitude: float = 1.5  # [m]
     safety_distance: float = 0.25  # intervention when the body is closer to a trunk [m]
@@ -149,17 +211,24 @@ class FlightConfig:
     yaw_weave_period: float = 1.5  # [s]
     warmup_frames: int = 16  # frames flown before failures may trigger (speed ramp)
 
+    RANGES: ClassVar[dict[str, Range]] = {
+        "speed": positive("m/s"), "altitude": positive("m"), "trigger_frames": at_least(1),
+        "yaw_weave_period": positive("s"),
+    }
+
 
 @dataclass(frozen=True)
-class FaultConfig:
+class FaultConfig(Checked):
     """A camera fault from ``faults/`` scheduled on the camera stream ("" for none)."""
 
     name: str = ""
     severity: int = 3  # faults.params_for(name, severity): 1 (mild) .. 5 (severe)
 
+    RANGES: ClassVar[dict[str, Range]] = {"severity": between(1, 5)}
+
 
 @dataclass(frozen=True)
-class SimConfig:
+class SimConfig(Checked):
     forest: ForestConfig = field(default_factory=ForestConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
     illumination: IlluminationConfig = field(default_factory=IlluminationConfig)
@@ -172,15 +241,7 @@ class SimConfig:
     fault: FaultConfig = field(default_factory=FaultConfig)
 
     def validate(self) -> SimConfig:
-        """Raise :class:`InvalidParameterError` (naming the fix) on inconsistent values."""
-        if self.planner.n_primitives < 2:
-            raise InvalidParameterError("planner.n_primitives must be >= 2 (the paper uses 78)")
-        if self.camera.fps <= 0:
-            raise InvalidParameterError("camera.fps must be > 0 (the paper streams at 16)")
-        if not 0 < self.forest.density < 2:
-            raise InvalidParameterError("forest.density is trees per m^2; use e.g. 0.125")
-        if self.flight.speed <= 0:
-            raise InvalidParameterError("flight.speed must be > 0 m/s (the paper flies 1.5)")
+        """The config itself (every section checked its values when it was built)."""
         return self
 
 

@@ -8,15 +8,30 @@ sizes, HSV bounds and morphology are the knobs a calibration to the paper's Tabl
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import ClassVar
 
-from sim.errors import InvalidNameError, InvalidParameterError
+from sim.config import (
+    ANY,
+    FRACTION,
+    Checked,
+    ConfigValueError,
+    Range,
+    at_least,
+    between,
+    positive,
+)
+from sim.errors import InvalidNameError
+
+# Image sizes [px]: below 64 px a 4 cm cube at the look height covers fewer pixels than the
+# detector's smallest blob; 4096 bounds the offscreen buffer (and 36 MB per RGB frame).
+IMAGE_PX = between(64, 4096, "px")
 
 # An HSV hue interval on OpenCV's 0..179 scale; lo > hi wraps through 0 (red).
 HueRange = tuple[int, int]
 
 
 @dataclass(frozen=True)
-class SceneConfig:
+class SceneConfig(Checked):
     table_height: float = 0.4  # [m] world z of the table top (the arm base stands on it)
     cube_size: float = 0.04  # [m] cube edge length
     cube_density: float = 800.0  # [kg/m^3] (a 4 cm cube weighs 51 g)
@@ -37,9 +52,27 @@ class SceneConfig:
         ("yellow", (0.90, 0.80, 0.08)),
     )
 
+    RANGES: ClassVar[dict[str, Range]] = {
+        "table_height": between(0.0, 2.0, "m"), "cube_size": between(0.0, 0.08, "m",
+                                                                      low_open=True),
+        "cube_density": positive("kg/m^3"), "cylinder_radius": positive("m"),
+        "cylinder_height": positive("m"), "area_x": ANY, "area_y": ANY,
+        "min_spacing": positive("m"), "layout_max_tries": at_least(1), "rgb": FRACTION,
+    }
+
+    def check(self) -> None:
+        if self.cylinder_height == self.cube_size:
+            raise ConfigValueError("cylinder_height", self.cylinder_height,
+                                   f"!= scene.cube_size ({self.cube_size}): depth tells a cube "
+                                   "from a cylinder by height", owner="SceneConfig")
+        for name, (lo, hi) in (("area_x", self.area_x), ("area_y", self.area_y)):
+            if not lo < hi:
+                raise ConfigValueError(name, (lo, hi), "(low, high) with low < high [m]",
+                                       owner="SceneConfig")
+
 
 @dataclass(frozen=True)
-class CameraConfig:
+class CameraConfig(Checked):
     height: int = 480  # [px] wrist image rows
     width: int = 640  # [px] wrist image columns
     fovy: float = 45.0  # [deg] wrist camera vertical field of view
@@ -51,12 +84,19 @@ class CameraConfig:
     overview_height: int = 480  # [px] overview camera image rows
     overview_width: int = 640  # [px]
 
+    RANGES: ClassVar[dict[str, Range]] = {
+        "height": IMAGE_PX, "width": IMAGE_PX, "overview_height": IMAGE_PX,
+        "overview_width": IMAGE_PX, "fovy": between(0, 180, "deg", low_open=True,
+                                                    high_open=True),
+        "look_xy": ANY, "look_height": between(0.0, 1.5, "m", low_open=True),
+    }
+
 
 PERCEPTION_METHODS = ("depth_band", "blob_centroid")
 
 
 @dataclass(frozen=True)
-class PerceptionConfig:
+class PerceptionConfig(Checked):
     # How cube and cylinder are found in a color mask (sim/panda/perception.py):
     # "depth_band": top-face pixels of the clean-depth height bands, shape-checked (a fault
     #   removes detections, rarely moves them);
@@ -93,11 +133,20 @@ class PerceptionConfig:
     min_blob_px: int = 30
     blob_connectivity: int = 8  # [-] blob_centroid: pixel connectivity of blobs (4 or 8)
 
-    def __post_init__(self) -> None:
+    RANGES: ClassVar[dict[str, Range]] = {
+        "hue": between(0, 179, "(OpenCV hue)"), "s_min": between(0, 255),
+        "v_min": between(0, 255), "median_px": between(0, 255, "px"),
+        "height_tol": positive("m"), "min_fill": FRACTION, "max_aspect": at_least(1.0),
+    }
+
+    def check(self) -> None:
+        if self.median_px not in (0, 1) and self.median_px % 2 == 0:
+            raise ConfigValueError("median_px", self.median_px,
+                                   "0 (off) or an odd aperture in [3, 255] px",
+                                   owner="PerceptionConfig")
         if self.blob_connectivity not in (4, 8):
-            raise InvalidParameterError(
-                f"perception.blob_connectivity must be 4 or 8, got {self.blob_connectivity}"
-            )
+            raise ConfigValueError("blob_connectivity", self.blob_connectivity, "4 or 8",
+                                   owner="PerceptionConfig")
         if self.method not in PERCEPTION_METHODS:
             raise InvalidNameError(
                 f"unknown perception.method {self.method!r}; use one of {PERCEPTION_METHODS}"
@@ -105,7 +154,7 @@ class PerceptionConfig:
 
 
 @dataclass(frozen=True)
-class PlannerConfig:
+class PlannerConfig(Checked):
     name: str = "RRTConnect"  # OMPL geometric planner, by class name (RRTConnect, RRT, ...)
     solve_time: float = 1.0  # [s] wall-time bound of one solve (no path -> plan_failure)
     max_validity_checks: int = 200_000  # deterministic bound of one solve (checks)
@@ -136,9 +185,18 @@ class PlannerConfig:
     approach_speed_scale: float = 0.5  # [-] speed factor of the straight approach/lift/place
     waypoint_step: float = 0.04  # [rad] max joint step between stored waypoints
 
+    RANGES: ClassVar[dict[str, Range]] = {
+        "solve_time": positive("s"), "max_validity_checks": at_least(1),
+        "validity_resolution": between(0, 1, low_open=True), "ik_max_iters": at_least(1),
+        "ik_dt": positive("s"), "ik_pos_tol": positive("m"), "ik_ori_tol": positive("rad"),
+        "grasp_depth": between(0.0, 0.08, "m"), "max_joint_speed": positive("rad/s"),
+        "max_joint_accel": positive("rad/s^2"),
+        "approach_speed_scale": between(0, 1, low_open=True), "waypoint_step": positive("rad"),
+    }
+
 
 @dataclass(frozen=True)
-class ExecutorConfig:
+class ExecutorConfig(Checked):
     control_dt: float = 0.01  # [s] joint targets are updated at this period
     settle_time: float = 0.12  # [s] hold the last target after each arm segment
     gripper_close_time: float = 0.25  # [s] time given to close the fingers
@@ -147,17 +205,27 @@ class ExecutorConfig:
     gripper_open: float = 0.04  # [m] finger joint target when open (per finger)
     gripper_closed: float = 0.0  # [m] finger joint target when closed
 
+    # The Panda hand's finger joints travel 0..0.04 m each.
+    RANGES: ClassVar[dict[str, Range]] = {
+        "control_dt": positive("s"), "gripper_open": between(0.0, 0.04, "m"),
+        "gripper_closed": between(0.0, 0.04, "m"),
+    }
+
 
 @dataclass(frozen=True)
-class LabelConfig:
+class LabelConfig(Checked):
     lift_min: float = 0.02  # [m] cube counts as lifted when it rose at least this while grasped
     on_top_tol: float = 0.008  # [m] |cube bottom - cylinder top| for "resting on the cylinder"
     tilt_max_deg: float = 12.0  # [deg] a resting cube tilts less than this
     collision_force_min: float = 2.0  # [N] unexpected contacts weaker than this are ignored
 
+    RANGES: ClassVar[dict[str, Range]] = {
+        "on_top_tol": positive("m"), "tilt_max_deg": between(0, 90, "deg"),
+    }
+
 
 @dataclass(frozen=True)
-class PandaConfig:
+class PandaConfig(Checked):
     scene: SceneConfig = field(default_factory=SceneConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
