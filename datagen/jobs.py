@@ -49,6 +49,7 @@ from datagen.writer import (
 )
 from f2f.errors import F2FError
 from sim.config import to_dict
+from sim.gl import renderer_info
 
 log = logging.getLogger(__name__)
 
@@ -109,6 +110,7 @@ def package_versions() -> dict[str, str]:
     names = {
         "mujoco": "mujoco", "mink": "mink", "ompl": "ompl", "cv2": "opencv-python-headless",
         "numpy": "numpy", "h5py": "h5py", "torch": "torch", "f2f": "f2f", "ray": "ray",
+        "dm_env": "dm-env", "scipy": "scipy", "sklearn": "scikit-learn",
     }
     out: dict[str, str] = {}
     for key, dist in names.items():
@@ -168,7 +170,8 @@ def file_attrs(spec: JobSpec, key_json: str) -> dict[str, Any]:
         schema.ATTR_N: spec.n,
         schema.ATTR_CONFIG: json.dumps(config, sort_keys=True),
         schema.ATTR_JOB_KEY: key_json,
-        schema.ATTR_VERSIONS: json.dumps(package_versions(), sort_keys=True),
+        schema.ATTR_VERSIONS: json.dumps({**package_versions(), **renderer_info()},
+                                         sort_keys=True),
         schema.ATTR_GIT: git_commit(),
         schema.ATTR_MJCF: scene_mjcf(spec),
         schema.ATTR_PRESET: spec.preset,

@@ -124,3 +124,38 @@ def make_renderer(model: Any, height: int, width: int) -> Any:
             f"MuJoCo could not open an OpenGL context with MUJOCO_GL="
             f"{os.environ.get('MUJOCO_GL', '')!r}: {e}. {_FIX}"
         ) from e
+
+
+def renderer_info() -> dict[str, str]:
+    """The GL backend and the renderer strings of a real (1x1, offscreen) context.
+
+    ``{"gl_backend", "gl_renderer", "gl_version", "gl_vendor"}``: what rendered a dataset's
+    images (Mesa llvmpipe and a GPU driver rasterize differently). Creating the context
+    costs tens of milliseconds; the strings are ``"unavailable: <reason>"`` when no context
+    opens, so provenance never stops a job.
+    """
+    keys = ("gl_renderer", "gl_version", "gl_vendor")
+    try:
+        from sim._mujoco import mujoco  # chooses the backend first, as every simulator does
+    except RenderBackendError as e:
+        return {"gl_backend": os.environ.get("MUJOCO_GL", ""),
+                **{k: f"unavailable: {e}" for k in keys}}
+    backend = os.environ.get("MUJOCO_GL", "")
+    info = {"gl_backend": backend}
+    err = deferred_error()
+    if err is not None or backend in ("", "disable", "disabled", "off", "false", "0"):
+        return {**info, **{k: f"unavailable: {err or 'rendering disabled'}" for k in keys}}
+    try:
+        from OpenGL import GL
+
+        ctx = mujoco.GLContext(1, 1)
+        try:
+            ctx.make_current()
+            for key, name in zip(keys, (GL.GL_RENDERER, GL.GL_VERSION, GL.GL_VENDOR)):
+                raw = GL.glGetString(name)
+                info[key] = raw.decode(errors="replace") if raw else "unknown"
+        finally:
+            ctx.free()
+    except Exception as e:  # any GL failure: provenance says so instead of stopping the job
+        return {**info, **{k: f"unavailable: {type(e).__name__}: {e}" for k in keys}}
+    return info

@@ -93,7 +93,15 @@ def test_reference_is_valid_and_complete(ref: Path) -> None:
         cfg = json.loads(f.attrs[schema.ATTR_CONFIG])
         assert cfg["job"]["preset"] == PRESET and cfg["panda"]["camera"]["height"] == 480
         versions = json.loads(f.attrs[schema.ATTR_VERSIONS])
-        assert {"mujoco", "numpy", "h5py", "f2f", "mink", "ompl", "cv2"} <= set(versions)
+        assert {"mujoco", "numpy", "h5py", "f2f", "mink", "ompl", "cv2", "dm_env", "scipy",
+                "sklearn", "gl_backend", "gl_renderer", "gl_version"} <= set(versions)
+        from importlib.metadata import version
+
+        assert versions["dm_env"] == version("dm-env")
+        assert versions["sklearn"] == version("scikit-learn")
+        assert versions["gl_backend"] == os.environ["MUJOCO_GL"]
+        # the renderer string of a real context (Mesa: 'llvmpipe (LLVM ...)'), not a guess
+        assert versions["gl_renderer"] and not versions["gl_renderer"].startswith("unavailable")
         assert "<mujoco" in f.attrs[schema.ATTR_MJCF]
         assert f.attrs[schema.ATTR_GIT]
     assert not shards_dir(ref).exists()
