@@ -150,7 +150,7 @@ def check_fields(cfg: Any) -> None:
     Raises:
         ConfigValueError: naming ``Class.field``, the value and its valid range.
     """
-    cls = type(cfg)
+    cls: type = type(cfg)
     ranges: Mapping[str, Range] = getattr(cls, "RANGES", {})
     hints = _hints(cls)
     for f in dataclasses.fields(cfg):
