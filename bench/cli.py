@@ -28,7 +28,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "view": ("bench.commands.view", "render a scene and its episode to PNG or MP4"),
     "generate": ("datagen.generate", "generate a FAULT-to-FAILURE dataset to HDF5"),
     "validate": ("datagen.validate", "check a dataset file's schema, counts and readability"),
-    "train": ("learn.train", "train a failure predictor or anomaly detector"),
+    "train": ("bench.commands.train", "train a failure predictor or anomaly detector"),
     "evaluate": ("learn.evaluate", "evaluate a checkpoint on a dataset"),
     "predict": ("learn.predict", "run AEAD then MFP on one sample: proceed or terminate"),
     "fly": ("bench.commands.fly", "fly the forest quadrotor and log failures and recoveries"),

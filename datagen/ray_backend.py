@@ -26,7 +26,7 @@ from f2f.errors import F2FError
 if TYPE_CHECKING:
     from tqdm import tqdm
 
-    from datagen.jobs import Unit
+    from datagen.units import Unit
 
 log = logging.getLogger(__name__)
 

@@ -38,8 +38,14 @@ from learn.models.aead import AEAD
 from learn.models.base import FailurePredictor, example_inputs
 from learn.models.mfp import MFP
 from learn.models.mfp_fast import FastMFP, channels_last
+from learn.scores import (
+    aead_frames,
+    aead_scores,
+    predict_scores,
+    resolve_device,
+    set_threads,
+)
 from learn.timing import time_batches
-from learn.train import aead_frames, aead_scores, predict_scores, resolve_device, set_threads
 from sim.config import from_dict
 
 log = logging.getLogger(__name__)

@@ -26,7 +26,7 @@ from learn.errors import CheckpointError
 from learn.evaluate import data_config_of
 from learn.models.aead import AEAD
 from learn.models.base import FailurePredictor, inputs_from_batch
-from learn.train import set_threads
+from learn.scores import set_threads
 
 
 def predict(aead_dir: str, mfp_dir: str, data: str, index: int,

@@ -1,12 +1,5 @@
-"""Train a failure predictor or the AEAD anomaly detector on an f2f dataset.
-
-Examples::
-
-    f2f train --model mfp --data combination.h5 --out runs/mfp            # the paper's protocol
-    f2f train --model fino --data blur.h5 --out runs/fino_s1 --seed 1
-    f2f train --model mfp --data blur.h5 --out runs/q --epochs 8 --height 120 --width 160
-    f2f train --model aead --data combination.h5 --out runs/aead --threshold max_f1
-    f2f train --model mfp --data blur.h5 --out runs/x --set model.dropout=0.3
+"""The training loop of a failure predictor or the AEAD anomaly detector (``f2f train``:
+:mod:`bench.commands.train`).
 
 Protocol: the samples are split 80/20 into train/test (stratified by label, seeded by
 ``--split-seed``, the same split for every model and training seed), and ``--val-frac`` of
@@ -28,12 +21,10 @@ faulty-vs-clean frames.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import dataclasses
 import json
 import logging
-import math
 import os
 import time
 from pathlib import Path
@@ -53,15 +44,21 @@ from learn.dataset import (
     F2FDataset,
     collate,
     file_sha256,
-    joined_path,
     open_dataset,
     split_indices,
 )
-from learn.metrics import best_f1_threshold, binary_metrics, by_outcome, format_table
+from learn.metrics import best_f1_threshold, binary_metrics, by_outcome
 from learn.models.aead import AEAD
-from learn.models.base import FailurePredictor, inputs_from_batch
-from learn.models.registry import MODEL_NAMES, build_model, entry
-from sim.config import apply_overrides, to_dict
+from learn.models.registry import build_model, entry
+from learn.scores import (
+    aead_frames,
+    aead_scores,
+    predict_scores,
+    resolve_device,
+    set_threads,
+    to_device,
+)
+from sim.config import to_dict
 
 log = logging.getLogger(__name__)
 
@@ -90,19 +87,6 @@ class TrainConfig:
     quantile: float = 0.99  # AEAD: quantile of validation clean errors
     data: DataConfig = DataConfig()
     model_fields: tuple[tuple[str, Any], ...] = ()  # extra model config fields (--set model.x=)
-
-
-def resolve_device(name: str) -> torch.device:
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if name.startswith("cuda") and not torch.cuda.is_available():
-        raise InvalidParameterError(f"device {name!r} asked for but CUDA is not available; "
-                                    "use --device cpu or auto")
-    return torch.device(name)
-
-
-def set_threads(n: int) -> None:
-    torch.set_num_threads(n if n > 0 else (os.cpu_count() or 1))
 
 
 def model_fields(cfg: TrainConfig) -> dict[str, Any]:
@@ -145,55 +129,6 @@ def loader(ds: F2FDataset | ConcatF2F, idx: np.ndarray, cfg: TrainConfig, shuffl
     return DataLoader(Subset(ds, idx.tolist()), batch_size=cfg.batch_size, shuffle=shuffle,
                       num_workers=cfg.num_workers, collate_fn=collate, generator=gen,
                       persistent_workers=cfg.num_workers > 0)
-
-
-def _to(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
-    return {k: v.to(device, non_blocking=True) for k, v in batch.items()}
-
-
-@torch.no_grad()
-def predict_scores(model: FailurePredictor, dl: DataLoader[dict[str, torch.Tensor]],
-                   device: torch.device) -> tuple[np.ndarray, np.ndarray, float]:
-    """(labels, failure probabilities, mean BCE loss) over a loader, model in eval mode."""
-    model.eval()
-    ys, ps, loss_sum, n = [], [], 0.0, 0
-    for batch in dl:
-        batch = _to(batch, device)
-        logits = model(*inputs_from_batch(batch))
-        y = batch[C.KEY_LABEL]
-        loss_sum += float(torch.nn.functional.binary_cross_entropy_with_logits(
-            logits, y, reduction="sum"))
-        n += len(y)
-        ys.append(y.cpu().numpy())
-        ps.append(torch.sigmoid(logits).cpu().numpy())
-    if not ys:
-        return np.zeros(0), np.zeros(0), math.nan
-    return np.concatenate(ys), np.concatenate(ps), loss_sum / max(n, 1)
-
-
-@torch.no_grad()
-def aead_scores(model: AEAD, dl: DataLoader[dict[str, torch.Tensor]],
-                device: torch.device) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(clean-frame, faulty-frame anomaly scores, is_faulty flags) over a loader: the
-    reconstruction errors, or their log-deviations once a two-sided rule is calibrated."""
-    model.eval()
-    clean, faulty, flags = [], [], []
-    for batch in dl:
-        batch = _to(batch, device)
-        clean.append(model.anomaly_score(batch[C.KEY_CLEAN]).cpu().numpy())
-        faulty.append(model.anomaly_score(batch[C.KEY_RGB]).cpu().numpy())
-        flags.append(batch[C.KEY_FAULTY].cpu().numpy())
-    cat = (lambda a: np.concatenate(a) if a else np.zeros(0))  # noqa: E731
-    return cat(clean), cat(faulty), cat(flags).astype(bool)
-
-
-def aead_frames(clean: np.ndarray, faulty: np.ndarray, flags: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray]:
-    """Labels and scores of the anomaly task: every clean frame (0) and every frame that a
-    fault was applied to (1); faulty_rgb of fault-free samples equals the clean frame."""
-    y = np.concatenate([np.zeros(len(clean)), np.ones(int(flags.sum()))])
-    s = np.concatenate([clean, faulty[flags]])
-    return y, s
 
 
 class _CSV:
@@ -260,7 +195,7 @@ def train(cfg: TrainConfig, data_path: str | os.PathLike[str], out: str | os.Pat
         bar = tqdm(dl_train, desc=f"{cfg.model} epoch {epoch}/{cfg.epochs}", leave=False,
                    disable=not progress, unit="batch")
         for batch in bar:
-            batch = _to(batch, device)
+            batch = to_device(batch, device)
             if anomaly:
                 loss = model.loss(batch[C.KEY_CLEAN])  # type: ignore[operator]
             else:
@@ -331,72 +266,3 @@ def train(cfg: TrainConfig, data_path: str | os.PathLike[str], out: str | os.Pat
     if dataset is None:
         ds.close()
     return result
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    d = TrainConfig()
-    parser.add_argument("--model", required=True, choices=MODEL_NAMES)
-    parser.add_argument("--data", required=True, nargs="+",
-                        help="f2f HDF5 dataset; several files train on them together "
-                             "(the paper's Combination = Blur + Noise)")
-    parser.add_argument("--out", required=True, help="run directory (model.pt, metrics.csv)")
-    parser.add_argument("--epochs", type=int, default=d.epochs)
-    parser.add_argument("--batch-size", type=int, default=d.batch_size)
-    parser.add_argument("--lr", type=float, default=d.lr)
-    parser.add_argument("--weight-decay", type=float, default=d.weight_decay)
-    parser.add_argument("--seed", type=int, default=d.seed, help="init and batch order")
-    parser.add_argument("--split-seed", type=int, default=d.split_seed)
-    parser.add_argument("--val-frac", type=float, default=d.val_frac)
-    parser.add_argument("--test-frac", type=float, default=d.test_frac)
-    parser.add_argument("--max-samples", type=int, default=d.max_samples,
-                        help="stratified subset size (0: all)")
-    parser.add_argument("--height", type=int, default=d.data.height)
-    parser.add_argument("--width", type=int, default=d.data.width)
-    parser.add_argument("--n-waypoints", type=int, default=d.data.n_waypoints)
-    parser.add_argument("--point-source", choices=["fk", "xyz"], default=d.data.point_source)
-    parser.add_argument("--cache", action="store_true", help="keep decoded samples in RAM")
-    parser.add_argument("--num-workers", type=int, default=d.num_workers)
-    parser.add_argument("--threads", type=int, default=d.threads, help="0: all cores")
-    parser.add_argument("--device", default=d.device, help="auto, cpu, cuda, cuda:1 ...")
-    parser.add_argument("--threshold", choices=["quantile", "max_f1", "two_sided"],
-                        default=d.threshold,
-                        help="AEAD threshold rule on validation data (two_sided: also flags "
-                             "frames reconstructed unusually well, e.g. blur)")
-    parser.add_argument("--quantile", type=float, default=d.quantile)
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a config field, e.g. model.dropout=0.3 or data.cache=true")
-    parser.add_argument("--no-progress", action="store_true")
-
-
-def config_from_args(args: argparse.Namespace) -> TrainConfig:
-    data = DataConfig(height=args.height, width=args.width, n_waypoints=args.n_waypoints,
-                      point_source=args.point_source, cache=args.cache)
-    model_sets = [s for s in args.set if s.startswith("model.")]
-    other = [s for s in args.set if not s.startswith("model.")]
-    mf: list[tuple[str, Any]] = []
-    for s in model_sets:
-        k, _, v = s[len("model."):].partition("=")
-        try:
-            val: Any = json.loads(v)
-        except json.JSONDecodeError:
-            val = v
-        mf.append((k, tuple(val) if isinstance(val, list) else val))
-    cfg = TrainConfig(model=args.model, epochs=args.epochs, batch_size=args.batch_size,
-                      lr=args.lr, weight_decay=args.weight_decay, seed=args.seed,
-                      split_seed=args.split_seed, val_frac=args.val_frac,
-                      test_frac=args.test_frac, max_samples=args.max_samples,
-                      num_workers=args.num_workers, threads=args.threads, device=args.device,
-                      threshold=args.threshold, quantile=args.quantile, data=data,
-                      model_fields=tuple(mf))
-    return apply_overrides(cfg, other)
-
-
-def main(args: argparse.Namespace) -> int:
-    cfg = config_from_args(args)
-    data = joined_path(args.data)
-    result = train(cfg, data, args.out, progress=not args.no_progress)
-    print(format_table(result, f"{cfg.model} on {data}: test split "
-                               f"(epoch {result['selected_epoch']} selected on validation)"))
-    print(json.dumps({k: result[k] for k in ("precision", "recall", "f1", "roc_auc", "pr_auc",
-                                             "confusion_matrix")}))
-    return 0

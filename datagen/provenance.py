@@ -1,0 +1,94 @@
+"""What every dataset records about where it came from: package versions, the source
+commit, the scene's MJCF and the whole configuration (the HDF5 file attributes)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from datetime import datetime, timezone
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import h5py
+
+from datagen import schema
+from datagen.sample import SEED_RULE, JobSpec
+from sim.config import to_dict
+from sim.gl import renderer_info
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of the packages a dataset depends on (without importing torch or ray)."""
+    names = {
+        "mujoco": "mujoco", "mink": "mink", "ompl": "ompl", "cv2": "opencv-python-headless",
+        "numpy": "numpy", "h5py": "h5py", "torch": "torch", "f2f": "f2f", "ray": "ray",
+        "dm_env": "dm-env", "scipy": "scipy", "sklearn": "scikit-learn",
+    }
+    out: dict[str, str] = {}
+    for key, dist in names.items():
+        try:
+            out[key] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            continue
+    if "cv2" not in out:
+        try:
+            import cv2
+
+            out["cv2"] = str(cv2.__version__)
+        except ImportError:
+            pass
+    out["hdf5"] = h5py.version.hdf5_version
+    return out
+
+
+def git_commit() -> str:
+    """The f2f source tree's commit (``+dirty`` when it has local changes), or ``unknown``."""
+    root = Path(__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
+                              text=True, timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=root, capture_output=True, text=True, timeout=10,
+                               check=False).stdout
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return head + ("+dirty" if dirty.strip() else "")
+
+
+def scene_mjcf(spec: JobSpec) -> str:
+    """The scene's MJCF.
+
+    ``sim.panda.scene.scene_xml(cfg)`` (the compiled spec's XML) when the simulator provides
+    it; otherwise the static MJCF of ``assets/panda`` that ``build_scene`` starts from (the
+    objects it adds follow from the ``config`` attribute).
+    """
+    from sim.panda import scene
+
+    to_xml = getattr(scene, "scene_xml", None)
+    if to_xml is not None:
+        return str(to_xml(spec.panda))
+    from sim.panda import constants
+
+    text = Path(constants.PANDA_XML).read_text()
+    return (f"<!-- static MJCF {Path(constants.PANDA_XML).name}; sim.panda.scene.build_scene "
+            "adds the cubes and cylinders from the config attribute -->\n" + text)
+
+
+def file_attrs(spec: JobSpec, key_json: str) -> dict[str, Any]:
+    config = {"job": {k: v for k, v in spec.key().items() if k != "panda"},
+              "panda": to_dict(spec.panda)}
+    return {
+        schema.ATTR_SCHEMA: schema.SCHEMA_VERSION,
+        schema.ATTR_N: spec.n,
+        schema.ATTR_CONFIG: json.dumps(config, sort_keys=True),
+        schema.ATTR_JOB_KEY: key_json,
+        schema.ATTR_VERSIONS: json.dumps({**package_versions(), **renderer_info()},
+                                         sort_keys=True),
+        schema.ATTR_GIT: git_commit(),
+        schema.ATTR_MJCF: scene_mjcf(spec),
+        schema.ATTR_PRESET: spec.preset,
+        schema.ATTR_SEED: spec.seed,
+        schema.ATTR_SEED_RULE: SEED_RULE,
+        schema.ATTR_CREATED: datetime.now(timezone.utc).isoformat(timespec="seconds"),
+    }
