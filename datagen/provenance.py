@@ -76,8 +76,12 @@ def scene_mjcf(spec: JobSpec) -> str:
 
 
 def file_attrs(spec: JobSpec, key_json: str) -> dict[str, Any]:
-    config = {"job": {k: v for k, v in spec.key().items() if k != "panda"},
-              "panda": to_dict(spec.panda)}
+    if hasattr(spec, "config_json"):  # a scene's spec with its own config and MJCF (forest)
+        config, mjcf = spec.config_json(), getattr(spec, "mjcf")()  # noqa: B009
+    else:
+        config = {"job": {k: v for k, v in spec.key().items() if k != "panda"},
+                  "panda": to_dict(spec.panda)}
+        mjcf = scene_mjcf(spec)
     return {
         schema.ATTR_SCHEMA: schema.SCHEMA_VERSION,
         schema.ATTR_N: spec.n,
@@ -86,7 +90,7 @@ def file_attrs(spec: JobSpec, key_json: str) -> dict[str, Any]:
         schema.ATTR_VERSIONS: json.dumps({**package_versions(), **renderer_info()},
                                          sort_keys=True),
         schema.ATTR_GIT: git_commit(),
-        schema.ATTR_MJCF: scene_mjcf(spec),
+        schema.ATTR_MJCF: mjcf,
         schema.ATTR_PRESET: spec.preset,
         schema.ATTR_SEED: spec.seed,
         schema.ATTR_SEED_RULE: SEED_RULE,

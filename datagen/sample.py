@@ -153,11 +153,13 @@ _MAKERS: dict[str, SampleMaker] = {}
 
 
 def maker_for(spec: JobSpec) -> SampleMaker:
-    """The process-wide :class:`SampleMaker` of ``spec`` (one simulator per process)."""
+    """The process-wide :class:`SampleMaker` of ``spec`` (one simulator per process); a
+    scene's spec that builds its own (``new_maker()``, the forest's) gets that."""
     import json
 
     k = json.dumps(spec.key(), sort_keys=True)
     if k not in _MAKERS:
         _MAKERS.clear()
-        _MAKERS[k] = SampleMaker(spec)
+        own = getattr(spec, "new_maker", None)
+        _MAKERS[k] = own() if own is not None else SampleMaker(spec)
     return _MAKERS[k]

@@ -21,6 +21,11 @@ class Unit:
 
 
 def spec_columns(spec: JobSpec) -> tuple[schema.Column, ...]:
+    """The job's columns: a scene's spec that declares its own (``columns()``, the forest's)
+    or the Panda layout."""
+    own = getattr(spec, "columns", None)
+    if own is not None:
+        return tuple(own())
     return schema.columns(spec.height, spec.width, spec.wmax)
 
 

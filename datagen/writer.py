@@ -268,13 +268,13 @@ def merge(
                     vals = src[: int(rows.max()) + 1][rows]
                     data[np.asarray([i for i, _ in pairs])] = vals
                 ds[...] = data
-            zeros = (0, 0, 0)
             for done, i in enumerate(range(n)):
                 p, r = where[i]
                 src_g = files[p][SAMPLES]
                 for c in cols:
                     if c.kind != "image":
                         continue
+                    zeros = (0,) * len(c.shape)  # one chunk per sample, whatever its rank
                     mask, chunk = src_g[c.name].id.read_direct_chunk((r, *zeros))
                     g[c.name].id.write_direct_chunk((i, *zeros), chunk, mask)
                 if progress is not None and (done + 1) % 64 == 0:

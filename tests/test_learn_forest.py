@@ -314,3 +314,22 @@ def test_paired_difference_and_cluster_bootstrap() -> None:
     assert clus.hi - clus.lo > 2 * (flat.hi - flat.lo)  # correlated rows: wider, honestly
     w = wilson(7, 10)
     assert 0.39 < w.lo < 0.40 and 0.89 < w.hi < 0.90
+
+
+def test_compare_selects_the_learned_policy_on_training_data_and_pairs_on_test(synth) -> None:
+    from learn.forest.response_eval import compare
+
+    rng = np.random.default_rng(3)
+    train, frames, _ = synthetic_failures(160, rng, frames_per=2)
+    test, _, _ = synthetic_failures(160, rng, frames_per=1)
+    test = FailureSet(test.x, test.recovered, test.group + 1000, test.condition, test.executed)
+    res, learned = compare(train, frames, test, seed=0, bandit_reps=2, grid=(0.01, 1.0))
+    assert res["learned"] in res["cv"] and learned is not None
+    assert res["paired"]["learned-random"]["lo"] > 0
+    assert res["paired"]["learned-best_constant"]["lo"] > 0
+    assert res["paired"]["learned-oracle"]["hi"] <= 1e-9
+    b = res["bandit"]["linucb"]
+    assert len(b["regret_oracle_mean"]) == len(train) + len(test)
+    assert res["rates"]["oracle"]["mean"] >= res["rates"]["learned"]["mean"]
+    with pytest.raises(Exception, match="share forests"):
+        compare(train, frames, train, bandit_reps=1, grid=(0.01,))

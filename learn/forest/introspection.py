@@ -70,6 +70,8 @@ class TrainConfig:
     weight_decay: float = 1e-4
     seed: int = 0
     threads: int = 1  # torch intra-op threads (the machine is shared)
+    flip: bool = True  # mirror half of each batch left-right (flow u negated): failure
+    # labels do not depend on the side a scene is seen from
 
 
 # -- inputs ------------------------------------------------------------------------------
@@ -219,7 +221,6 @@ def train_net(frames: Frames, cfg: IntrospectionConfig, tc: TrainConfig,
     torch.set_num_threads(tc.threads)
     t0 = time.perf_counter()
     try:
-        rgb = torch.from_numpy(spatial_input(frames.images))
         flo = torch.from_numpy(temporal_input(frames, cfg) if flows is None else flows)
         y = torch.from_numpy(np.nan_to_num(frames.labels, nan=0.0).astype(np.float32))
         known = torch.from_numpy(~np.isnan(frames.labels))
@@ -241,7 +242,11 @@ def train_net(frames: Frames, cfg: IntrospectionConfig, tc: TrainConfig,
                 b = perm[s : s + tc.batch]
                 if len(b) < 2:
                     continue
-                logits, _ = net(rgb[b], flo[b])
+                rgb = torch.from_numpy(spatial_input(frames.images[b.numpy()]))
+                fb = flo[b]
+                if tc.flip:
+                    rgb, fb = _mirror_half(rgb, fb, gen)
+                logits, _ = net(rgb, fb)
                 m = known[b].float()
                 loss = (bce(logits, y[b]) * m).sum() / m.sum().clamp(min=1.0)
                 opt.zero_grad()
@@ -255,6 +260,20 @@ def train_net(frames: Frames, cfg: IntrospectionConfig, tc: TrainConfig,
         torch.set_num_threads(threads)
     net.eval()
     return net, History(losses, time.perf_counter() - t0)
+
+
+def _mirror_half(rgb: torch.Tensor, flo: torch.Tensor,
+                 gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mirror a random half of the batch left-right; the flow's u components change sign."""
+    m = torch.rand(len(rgb), generator=gen) < 0.5
+    if not m.any():
+        return rgb, flo
+    rgb, flo = rgb.clone(), flo.clone()
+    rgb[m] = rgb[m].flip(-1)
+    f = flo[m].flip(-1)
+    f[:, 0::2] = -f[:, 0::2]
+    flo[m] = f
+    return rgb, flo
 
 
 @torch.inference_mode()
@@ -450,3 +469,44 @@ def lead_times(score: np.ndarray, label: np.ndarray, prev: np.ndarray, threshold
         leads.append(-(j - t) if hit else -late - 1)
         det.append(bool(hit))
     return Onsets(np.asarray(leads, np.int64), np.asarray(det, bool))
+
+
+class IntrospectionDetector:
+    """:class:`Introspector` as the failure collector's detector
+    (``datagen.forest_failures.Detector``): one score (the trigger label's), the full
+    features online, and the spatial stream's fc7 as the response features."""
+
+    def __init__(self, intro: Introspector) -> None:
+        self.intro = intro
+        self.feature_dim = 2 * intro.cfg.feat
+        self.response_dim = intro.cfg.feat
+
+    def reset(self) -> None:
+        self.intro.reset()
+
+    def push(self, image: np.ndarray) -> float:
+        return self.intro.push(image)[self.intro.trigger]
+
+    def alarm(self, score: float) -> bool:
+        return score >= self.intro.scores[self.intro.trigger].threshold
+
+    @property
+    def last_features(self) -> np.ndarray:
+        return self.intro.last_features
+
+    @torch.inference_mode()
+    def response_features(self, thumbnails: np.ndarray) -> np.ndarray:
+        th = np.stack([thumbnail(t, self.intro.cfg) for t in thumbnails])
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            f = self.intro.net.spatial(torch.from_numpy(spatial_input(th)))
+        finally:
+            torch.set_num_threads(threads)
+        return np.asarray(f.numpy(), np.float32)
+
+
+def load_detector(path: str) -> IntrospectionDetector:
+    """The detector of a saved :class:`Introspector` (picklable as
+    ``functools.partial(load_detector, path)``, for worker processes)."""
+    return IntrospectionDetector(Introspector.load(path))

@@ -264,3 +264,13 @@ def group_cv_select(
         table[float(C)] = float(np.concatenate(hits).mean()) if hits else -1.0
     best = max(table, key=lambda c: (table[c], -c))
     return best, table
+
+
+def choose(policy: ResponsePolicy, x: np.ndarray) -> np.ndarray:
+    """(n,) maneuver indices a deterministic ``policy`` picks for features ``x`` (n, d)
+    (the flight's use: no outcomes are known; the oracle cannot be used this way)."""
+    x = np.atleast_2d(np.asarray(x, float))
+    n = len(x)
+    fs = FailureSet(x, np.zeros((n, N_ARMS), bool), np.zeros(n, np.int64),
+                    np.array([""] * n, object))
+    return np.asarray(np.argmax(policy.action_probs(fs), axis=1), np.int64)

@@ -1,0 +1,108 @@
+"""Forest flights recorded frame by frame: the introspection network's training data.
+
+One sample is one forest flown for ``seconds`` under a drawn situation
+(:mod:`datagen.forest_conditions`) by the deliberative planner with no recovery maneuvers:
+every camera frame as a thumbnail, its ground-truth perception-failure labels
+(:data:`LABELS`, from rendered true depth), and the flight segment it belongs to (a new
+segment starts after each intervention: no motion history across a reset).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+
+from datagen.forest_conditions import Situation, draw
+from datagen.schema import Column
+from sim.forest.config import SimConfig
+
+# Ground-truth failure labels stored per frame, in this order.
+LABELS: tuple[str, ...] = ("depth",)
+
+
+def labels_of(obs: Any) -> np.ndarray:
+    """(len(LABELS),) int8 ground-truth failure labels of one observation (1 failed)."""
+    return np.array([int(bool(obs.label.failed))], np.int8)
+
+
+def thumbnail(image: np.ndarray, height: int, width: int) -> np.ndarray:
+    """The stored thumbnail (height, width, 3) uint8 of a camera frame (area averaging)."""
+    return cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA)
+
+
+def make_flight(situation: Situation, seed: int, distance: float) -> Any:
+    from sim.forest.flight import ForestFlight
+
+    return ForestFlight(situation.cfg, seed=seed, distance=distance,
+                        frame_transform=situation.frame_transform(seed))
+
+
+@dataclass(frozen=True)
+class FramesConfig:
+    seconds: float = 20.0  # simulated flight per sample [s]
+    height: int = 60  # thumbnail [px]
+    width: int = 80
+    mixture: str = "introspection"  # datagen.forest_conditions.MIXTURES key
+
+    def frames(self, fps: float) -> int:
+        return int(round(self.seconds * fps))
+
+
+def frames_columns(fc: FramesConfig, fps: float) -> tuple[Column, ...]:
+    n, L = fc.frames(fps), len(LABELS)
+    return (
+        Column("images", (n, fc.height, fc.width, 3), "uint8", "image",
+               "camera frames (after illumination and fault) as thumbnails, in time order"),
+        Column("labels", (n, L), "int8", "array",
+               f"ground-truth perception failure per frame, columns {list(LABELS)}"),
+        Column("segment", (n,), "int16", "array",
+               "flight segment of each frame (a new one after every intervention)"),
+        Column("flying", (n,), "bool", "array", "frame flown in flight mode"),
+        Column("family", (), "str", "str", "situation family (condition) of the flight"),
+        Column("situation", (), "str", "str", "the situation's drawn parameters (JSON)"),
+        Column("distance", (), "float32", "scalar", "distance flown [m]"),
+        Column("interventions", (), "int32", "scalar", "interventions during the flight"),
+        Column("seed", (), "int64", "scalar", "the sample's seed: forest, situation, flight"),
+        Column("sample_index", (), "int64", "scalar", "index i of the sample in its job"),
+        Column("time_sample", (), "float64", "scalar", "wall seconds to produce the sample",
+               deterministic=False),
+    )
+
+
+def fly_frames(seed: int, index: int, fc: FramesConfig, base: SimConfig) -> dict[str, Any]:
+    """The row of one recorded flight (module doc). Situation: ``default_rng([seed, 5])``;
+    forest and flight: ``seed``."""
+    t0 = time.perf_counter()
+    sit = draw(fc.mixture, np.random.default_rng([seed, 5]), base)
+    fl = make_flight(sit, seed, fc.seconds * sit.cfg.flight.speed + 20.0)
+    n = fc.frames(sit.cfg.camera.fps)
+    images = np.zeros((n, fc.height, fc.width, 3), np.uint8)
+    labels = np.zeros((n, len(LABELS)), np.int8)
+    segment = np.zeros(n, np.int16)
+    flying = np.zeros(n, bool)
+    seg = 0
+    try:
+        for k in range(n):
+            before = fl.stats.interventions
+            obs = fl.step(None, record=False)
+            images[k] = thumbnail(obs.image, fc.height, fc.width)
+            labels[k] = labels_of(obs)
+            segment[k] = seg
+            flying[k] = True
+            if fl.stats.interventions != before:
+                seg += 1
+        dist, inter = fl.stats.distance, fl.stats.interventions
+    finally:
+        fl.close()
+    return {
+        "images": images, "labels": labels, "segment": segment, "flying": flying,
+        "family": sit.family, "situation": json.dumps(sit.params, sort_keys=True),
+        "distance": np.float32(dist), "interventions": np.int32(inter),
+        "seed": np.int64(seed), "sample_index": np.int64(index),
+        "time_sample": np.float64(time.perf_counter() - t0),
+    }

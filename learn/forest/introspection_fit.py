@@ -1,0 +1,133 @@
+"""Fit and evaluate the introspection model on recorded forest flights
+(:mod:`datagen.forest_frames` files).
+
+Protocol: the training file's forests are split (by forest, seeded) into the network's
+training forests and calibration forests (``cal_frac``); the network learns on the first,
+each label's linear SVM on the network's features of the first, and its Platt sigmoid and
+alarm threshold (best F1) on the calibration forests. The held-out file's forests are used
+once, for :func:`evaluate`: precision, recall, ROC-AUC and PR-AUC per label, overall and per
+condition, and the lead time of the alarm at failure onsets (:func:`lead_times`).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from datagen.errors import DatasetError
+from datagen.schema import SAMPLES
+from learn.forest.introspection import (
+    Frames,
+    IntrospectionConfig,
+    Introspector,
+    LinearScore,
+    TrainConfig,
+    embed,
+    lead_times,
+    temporal_input,
+    train_net,
+)
+from learn.metrics import binary_metrics
+
+log = logging.getLogger(__name__)
+
+
+def read_frames(paths: Sequence[str | Path], rows: slice | None = None) -> Frames:
+    """Every recorded frame of the files ``paths`` as one :class:`Frames` (flights in row
+    order, frames in time order; a flight's segments are segments here)."""
+    imgs, labs, segs, conds, groups = [], [], [], [], []
+    seg_base = 0
+    for p in paths:
+        try:
+            with h5py.File(p, "r") as f:
+                g = f[SAMPLES]
+                sl = rows or slice(None)
+                im = g["images"][sl]
+                lab = g["labels"][sl].astype(np.float32)
+                seg = g["segment"][sl].astype(np.int64)
+                fam = [s.decode() if isinstance(s, bytes) else str(s) for s in g["family"][sl]]
+                seed = g["seed"][sl]
+        except (OSError, KeyError) as e:
+            raise DatasetError(f"{p} is not a forest frames dataset ({e}); generate one with "
+                               "`f2f generate --scene forest --preset introspection`") from e
+        n, F = im.shape[:2]
+        imgs.append(im.reshape(n * F, *im.shape[2:]))
+        labs.append(lab.reshape(n * F, -1))
+        s = seg + seg_base + (np.arange(n) * 10_000)[:, None]
+        segs.append(s.reshape(-1))
+        seg_base += n * 10_000
+        conds.append(np.repeat(np.asarray(fam, object), F))
+        groups.append(np.repeat(seed, F))
+    seg_all = np.concatenate(segs)
+    return Frames(np.concatenate(imgs), Frames.prev_from_segments(seg_all),
+                  np.concatenate(labs), np.concatenate(conds), np.concatenate(groups))
+
+
+def split_forests(frames: Frames, cal_frac: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Row indices (sorted) of the training and calibration forests."""
+    forests = np.unique(frames.group)
+    rng = np.random.default_rng(seed)
+    n_cal = max(1, int(round(cal_frac * len(forests)))) if len(forests) > 1 else 0
+    cal = set(rng.permutation(forests)[:n_cal].tolist())
+    is_cal = np.array([g in cal for g in frames.group])
+    return np.flatnonzero(~is_cal), np.flatnonzero(is_cal)
+
+
+def fit_introspector(
+    frames: Frames, cfg: IntrospectionConfig, tc: TrainConfig, trigger: str,
+    cal_frac: float = 0.2, C: float = 0.01,
+) -> tuple[Introspector, dict[str, Any]]:
+    """Train the network, then one :class:`LinearScore` per label (module doc)."""
+    tr, cal = split_forests(frames, cal_frac, tc.seed)
+    ftr, fcal = frames.subset(tr), frames.subset(cal)
+    net, hist = train_net(ftr, cfg, tc)
+    x_tr, _ = embed(net, ftr)
+    x_cal, _ = embed(net, fcal)
+    scores = {}
+    for j, name in enumerate(cfg.labels):
+        k_tr = ~np.isnan(ftr.labels[:, j])
+        k_cal = ~np.isnan(fcal.labels[:, j])
+        scores[name] = LinearScore.fit(x_tr[k_tr], ftr.labels[k_tr, j], x_cal[k_cal],
+                                       fcal.labels[k_cal, j], C=C, seed=tc.seed)
+    info = {"train_frames": len(tr), "calibration_frames": len(cal),
+            "train_forests": int(len(np.unique(ftr.group))),
+            "calibration_forests": int(len(np.unique(fcal.group))),
+            "loss": hist.loss, "train_seconds": hist.seconds,
+            "thresholds": {k: s.threshold for k, s in scores.items()}}
+    return Introspector(net, scores, trigger, info), info
+
+
+def evaluate(intro: Introspector, frames: Frames, min_run: int = 3) -> dict[str, Any]:
+    """Per-label metrics on ``frames`` (held-out forests): overall, per condition, lead time
+    (frames and seconds at 16 fps) at failure onsets."""
+    flows = temporal_input(frames, intro.cfg)
+    feats, _ = embed(intro.net, frames, flows)
+    out: dict[str, Any] = {}
+    for j, name in enumerate(intro.cfg.labels):
+        sc = intro.scores[name]
+        s = sc(feats)
+        y = frames.labels[:, j]
+        known = ~np.isnan(y)
+        res: dict[str, Any] = {"overall": binary_metrics(y[known], s[known], sc.threshold)}
+        per: dict[str, Any] = {}
+        for c in sorted(set(frames.condition.tolist())):
+            m = known & (frames.condition == c)
+            per[c] = binary_metrics(y[m], s[m], sc.threshold)
+            per[c]["failure_rate"] = float(y[m].mean()) if m.any() else float("nan")
+        res["per_condition"] = per
+        on = lead_times(s, np.nan_to_num(y), frames.prev, sc.threshold, min_run=min_run)
+        det = on.lead[on.detected]
+        res["lead"] = {
+            "onsets": int(len(on.lead)), "detected": int(on.detected.sum()),
+            "before_onset": int((on.lead > 0).sum()),
+            "median_frames": float(np.median(det)) if len(det) else float("nan"),
+            "median_s": float(np.median(det)) / 16.0 if len(det) else float("nan"),
+            "leads": on.lead.tolist(),
+        }
+        out[name] = res
+    return out

@@ -1,0 +1,135 @@
+"""datagen.forest_*: situations, recorded flights and counterfactual failures (small
+forests, short maneuvers)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from datagen.forest_conditions import MIXTURES, draw
+from datagen.forest_failures import (
+    FailuresConfig,
+    collect_failure,
+    counterfactual_frames,
+    failure_columns,
+    l1_thin_mask,
+    probes_per_maneuver,
+)
+from datagen.forest_frames import FramesConfig, fly_frames, frames_columns, make_flight
+from datagen.schema import check_row
+from f2f.errors import InvalidNameError
+from learn.forest.thinning import l1_thin
+from sim.forest.config import ForestConfig, ManeuverConfig, SimConfig
+
+BASE = dataclasses.replace(
+    SimConfig(forest=ForestConfig(length=40.0, width=16.0)),
+    maneuver=ManeuverConfig(hover_before=0.25, duration=0.5, hover_after=0.25, probe_every=4))
+
+
+def test_situations_are_pure_functions_of_the_generator() -> None:
+    a = [draw("failures", np.random.default_rng([s, 5])) for s in range(60)]
+    b = [draw("failures", np.random.default_rng([s, 5])) for s in range(60)]
+    assert [x.params for x in a] == [y.params for y in b]
+    fams = {x.family.split(":")[0] for x in a}
+    assert {"glare", "fault"} <= fams and len(fams) >= 6
+    f = next(x for x in a if x.fault is not None)
+    assert f.cfg.fault.name == "" and f.frame_transform(0) is not None
+    with pytest.raises(InvalidNameError, match="mixture"):
+        draw("nope", np.random.default_rng(0))
+    assert set(MIXTURES) >= {"introspection", "failures"}
+
+
+def test_l1_thin_mask_agrees_with_learn() -> None:
+    x = np.random.default_rng(0).normal(size=(37, 16)).astype(np.float32)
+    mask, eps = l1_thin_mask(x, 0.1)
+    th = l1_thin(x, 0.1)
+    assert np.flatnonzero(mask).tolist() == sorted(th.indices.tolist())
+    assert np.isclose(eps, th.epsilon)
+
+
+@pytest.fixture(scope="module")
+def glare_flight():
+    sit = draw("failures", np.random.default_rng(0), BASE)
+    fl = make_flight(sit, seed=4, distance=30.0)
+    for _ in range(20):
+        fl.step(None, record=False)
+    yield fl
+    fl.close()
+
+
+def test_counterfactual_frames_replay_bit_exactly(glare_flight) -> None:
+    import mujoco
+
+    fl = glare_flight
+    fc = FailuresConfig()
+    snap = fl.snapshot()
+    a = counterfactual_frames(fl, fc)
+    st = np.empty_like(snap.mj)
+    mujoco.mj_getState(fl.model, fl.data, st, mujoco.mjtState.mjSTATE_INTEGRATION)
+    assert np.array_equal(st, snap.mj)  # the state is back where it was
+    b = counterfactual_frames(fl, fc)
+    assert [r.recovered for _, r, _ in a] == [r.recovered for _, r, _ in b]
+    for (_, ra, pa), (_, rb, pb) in zip(a, b):
+        assert len(pa) == len(pb) >= 1 and ra.frames == rb.frames
+        for (ia, la), (ib, lb) in zip(pa, pb):
+            assert np.array_equal(ia, ib) and np.array_equal(la, lb)
+
+
+def test_failure_sample_row_matches_its_columns_and_reproduces() -> None:
+    fc = FailuresConfig(max_seconds=3.0, delay=(0.0, 0.2), route=40.0)
+    row = collect_failure(12, 0, fc, BASE)
+    cols = failure_columns(fc, BASE, 1, 1)
+    check_row(row, cols)
+    assert probes_per_maneuver(BASE) == 3  # frames 4, 8, 12 of 16
+    assert row["has_failure"]  # seed 12: textureless bark, the label fails within 3 s
+    if row["has_failure"]:
+        v = row["maneuver_valid"]
+        assert v.any(axis=1).all() and row["trigger_valid"][-1]
+        assert (row["maneuver_kept"] <= v).all() and row["maneuver_kept"].any(axis=1).all()
+        rec = row["recovered"]
+        # A recovered maneuver stops at its recovering probe, whose label is ok.
+        for a in np.flatnonzero(rec):
+            j = int(row["recovery_probe"][a])
+            assert row["maneuver_labels"][a, j, 0] == 0 and not v[a, j + 1 :].any()
+    again = collect_failure(12, 0, fc, BASE)
+    for c in cols:
+        if c.deterministic:
+            assert np.array_equal(np.asarray(row[c.name]), np.asarray(again[c.name])), c.name
+
+
+def test_recorded_flight_row_matches_its_columns() -> None:
+    fc = FramesConfig(seconds=1.0)
+    row = fly_frames(3, 0, fc, BASE)
+    check_row(row, frames_columns(fc, BASE.camera.fps))
+    assert row["images"].any() and set(np.unique(row["labels"])) <= {0, 1}
+
+
+def test_forest_job_writes_a_resumable_dataset(tmp_path) -> None:
+    import h5py
+
+    from datagen.forest_jobs import make_forest_spec
+    from datagen.jobs import run_job
+    from datagen.schema import ATTR_CONFIG, ATTR_MJCF, SAMPLES
+
+    over = ("frames.seconds=0.5", "sim.forest.length=30")
+    spec = make_forest_spec(preset="introspection", n=2, seed=5, overrides=over)
+    out = tmp_path / "frames.h5"
+    res = run_job(spec, out, workers=1, progress=False)  # type: ignore[arg-type]
+    assert res.produced == 2
+    with h5py.File(out, "r") as f:
+        g = f[SAMPLES]
+        assert g["images"].shape == (2, 8, 60, 80, 3) and g["labels"].shape == (2, 8, 1)
+        assert "quadrotor" in f.attrs[ATTR_MJCF] and '"frames"' in f.attrs[ATTR_CONFIG]
+        seeds = g["seed"][:].tolist()
+    again = run_job(spec, out, workers=1, progress=False)  # type: ignore[arg-type]
+    assert again.produced == 0
+    other = make_forest_spec(preset="introspection", n=2, seed=6, overrides=over)
+    run_job(other, tmp_path / "other.h5", workers=1, progress=False)  # type: ignore[arg-type]
+    with h5py.File(tmp_path / "other.h5", "r") as f:
+        assert not set(seeds) & set(f[SAMPLES]["seed"][:].tolist())  # disjoint forests
+    with pytest.raises(InvalidNameError, match="forest preset"):
+        make_forest_spec(preset="blur", n=1, seed=0)
+    with pytest.raises(Exception, match="--introspection"):
+        make_forest_spec(preset="failures", n=1, seed=0)
