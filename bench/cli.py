@@ -10,9 +10,10 @@ Examples::
     f2f train --model mfp --data combination.h5 --out runs/mfp
     f2f fly --seed 0 --distance 200 --out runs/fly
 
-Each subcommand lives in its own module, which exposes ``add_arguments(parser)`` and
-``main(args) -> int``; only the module of the command being run is imported, so
-``f2f --help`` is fast and one broken subsystem cannot break the others.
+Each subcommand ``NAME`` lives in its own module ``bench/commands/NAME.py``, which exposes
+``add_arguments(parser)`` and ``main(args) -> int`` and holds all of that command's argument
+parsing (library modules parse no arguments); only the module of the command being run is
+imported, so ``f2f --help`` is fast and one broken subsystem cannot break the others.
 """
 
 from __future__ import annotations
@@ -23,21 +24,23 @@ import logging
 import sys
 from collections.abc import Sequence
 
-# name -> (module, one-line help)
-COMMANDS: dict[str, tuple[str, str]] = {
-    "view": ("bench.commands.view", "render a scene and its episode to PNG or MP4"),
-    "generate": ("datagen.generate", "generate a FAULT-to-FAILURE dataset to HDF5"),
-    "validate": ("datagen.validate", "check a dataset file's schema, counts and readability"),
-    "train": ("bench.commands.train", "train a failure predictor or anomaly detector"),
-    "evaluate": ("learn.evaluate", "evaluate a checkpoint on a dataset"),
-    "predict": ("learn.predict", "run AEAD then MFP on one sample: proceed or terminate"),
-    "fly": ("bench.commands.fly", "fly the forest quadrotor and log failures and recoveries"),
-    "bench": ("bench.run", "benchmarks and the paper's tables from generated data"),
+# name -> one-line help; the command's module is bench/commands/<name>.py
+COMMANDS: dict[str, str] = {
+    "view": "render a scene and its episode to PNG or MP4",
+    "generate": "generate a FAULT-to-FAILURE dataset to HDF5",
+    "validate": "check a dataset file's schema, counts and readability",
+    "train": "train a failure predictor or anomaly detector",
+    "evaluate": "evaluate a checkpoint on a dataset",
+    "predict": "run AEAD then MFP on one sample: proceed or terminate",
+    "protocol": "train several models and seeds under one protocol; F1 summary and plot",
+    "fly": "fly the forest quadrotor and log failures and recoveries",
+    "response": "learn the forest's failure response from counterfactual maneuvers",
+    "bench": "benchmarks and the paper's tables from generated data",
 }
 
 
 def _top_parser() -> argparse.ArgumentParser:
-    lines = "\n".join(f"  {name:<10} {text}" for name, (_, text) in COMMANDS.items())
+    lines = "\n".join(f"  {name:<10} {text}" for name, text in COMMANDS.items())
     return argparse.ArgumentParser(
         prog="f2f",
         description="f2f: a MuJoCo suite for fault-to-failure prediction.",
@@ -67,8 +70,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         format="%(levelname)s %(name)s: %(message)s",
     )
     logging.getLogger("OpenGL").setLevel(logging.WARNING)  # "no OpenGL_accelerate" chatter
-    module_name, text = COMMANDS[ns.command]
-    module = importlib.import_module(module_name)
+    text = COMMANDS[ns.command]
+    module = importlib.import_module(f"bench.commands.{ns.command}")
     parser = argparse.ArgumentParser(
         prog=f"f2f {ns.command}",
         description=(module.__doc__ or text),

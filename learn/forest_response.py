@@ -15,7 +15,9 @@ outcome for every maneuver. From these, as in the paper:
 
 :func:`collect` flies forests under sampled situational conditions (sun direction and
 glare, backlit shadows, textureless bark) and records failures with their four outcomes;
-:func:`evaluate` compares the learned choice with a random one on held-out failures.
+:func:`evaluate` compares the learned choice with a random one on held-out failures;
+:func:`experiment` does both, leave-one-forest-out (``f2f response``:
+:mod:`bench.commands.response`).
 """
 
 from __future__ import annotations
@@ -203,7 +205,7 @@ def load_policy(path: Path) -> Any:
         model = load_pickle(Path(path).read_bytes())
     except (OSError, pickle.UnpicklingError, EOFError) as e:
         raise CheckpointError(f"cannot read response model {path}: {e}; train one with "
-                              "`python -m learn.forest_response --out model.pkl`") from e
+                              "`f2f response --out model.pkl`") from e
 
     def policy(flight: Any, obs: Any) -> str:
         return str(model.choose(obs.image))
@@ -273,26 +275,14 @@ def evaluate(model: ResponseModel, cases: list[FailureCase]) -> dict[str, float]
                 oracle=float(np.mean(best)), **per)
 
 
-def main() -> int:  # pragma: no cover - experiment driver
-    import argparse
-    import json
-
-    p = argparse.ArgumentParser(description="collect counterfactual failures, train, evaluate")
-    p.add_argument("--forests", type=int, default=12)
-    p.add_argument("--seconds", type=float, default=20.0)
-    p.add_argument("--cases", type=Path, default=Path("forest_cases.pkl"))
-    p.add_argument("--out", type=Path, default=Path("forest_response.pkl"))
-    a = p.parse_args()
-    logging.basicConfig(level=logging.INFO)
-    # Pickle the importable classes, not this script's __main__ copies.
-    from learn import forest_response as R  # noqa: PLW0406
-
-    ResponseModel, collect, evaluate = R.ResponseModel, R.collect, R.evaluate  # noqa: N806
-    if a.cases.exists():
-        cases = load_pickle(a.cases.read_bytes())
+def experiment(n_forests: int, seconds: float, cases_path: Path, out: Path) -> dict[str, float]:
+    """Collect (or reload from ``cases_path``) counterfactual failures, score the learned
+    choice leave-one-forest-out, save the model fitted on all cases to ``out``; the rates."""
+    if cases_path.exists():
+        cases = load_pickle(cases_path.read_bytes())
     else:
-        cases = collect(a.forests, a.seconds)
-        a.cases.write_bytes(pickle.dumps(cases))
+        cases = collect(n_forests, seconds)
+        cases_path.write_bytes(pickle.dumps(cases))
     # Leave one forest out: every failure is predicted by a model that never saw its forest.
     seeds = sorted({c.seed for c in cases})
     chosen_ok: list[bool] = []
@@ -301,13 +291,8 @@ def main() -> int:  # pragma: no cover - experiment driver
         test = [c for c in cases if c.seed == s]
         m = ResponseModel().fit(train)
         chosen_ok += [c.recovered[m.choose(c.images[-1])] for c in test]
-    ResponseModel().fit(cases).save(a.out)
+    ResponseModel().fit(cases).save(out)
     res = evaluate(ResponseModel().fit(cases), cases)  # random / oracle / always-X rates
     res["learned"] = float(np.mean(chosen_ok))  # replace the in-sample rate by the held-out one
     res["forests"] = len(seeds)
-    print(json.dumps(res, indent=1))
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())
+    return res

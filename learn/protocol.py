@@ -1,24 +1,15 @@
-"""Run one training protocol for several models, datasets and seeds; summarize F1.
-
-Examples::
-
-    python -m learn.protocol --data blur.h5 noise.h5 combination.h5 --out runs/cpu \\
-        --models mfp fino paad cui --seeds 0 1 2 --epochs 6 --height 60 --width 80
-    python -m learn.protocol --data combination.h5 --out runs/paper --paper   # 50 epochs,
-                                                                              # 240x320
-    python -m learn.protocol --merge runs/a runs/b --out runs/all   # one table of both
-    python -m learn.protocol --merge runs/all --out runs/all --plot f1.png  # and a figure
+"""One training protocol for several models, datasets and seeds, and its F1 summary
+(``f2f protocol``: :mod:`bench.commands.protocol`).
 
 Every model gets the same protocol (split, epochs, resolution, subset, optimizer) and the
-split is the same for all (``--split-seed``); only the training seed changes across
-``--seeds``. One process keeps each dataset's decoded samples in memory for all its runs.
+split is the same for all (``split_seed``); only the training seed changes across
+``seeds``. One process keeps each dataset's decoded samples in memory for all its runs.
 Writes ``OUT/<dataset>/<model>_s<seed>/`` run directories, ``OUT/summary.json`` and
 ``OUT/summary.md`` (test precision, recall and F1, mean and std over seeds).
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import logging
@@ -26,11 +17,10 @@ import statistics
 import textwrap
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from f2f.errors import InvalidParameterError
 from learn.dataset import ConcatF2F, DataConfig, F2FDataset
-from learn.models.registry import MODEL_NAMES
 from learn.train import TrainConfig, train
 
 log = logging.getLogger(__name__)
@@ -148,36 +138,6 @@ def plot_summary(summary: dict[str, dict[str, dict[str, float]]], protocol: str,
     plt.close(fig)
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--data", nargs="+", help="f2f HDF5 files, one dataset each")
-    parser.add_argument("--out", required=True)
-    parser.add_argument("--models", nargs="+", default=["mfp", "fino", "paad", "cui"],
-                        choices=MODEL_NAMES)
-    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
-    parser.add_argument("--epochs", type=int, default=50)
-    parser.add_argument("--height", type=int, default=240)
-    parser.add_argument("--width", type=int, default=320)
-    parser.add_argument("--max-samples", type=int, default=0)
-    parser.add_argument("--batch-size", type=int, default=32)
-    parser.add_argument("--lr", type=float, default=5e-5, help="Adam lr (paper: 5e-5)")
-    parser.add_argument("--split-seed", type=int, default=0)
-    parser.add_argument("--point-source", choices=["fk", "xyz"], default="fk")
-    parser.add_argument("--combination", action="store_true",
-                        help="also run on all --data files together (the paper's Combination)")
-    parser.add_argument("--only-combination", action="store_true",
-                        help="run on the files together only")
-    parser.add_argument("--threads", type=int, default=0,
-                        help="torch CPU threads (0: all cores; 1 is faster on a busy machine)")
-    parser.add_argument("--merge", nargs="+", metavar="RUN_DIR",
-                        help="only merge the summary.json of these protocol outputs (e.g. one "
-                             "per process) into --out; trains nothing")
-    parser.add_argument("--plot", type=Path, metavar="PNG",
-                        help="also draw test F1 per dataset and model (with the paper's "
-                             "Table II) to this PNG")
-    parser.add_argument("--paper", action="store_true",
-                        help="the paper's protocol: 50 epochs at 240x320 on all samples")
-
-
 def merge(dirs: list[str], out: Path, plot: Path | None = None) -> str:
     """Merge protocol outputs (same protocol, disjoint runs) into ``out``; the markdown.
     With ``plot``, also draw the merged F1 there (``plot_summary``)."""
@@ -187,7 +147,7 @@ def merge(dirs: list[str], out: Path, plot: Path | None = None) -> str:
         p = Path(d) / "summary.json"
         if not p.is_file():
             raise InvalidParameterError(f"{p} not found: pass directories written by "
-                                        "python -m learn.protocol --out DIR")
+                                        "f2f protocol --out DIR")
         doc = json.loads(p.read_text())
         protocols.add(doc["protocol"].split(", seeds")[0])
         runs += doc["runs"]
@@ -206,29 +166,45 @@ def merge(dirs: list[str], out: Path, plot: Path | None = None) -> str:
     return md
 
 
-def main(args: argparse.Namespace) -> int:
-    if args.merge:
-        print(merge(args.merge, Path(args.out), args.plot))
-        return 0
-    if not args.data:
-        raise InvalidParameterError("--data FILE [FILE ...] is required (or --merge DIR ...)")
-    if args.paper:
-        args.epochs, args.height, args.width, args.max_samples = 50, 240, 320, 0
-        args.lr, args.batch_size = 5e-5, 32
-    out = Path(args.out)
+@dataclasses.dataclass(frozen=True)
+class ProtocolConfig:
+    """One protocol for every model, dataset and seed (``f2f protocol``'s options)."""
+
+    models: tuple[str, ...] = ("mfp", "fino", "paad", "cui")
+    seeds: tuple[int, ...] = (0, 1, 2)
+    epochs: int = 50
+    height: int = 240
+    width: int = 320
+    max_samples: int = 0
+    batch_size: int = 32
+    lr: float = 5e-5  # Adam lr (paper: 5e-5)
+    split_seed: int = 0
+    point_source: Literal["fk", "xyz"] = "fk"
+    combination: bool = False  # also run on all files together (the paper's Combination)
+    only_combination: bool = False  # run on the files together only
+    threads: int = 0  # torch CPU threads (0: all cores)
+
+
+PAPER: dict[str, Any] = {"epochs": 50, "height": 240, "width": 320, "max_samples": 0, "lr": 5e-5,
+         "batch_size": 32}  # --paper: the paper's protocol on all samples
+
+
+def run(cfg: ProtocolConfig, data_paths: list[str], out: Path, plot: Path | None = None) -> str:
+    """Train every model and seed of ``cfg`` on each dataset; write the run directories,
+    ``OUT/summary.json`` and ``OUT/summary.md`` (rewritten after every run); the markdown."""
     out.mkdir(parents=True, exist_ok=True)
-    protocol = (f"{args.epochs} epochs, {args.height}x{args.width}, batch {args.batch_size}, "
-                f"Adam lr {args.lr:g} wd 1.5e-4, split seed {args.split_seed} (80/20, val 10% of "
-                f"train, selection on val F1), subset {args.max_samples or 'all'}, "
-                f"seeds {args.seeds}")
+    protocol = (f"{cfg.epochs} epochs, {cfg.height}x{cfg.width}, batch {cfg.batch_size}, "
+                f"Adam lr {cfg.lr:g} wd 1.5e-4, split seed {cfg.split_seed} (80/20, val 10% of "
+                f"train, selection on val F1), subset {cfg.max_samples or 'all'}, "
+                f"seeds {list(cfg.seeds)}")
     results: list[dict[str, Any]] = []
     summary_path = out / "summary.json"
-    data = DataConfig(height=args.height, width=args.width, point_source=args.point_source,
+    data = DataConfig(height=cfg.height, width=cfg.width, point_source=cfg.point_source,
                       cache=True)
-    jobs: list[tuple[str, list[str]]] = [] if args.only_combination else [
-        (Path(p).stem, [p]) for p in args.data]
-    if args.combination or args.only_combination:
-        jobs.append(("combination", list(args.data)))
+    jobs: list[tuple[str, list[str]]] = [] if cfg.only_combination else [
+        (Path(p).stem, [p]) for p in data_paths]
+    if cfg.combination or cfg.only_combination:
+        jobs.append(("combination", list(data_paths)))
     opened: dict[str, F2FDataset] = {}  # one decoded cache per file, shared by all jobs
     for name, paths in jobs:
         for p in paths:
@@ -237,18 +213,18 @@ def main(args: argparse.Namespace) -> int:
         parts = [opened[p] for p in paths]
         ds: F2FDataset | ConcatF2F = parts[0] if len(parts) == 1 else ConcatF2F(parts)
         path = str(ds.path)
-        for model in args.models:
-            for seed in args.seeds:
-                cfg = TrainConfig(model=model, epochs=args.epochs, batch_size=args.batch_size,
-                                  lr=args.lr,
-                                  seed=seed, split_seed=args.split_seed,
-                                  max_samples=args.max_samples, threads=args.threads,
-                                  data=data)
+        for model in cfg.models:
+            for seed in cfg.seeds:
+                tcfg = TrainConfig(model=model, epochs=cfg.epochs, batch_size=cfg.batch_size,
+                                   lr=cfg.lr,
+                                   seed=seed, split_seed=cfg.split_seed,
+                                   max_samples=cfg.max_samples, threads=cfg.threads,
+                                   data=data)
                 t0 = time.perf_counter()
-                r = train(cfg, path, out / name / f"{model}_s{seed}", progress=False,
+                r = train(tcfg, path, out / name / f"{model}_s{seed}", progress=False,
                           dataset=ds)
                 r.update(dataset=name, seconds=time.perf_counter() - t0,
-                         config=dataclasses.asdict(cfg))
+                         config=dataclasses.asdict(tcfg))
                 results.append(r)
                 log.info("%s %s seed %d: F1 %.4f (%.0f s)", name, model, seed, r["f1"],
                          r["seconds"])
@@ -258,17 +234,6 @@ def main(args: argparse.Namespace) -> int:
                 (out / "summary.md").write_text(to_markdown(summary, protocol) + "\n")
     for d in opened.values():
         d.close()
-    if args.plot is not None:
-        plot_summary(summarize(results), protocol, args.plot)
-    print(to_markdown(summarize(results), protocol))
-    return 0
-
-
-if __name__ == "__main__":
-    import sys
-
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    p = argparse.ArgumentParser(description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_arguments(p)
-    sys.exit(main(p.parse_args()))
+    if plot is not None:
+        plot_summary(summarize(results), protocol, plot)
+    return to_markdown(summarize(results), protocol)

@@ -22,12 +22,12 @@ import h5py
 import numpy as np
 import pytest
 
+from bench.commands.validate import main as validate_main
 from datagen import schema
 from datagen.errors import DatasetError
 from datagen.jobs import run_job, shards_dir
 from datagen.sample import make_spec, sample_seed
 from datagen.validate import check_file
-from datagen.validate import main as validate_main
 
 N = 6
 SEED = 11

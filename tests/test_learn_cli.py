@@ -83,16 +83,17 @@ def test_train_and_evaluate_on_several_files(runs: dict[str, Path], tmp_path: Pa
 def test_protocol_merge(runs: dict[str, Path], tmp_path: Path) -> None:
     import argparse
 
+    from bench.commands import protocol as command
     from learn import protocol
 
     p = argparse.ArgumentParser()
-    protocol.add_arguments(p)
+    command.add_arguments(p)
     base = ["--data", str(runs["data"]), "--models", "mfp", "--epochs", "1", "--height", "48",
             "--width", "64", "--batch-size", "8", "--point-source", "xyz"]
     for s in ("0", "1"):
-        assert protocol.main(p.parse_args(base + ["--seeds", s, "--out", str(tmp_path / s)])) == 0
+        assert command.main(p.parse_args(base + ["--seeds", s, "--out", str(tmp_path / s)])) == 0
     png = tmp_path / "f1.png"
-    assert protocol.main(p.parse_args(["--merge", str(tmp_path / "0"), str(tmp_path / "1"),
+    assert command.main(p.parse_args(["--merge", str(tmp_path / "0"), str(tmp_path / "1"),
                                        "--out", str(tmp_path / "m"), "--plot", str(png)])) == 0
     doc = json.loads((tmp_path / "m" / "summary.json").read_text())
     assert doc["summary"]["tiny"]["mfp"]["n"] == 2 and doc["protocol"].endswith("seeds [0, 1]")

@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import pkgutil
-import sys
 
 import bench
 
@@ -52,7 +51,3 @@ def main(args: argparse.Namespace) -> int:
                                   formatter_class=argparse.RawDescriptionHelpFormatter)
     module.add_arguments(sub)
     return int(module.main(sub.parse_args(args.rest)) or 0)
-
-
-if __name__ == "__main__":
-    sys.exit(main(argparse.Namespace(name=None, rest=[], list=True)))
