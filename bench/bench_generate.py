@@ -26,6 +26,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from datagen import layout as L
 from datagen.jobs import run_job
 from datagen.sample import make_spec
 from datagen.writer import COMPRESSIONS, filter_kwargs
@@ -36,9 +37,9 @@ REPEATS = 3
 def compare_compression(path: Path, rows: int) -> list[dict[str, float | str]]:
     """Write ``rows`` real images per image column with each filter; time and size it."""
     with h5py.File(path, "r") as f:
-        g = f["samples"]
-        n = min(rows, g["faulty_rgb"].shape[0])
-        images = {c: g[c][:n] for c in ("faulty_rgb", "clean_rgb", "mask")}
+        g = f[L.SAMPLES]
+        n = min(rows, g[L.FAULTY_RGB].shape[0])
+        images = {c: g[c][:n] for c in (L.FAULTY_RGB, L.CLEAN_RGB, L.MASK)}
     raw = sum(a.nbytes for a in images.values())
     count = sum(len(a) for a in images.values())
     out = []
@@ -102,10 +103,10 @@ def main(args: argparse.Namespace) -> int:
         res = run_job(spec, out, workers=args.workers, backend=args.backend, overwrite=True)
         wall = time.perf_counter() - t0
         with h5py.File(out, "r") as f:
-            g = f["samples"]
-            rerun = float(np.mean(g["clean_rerun"][:]))
-            t_sample = float(np.mean(g["time_sample"][:]))
-            failure = float(np.mean(g["failure"][:]))
+            g = f[L.SAMPLES]
+            rerun = float(np.mean(g[L.CLEAN_RERUN][:]))
+            t_sample = float(np.mean(g[L.TIME_SAMPLE][:]))
+            failure = float(np.mean(g[L.FAILURE][:]))
     figures = {
         "preset": args.preset, "n": args.n, "workers": args.workers, "backend": args.backend,
         "compression": args.compression, "wall_s": wall, "samples_per_s": args.n / wall,

@@ -23,6 +23,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from datagen import layout as L
 from datagen.errors import DatasetError
 
 log = logging.getLogger(__name__)
@@ -94,12 +95,12 @@ def load(files: list[Path]) -> dict[str, dict[str, np.ndarray]]:
     for path in files:
         try:
             with h5py.File(path, "r") as f:
-                g = f["samples"]
-                types = g["fault_type"].asstr()[:]
-                params = g["fault_params"].asstr()[:]
-                fail = g["failure"][:]
-                fail_clean = g["failure_clean"][:]
-                planned = g["waypoints_len"][:] > 0
+                g = f[L.SAMPLES]
+                types = g[L.FAULT_TYPE].asstr()[:]
+                params = g[L.FAULT_PARAMS].asstr()[:]
+                fail = g[L.FAILURE][:]
+                fail_clean = g[L.FAILURE_CLEAN][:]
+                planned = g[L.WAYPOINTS_LEN][:] > 0
         except (OSError, KeyError) as e:
             raise DatasetError(f"{path}: not a readable f2f dataset ({e}); check it with "
                                "`f2f validate`") from None

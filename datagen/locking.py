@@ -19,7 +19,7 @@ from pathlib import Path
 
 import h5py
 
-from datagen import schema
+from datagen import layout
 from datagen.errors import DatasetError
 
 MANIFEST = "job.json"
@@ -40,7 +40,7 @@ def check_existing_output(out: Path, key_json: str) -> bool:
         return False
     try:
         with h5py.File(out, "r") as f:
-            key = str(f.attrs.get(schema.ATTR_JOB_KEY, ""))
+            key = str(f.attrs.get(layout.ATTR_JOB_KEY, ""))
     except OSError as e:
         raise DatasetError(
             f"{out} exists but is not a readable f2f dataset ({e}); {fix_hint()}"

@@ -12,7 +12,7 @@ from typing import Any
 
 import h5py
 
-from datagen import schema
+from datagen import layout
 from datagen.sample import SEED_RULE, JobSpec
 from sim.config import to_dict
 from sim.gl import renderer_info
@@ -83,16 +83,16 @@ def file_attrs(spec: JobSpec, key_json: str) -> dict[str, Any]:
                   "panda": to_dict(spec.panda)}
         mjcf = scene_mjcf(spec)
     return {
-        schema.ATTR_SCHEMA: schema.SCHEMA_VERSION,
-        schema.ATTR_N: spec.n,
-        schema.ATTR_CONFIG: json.dumps(config, sort_keys=True),
-        schema.ATTR_JOB_KEY: key_json,
-        schema.ATTR_VERSIONS: json.dumps({**package_versions(), **renderer_info()},
+        layout.ATTR_SCHEMA: layout.SCHEMA_VERSION,
+        layout.ATTR_N: spec.n,
+        layout.ATTR_CONFIG: json.dumps(config, sort_keys=True),
+        layout.ATTR_JOB_KEY: key_json,
+        layout.ATTR_VERSIONS: json.dumps({**package_versions(), **renderer_info()},
                                          sort_keys=True),
-        schema.ATTR_GIT: git_commit(),
-        schema.ATTR_MJCF: mjcf,
-        schema.ATTR_PRESET: spec.preset,
-        schema.ATTR_SEED: spec.seed,
-        schema.ATTR_SEED_RULE: SEED_RULE,
-        schema.ATTR_CREATED: datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        layout.ATTR_GIT: git_commit(),
+        layout.ATTR_MJCF: mjcf,
+        layout.ATTR_PRESET: spec.preset,
+        layout.ATTR_SEED: spec.seed,
+        layout.ATTR_SEED_RULE: SEED_RULE,
+        layout.ATTR_CREATED: datetime.now(timezone.utc).isoformat(timespec="seconds"),
     }

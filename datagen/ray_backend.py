@@ -17,7 +17,7 @@ import os
 import time
 from typing import TYPE_CHECKING, Any
 
-from datagen import schema
+from datagen import layout, schema
 from datagen.errors import DatasetError
 from datagen.sample import JobSpec, maker_for
 from datagen.writer import ShardWriter
@@ -67,7 +67,7 @@ def run_ray(spec: JobSpec, units: list[Unit], key_json: str, bar: tqdm,
         ray.init(address=addr, include_dashboard=False, log_to_driver=False)
     remote = ray.remote(produce_rows)
     spec_ref = ray.put(spec)
-    cols = schema.columns(spec.height, spec.width, spec.wmax)
+    cols = layout.columns(spec.height, spec.width, spec.wmax)
     cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
     todo = list(units)
     running: dict[Any, Unit] = {}

@@ -62,7 +62,7 @@ class JobSpec:
 
     def key(self) -> dict[str, Any]:
         """The job identity written into shards and the final file (compared on resume)."""
-        from datagen.schema import SCHEMA_VERSION
+        from datagen.layout import SCHEMA_VERSION
 
         return {
             "schema_version": SCHEMA_VERSION, "scene": self.scene, "preset": self.preset,

@@ -1,139 +1,54 @@
-"""The HDF5 layout of a FAULT-to-FAILURE dataset (docs/dataset.md is its prose form).
-
-One row per sample under ``/samples``; the first axis of every dataset is the sample index.
-:func:`columns` lists every dataset with its per-sample shape and dtype; :func:`make_row`
-turns one simulated sample into a row (a dict of numpy arrays / strings) that the writer
-stores unchanged.
+"""One simulated sample as a dataset row: :func:`make_row` turns an episode into a dict of
+numpy arrays and strings that the writer stores unchanged, :func:`check_row` checks it
+against the layout (:mod:`datagen.layout` declares the columns, their shapes and dtypes).
 """
 
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
-import h5py
 import numpy as np
 
 from datagen.errors import DatasetError
-from sim.panda.types import OUTCOME_NAMES, EpisodeResult, Outcome
+from datagen.layout import (  # the layout's names are re-exported for datagen.schema's callers
+    ATTR_CONFIG,
+    ATTR_CREATED,
+    ATTR_DETERMINISTIC,
+    ATTR_GIT,
+    ATTR_JOB_KEY,
+    ATTR_MJCF,
+    ATTR_N,
+    ATTR_NAMES,
+    ATTR_PRESET,
+    ATTR_SCHEMA,
+    ATTR_SEED,
+    ATTR_SEED_RULE,
+    ATTR_VERSIONS,
+    IK_NAMES,
+    OUTCOME_NAMES,
+    SAMPLES,
+    SCHEMA_VERSION,
+    SUCCESS_CODE,
+    Column,
+    columns,
+    outcome_code,
+)
+from sim.panda.types import EpisodeResult, Outcome
 
-SCHEMA_VERSION = 1
-SAMPLES = "samples"  # group of per-sample datasets
-
-# Root attribute names.
-ATTR_SCHEMA = "schema_version"
-ATTR_N = "n_samples"
-ATTR_CONFIG = "config"  # {"job": ..., "panda": ...} JSON
-ATTR_JOB_KEY = "job_key"  # canonical JSON of what determines the sample bytes
-ATTR_VERSIONS = "versions"  # package -> version JSON
-ATTR_GIT = "git_commit"
-ATTR_MJCF = "scene_mjcf"
-ATTR_PRESET = "preset"
-ATTR_SEED = "job_seed"
-ATTR_SEED_RULE = "sample_seed_rule"
-ATTR_CREATED = "created_utc"
-ATTR_NAMES = "names"  # on outcome columns and ik_targets
-ATTR_DETERMINISTIC = "deterministic"  # on every column: False for wall-clock timings
-
-IK_NAMES = ("pregrasp", "grasp", "lift", "preplace", "place")
-
-Kind = Literal["image", "array", "scalar", "str"]
-STR_DTYPE = h5py.string_dtype("utf-8")
-
-
-@dataclass(frozen=True)
-class Column:
-    """One per-sample dataset: ``/samples/<name>`` of shape ``(N, *shape)``."""
-
-    name: str
-    shape: tuple[int, ...]  # per-sample shape
-    dtype: str  # numpy dtype name, or "str" for UTF-8 variable-length strings
-    kind: Kind
-    doc: str
-    deterministic: bool = True  # False: wall-clock values, excluded from byte identity
-
-    @property
-    def h5_dtype(self) -> Any:
-        return STR_DTYPE if self.dtype == "str" else np.dtype(self.dtype)
-
-    def chunk_rows(self, n: int | None = None) -> int:
-        """Rows per chunk: one sample per chunk for images, blocks for small columns."""
-        rows = {"image": 1, "array": 32, "scalar": 1024, "str": 1024}[self.kind]
-        return max(1, min(rows, n)) if n is not None else rows
-
-
-def columns(height: int, width: int, wmax: int) -> tuple[Column, ...]:
-    """Every ``/samples`` dataset for images of ``height x width`` and ``wmax`` waypoints."""
-    img = (height, width, 3)
-    f32 = "float32"
-    return (
-        Column("faulty_rgb", img, "uint8", "image",
-               "wrist image after the fault (what detection saw)"),
-        Column("clean_rgb", img, "uint8", "image", "the same frame without the fault"),
-        Column("mask", img, "uint8", "image", "faulty_rgb where the target color's HSV mask is on"),
-        Column("waypoints", (wmax, 7), f32, "array",
-               "planned arm joint waypoints [rad], zero padded"),
-        Column("waypoints_len", (), "int32", "scalar", "valid rows of waypoints"),
-        Column("waypoint_times", (wmax,), f32, "array",
-               "time of each waypoint from motion start [s]"),
-        Column("gripper_commands", (wmax,), "uint8", "array", "0 open / 1 closed at each waypoint"),
-        Column("ik_targets", (len(IK_NAMES), 7), f32, "array",
-               "IK joint solutions [rad]; NaN if unsolved"),
-        Column("look_qpos", (7,), f32, "array", "arm joints when the wrist image was taken [rad]"),
-        Column("camera_K", (3, 3), f32, "array", "wrist camera intrinsics [px]"),
-        Column("camera_pose", (4, 4), f32, "array",
-               "world_T_camera at the look pose (OpenCV axes)"),
-        Column("pick_xyz", (3,), f32, "array", "planned pick point, world [m]; NaN when missed"),
-        Column("place_xyz", (3,), f32, "array", "planned place point, world [m]; NaN when missed"),
-        Column("pick_px", (2,), f32, "array", "pick point in the wrist image (u, v) [px]"),
-        Column("place_px", (2,), f32, "array", "place point in the wrist image (u, v) [px]"),
-        Column("target_color", (), "str", "str", "color of the cube moved in this round"),
-        Column("fault_type", (), "str", "str", "fault name in faults/ ('none' for clean)"),
-        Column("fault_params", (), "str", "str", "the fault's parameters as JSON"),
-        Column("severity", (), f32, "scalar", "severity level 1-5 for severity presets, else NaN"),
-        Column("outcome", (), "int8", "scalar", "outcome code; attribute names: code -> name"),
-        Column("failure", (), "bool", "scalar", "outcome != success"),
-        Column("outcome_clean", (), "int8", "scalar",
-               "outcome of the same seed with the clean image"),
-        Column("failure_clean", (), "bool", "scalar", "outcome_clean != success"),
-        Column("clean_rerun", (), "bool", "scalar",
-               "True: outcome_clean was simulated; False: inferred (clean detections == faulty)"),
-        Column("detections", (), "str", "str",
-               "per color: pixel centroids and areas (JSON), null if missed"),
-        Column("measured", (), "bool", "scalar",
-               "False when the round never executed (plan failure)"),
-        Column("offset_xy", (), f32, "scalar",
-               "cube center to cylinder axis, horizontal, at the end [m]"),
-        Column("max_corner_radius", (), f32, "scalar",
-               "farthest cube bottom corner from the axis [m]"),
-        Column("tilt_deg", (), f32, "scalar", "cube tilt from vertical, modulo symmetry [deg]"),
-        Column("lift_height", (), f32, "scalar", "max rise of the cube while grasped [m]"),
-        Column("cube_height", (), f32, "scalar", "final cube bottom height above the table [m]"),
-        Column("on_cylinder", (), "bool", "scalar", "cube bottom on the cylinder top, in contact"),
-        Column("max_contact_force", (), f32, "scalar", "largest unexpected contact force [N]"),
-        Column("contact_pairs", (), "str", "str", "unexpected contacts 'geomA|geomB' (JSON list)"),
-        Column("seed", (), "int64", "scalar", "the sample's own seed: regenerates the sample"),
-        Column("sample_index", (), "int64", "scalar", "index i of the sample in its job"),
-        Column("timings", (), "str", "str", "wall seconds per phase (JSON)", deterministic=False),
-        Column("time_sample", (), "float64", "scalar",
-               "wall seconds to produce the sample (fault, episode, counterfactual)",
-               deterministic=False),
-    )
-
+__all__ = [
+    "ATTR_CONFIG", "ATTR_CREATED", "ATTR_DETERMINISTIC", "ATTR_GIT", "ATTR_JOB_KEY", "ATTR_MJCF",
+    "ATTR_N", "ATTR_NAMES", "ATTR_PRESET", "ATTR_SCHEMA", "ATTR_SEED", "ATTR_SEED_RULE",
+    "ATTR_VERSIONS", "IK_NAMES", "OUTCOME_NAMES", "SAMPLES", "SCHEMA_VERSION", "SUCCESS_CODE",
+    "Column", "MEASUREMENT_FIELDS", "check_row", "columns", "detections_json", "make_row",
+    "outcome_code",
+]
 
 MEASUREMENT_FIELDS = (
     "offset_xy", "max_corner_radius", "tilt_deg", "lift_height", "cube_height",
     "max_contact_force",
 )
-
-
-def outcome_code(outcome: Outcome) -> int:
-    return OUTCOME_NAMES.index(outcome.value)
-
-
-SUCCESS_CODE = OUTCOME_NAMES.index(Outcome.SUCCESS.value)
 
 
 def _json(value: Any) -> str:

@@ -7,7 +7,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from datagen import schema
+from datagen import layout
 from datagen.sample import JobSpec
 from datagen.writer import next_shard_number, shard_path
 
@@ -20,13 +20,13 @@ class Unit:
     indices: tuple[int, ...]
 
 
-def spec_columns(spec: JobSpec) -> tuple[schema.Column, ...]:
+def spec_columns(spec: JobSpec) -> tuple[layout.Column, ...]:
     """The job's columns: a scene's spec that declares its own (``columns()``, the forest's)
     or the Panda layout."""
     own = getattr(spec, "columns", None)
     if own is not None:
         return tuple(own())
-    return schema.columns(spec.height, spec.width, spec.wmax)
+    return layout.columns(spec.height, spec.width, spec.wmax)
 
 
 def plan_units(pending: list[int], directory: Path, workers: int, shard_size: int) -> list[Unit]:

@@ -11,16 +11,16 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from datagen import schema
+from datagen import layout
 from datagen.errors import DatasetError
+from datagen.layout import OUTCOME_NAMES
 from datagen.sample import sample_seed
-from sim.panda.types import OUTCOME_NAMES
 
 log = logging.getLogger(__name__)
 
 REQUIRED_ATTRS = (
-    schema.ATTR_SCHEMA, schema.ATTR_N, schema.ATTR_CONFIG, schema.ATTR_JOB_KEY,
-    schema.ATTR_VERSIONS, schema.ATTR_GIT, schema.ATTR_MJCF, schema.ATTR_SEED,
+    layout.ATTR_SCHEMA, layout.ATTR_N, layout.ATTR_CONFIG, layout.ATTR_JOB_KEY,
+    layout.ATTR_VERSIONS, layout.ATTR_GIT, layout.ATTR_MJCF, layout.ATTR_SEED,
 )
 BLOCK = 256  # rows read at once when checking small columns
 
@@ -92,11 +92,11 @@ def _check_open(f: h5py.File, problems: list[str], quick: bool) -> tuple[int, li
     for a in REQUIRED_ATTRS:
         if a not in f.attrs:
             problems.append(f"missing file attribute {a!r}")
-    version = int(f.attrs.get(schema.ATTR_SCHEMA, -1))
-    if version != schema.SCHEMA_VERSION:
-        problems.append(f"schema_version {version}, this f2f reads {schema.SCHEMA_VERSION}")
+    version = int(f.attrs.get(layout.ATTR_SCHEMA, -1))
+    if version != layout.SCHEMA_VERSION:
+        problems.append(f"schema_version {version}, this f2f reads {layout.SCHEMA_VERSION}")
     try:
-        config = json.loads(str(f.attrs.get(schema.ATTR_CONFIG, "{}")))
+        config = json.loads(str(f.attrs.get(layout.ATTR_CONFIG, "{}")))
         cam = config["panda"]["camera"]
         h, w = int(cam["height"]), int(cam["width"])
         wmax = int(config["job"]["wmax"])
@@ -104,15 +104,15 @@ def _check_open(f: h5py.File, problems: list[str], quick: bool) -> tuple[int, li
         problems.append(f"attribute 'config' is not the expected JSON ({e}); cannot check shapes")
         return 0, problems
     try:
-        json.loads(str(f.attrs.get(schema.ATTR_VERSIONS, "{}")))
+        json.loads(str(f.attrs.get(layout.ATTR_VERSIONS, "{}")))
     except json.JSONDecodeError:
         problems.append("attribute 'versions' is not JSON")
-    n = int(f.attrs.get(schema.ATTR_N, -1))
-    if schema.SAMPLES not in f:
-        problems.append(f"no /{schema.SAMPLES} group")
+    n = int(f.attrs.get(layout.ATTR_N, -1))
+    if layout.SAMPLES not in f:
+        problems.append(f"no /{layout.SAMPLES} group")
         return n, problems
-    g = f[schema.SAMPLES]
-    cols = schema.columns(h, w, wmax)
+    g = f[layout.SAMPLES]
+    cols = layout.columns(h, w, wmax)
     known = {c.name for c in cols}
     for extra in sorted(set(g) - known):
         problems.append(f"unexpected dataset /samples/{extra}")
@@ -154,10 +154,10 @@ def _bad_rows(mask: np.ndarray) -> str:
 
 def _check_labels(f: h5py.File, d: dict[str, np.ndarray], n: int, wmax: int,
                   problems: list[str]) -> None:
-    g = f[schema.SAMPLES]
-    for name in ("outcome", "outcome_clean"):
+    g = f[layout.SAMPLES]
+    for name in (layout.OUTCOME, layout.OUTCOME_CLEAN):
         if name in g:
-            names = [str(x) for x in g[name].attrs.get(schema.ATTR_NAMES, [])]
+            names = [str(x) for x in g[name].attrs.get(layout.ATTR_NAMES, [])]
             if names != list(OUTCOME_NAMES):
                 problems.append(f"/samples/{name}: attribute names {names}, expected "
                                 f"{list(OUTCOME_NAMES)}")
@@ -166,36 +166,38 @@ def _check_labels(f: h5py.File, d: dict[str, np.ndarray], n: int, wmax: int,
             if bad.any():
                 problems.append(f"/samples/{name}: codes out of range 0..{len(OUTCOME_NAMES) - 1}"
                                 f" at {_bad_rows(bad)}")
-    for fail, out in (("failure", "outcome"), ("failure_clean", "outcome_clean")):
+    for fail, out in ((layout.FAILURE, layout.OUTCOME),
+                      (layout.FAILURE_CLEAN, layout.OUTCOME_CLEAN)):
         if fail in d and out in d:
-            bad = d[fail] != (d[out] != schema.SUCCESS_CODE)
+            bad = d[fail] != (d[out] != layout.SUCCESS_CODE)
             if bad.any():
                 problems.append(f"/samples/{fail} disagrees with {out} != success at "
                                 f"{_bad_rows(bad)}")
-    if "waypoints_len" in d:
-        wl = d["waypoints_len"]
+    if layout.WAYPOINTS_LEN in d:
+        wl = d[layout.WAYPOINTS_LEN]
         bad = (wl < 0) | (wl > wmax)
         if bad.any():
             problems.append(f"/samples/waypoints_len outside 0..{wmax} at {_bad_rows(bad)}")
-    if "sample_index" in d:
-        bad = d["sample_index"] != np.arange(n)
+    if layout.SAMPLE_INDEX in d:
+        bad = d[layout.SAMPLE_INDEX] != np.arange(n)
         if bad.any():
             problems.append(f"/samples/sample_index is not 0..{n - 1} in order at "
                             f"{_bad_rows(bad)}")
-    if "seed" in d and schema.ATTR_SEED in f.attrs:
-        job_seed = int(f.attrs[schema.ATTR_SEED])
+    if layout.SEED in d and layout.ATTR_SEED in f.attrs:
+        job_seed = int(f.attrs[layout.ATTR_SEED])
         expect = np.asarray([sample_seed(job_seed, i) for i in range(n)], dtype=np.int64)
-        bad = d["seed"] != expect
+        bad = d[layout.SEED] != expect
         if bad.any():
             problems.append(f"/samples/seed does not follow the sample seed rule at "
                             f"{_bad_rows(bad)}")
-    if "fault_type" in d and "outcome" in d and "outcome_clean" in d:
-        clean = np.asarray([x == b"none" or x == "none" for x in d["fault_type"]])
-        bad = clean & (d["outcome"] != d["outcome_clean"])
+    if layout.FAULT_TYPE in d and layout.OUTCOME in d and layout.OUTCOME_CLEAN in d:
+        none = layout.NO_FAULT
+        clean = np.asarray([x in (none, none.encode()) for x in d[layout.FAULT_TYPE]])
+        bad = clean & (d[layout.OUTCOME] != d[layout.OUTCOME_CLEAN])
         if bad.any():
             problems.append(f"clean samples whose outcome_clean differs from outcome at "
                             f"{_bad_rows(bad)}")
-    for name in ("fault_params", "detections", "contact_pairs", "timings"):
+    for name in (layout.FAULT_PARAMS, layout.DETECTIONS, layout.CONTACT_PAIRS, layout.TIMINGS):
         if name in d:
             bad = np.zeros(n, dtype=bool)
             for i, s in enumerate(d[name]):

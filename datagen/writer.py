@@ -26,14 +26,7 @@ import h5py
 import numpy as np
 
 from datagen.errors import DatasetError
-from datagen.schema import (
-    ATTR_DETERMINISTIC,
-    ATTR_NAMES,
-    IK_NAMES,
-    SAMPLES,
-    Column,
-)
-from sim.panda.types import OUTCOME_NAMES
+from datagen.layout import ATTR_DETERMINISTIC, ATTR_NAMES, NAMED_COLUMNS, SAMPLES, Column
 
 log = logging.getLogger(__name__)
 
@@ -66,10 +59,8 @@ def _column_kwargs(c: Column, compression: str) -> dict[str, Any]:
 def _set_column_attrs(ds: h5py.Dataset, c: Column) -> None:
     ds.attrs["doc"] = c.doc
     ds.attrs[ATTR_DETERMINISTIC] = c.deterministic
-    if c.name in ("outcome", "outcome_clean"):
-        ds.attrs[ATTR_NAMES] = list(OUTCOME_NAMES)
-    if c.name == "ik_targets":
-        ds.attrs[ATTR_NAMES] = list(IK_NAMES)
+    if c.name in NAMED_COLUMNS:
+        ds.attrs[ATTR_NAMES] = list(NAMED_COLUMNS[c.name])
 
 
 class ShardWriter:

@@ -1,33 +1,37 @@
 """Names shared by the learning code: dataset columns, input keys, image sizes.
 
-Column names follow ``docs/dataset.md``; no other module in ``learn/`` spells them as literals.
+Column names come from :mod:`datagen.layout` (the one declaration of the dataset layout);
+no module in ``learn/`` spells them as literals.
 """
 
 from __future__ import annotations
 
 from typing import Final
 
-# Dataset group and columns (docs/dataset.md).
-SAMPLES_GROUP: Final = "samples"
-COL_FAULTY_RGB: Final = "faulty_rgb"  # (N,480,640,3) uint8
-COL_CLEAN_RGB: Final = "clean_rgb"  # (N,480,640,3) uint8
-COL_MASK: Final = "mask"  # (N,480,640,3) uint8
-COL_WAYPOINTS: Final = "waypoints"  # (N,Wmax,7) float32 [rad]
-COL_WAYPOINTS_LEN: Final = "waypoints_len"  # (N,) int32
-COL_IK_TARGETS: Final = "ik_targets"  # (N,5,7) float32 [rad], attribute `names`
-COL_CAMERA_K: Final = "camera_K"  # (N,3,3) float32 [px]
-COL_CAMERA_POSE: Final = "camera_pose"  # (N,4,4) float32 world_T_camera, OpenCV axes
-COL_PICK_XYZ: Final = "pick_xyz"  # (N,3) float32 [m]
-COL_PLACE_XYZ: Final = "place_xyz"  # (N,3) float32 [m]
-COL_FAULT_TYPE: Final = "fault_type"  # (N,) str
-COL_FAILURE: Final = "failure"  # (N,) bool
-COL_OUTCOME: Final = "outcome"  # (N,) int8, attribute `names` (code -> name); optional here
-COL_FAILURE_CLEAN: Final = "failure_clean"  # (N,) bool, same seed with the clean image; optional
-ATTR_NAMES: Final = "names"
+from datagen import layout as L
+
+# Dataset group and columns: declared once in datagen.layout (docs/dataset.md), named here
+# as the learning code reads them.
+SAMPLES_GROUP: Final = L.SAMPLES
+COL_FAULTY_RGB: Final = L.FAULTY_RGB  # (N,480,640,3) uint8
+COL_CLEAN_RGB: Final = L.CLEAN_RGB  # (N,480,640,3) uint8
+COL_MASK: Final = L.MASK  # (N,480,640,3) uint8
+COL_WAYPOINTS: Final = L.WAYPOINTS  # (N,Wmax,7) float32 [rad]
+COL_WAYPOINTS_LEN: Final = L.WAYPOINTS_LEN  # (N,) int32
+COL_IK_TARGETS: Final = L.IK_TARGETS  # (N,5,7) float32 [rad], attribute `names`
+COL_CAMERA_K: Final = L.CAMERA_K  # (N,3,3) float32 [px]
+COL_CAMERA_POSE: Final = L.CAMERA_POSE  # (N,4,4) float32 world_T_camera, OpenCV axes
+COL_PICK_XYZ: Final = L.PICK_XYZ  # (N,3) float32 [m]
+COL_PLACE_XYZ: Final = L.PLACE_XYZ  # (N,3) float32 [m]
+COL_FAULT_TYPE: Final = L.FAULT_TYPE  # (N,) str
+COL_FAILURE: Final = L.FAILURE  # (N,) bool
+COL_OUTCOME: Final = L.OUTCOME  # (N,) int8, attribute `names` (code -> name); optional here
+COL_FAILURE_CLEAN: Final = L.FAILURE_CLEAN  # (N,) bool, the clean image's; optional here
+ATTR_NAMES: Final = L.ATTR_NAMES
 
 IK_GRASP: Final = "grasp"  # row of ik_targets used as the pick action point
 IK_PLACE: Final = "place"  # row of ik_targets used as the place action point
-FAULT_NONE: Final = "none"
+FAULT_NONE: Final = L.NO_FAULT
 
 # The wrist camera's raw image size (docs/dataset.md) and the predictors' input size (NOTES).
 RAW_HEIGHT: Final = 480

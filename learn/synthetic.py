@@ -18,9 +18,9 @@ import cv2
 import h5py
 import numpy as np
 
+from datagen.layout import IK_NAMES
 from learn import constants as C
 
-IK_NAMES = ("pregrasp", "grasp", "lift", "preplace", "place")
 OUTCOME_NAMES = ("success", "missed_grasp")
 
 # Camera 0.8 m above the table looking straight down (OpenCV axes in the world):

@@ -45,12 +45,13 @@ def _loaded_by(code: str) -> tuple[set[str], str]:
     """Top-level modules loaded by ``code`` in a fresh interpreter (MUJOCO_GL unset), and
     the shared libraries it mapped (Linux; "" elsewhere)."""
     probe = (f"{code}\nimport sys, os\n"
-             "print(' '.join(sorted({m.split('.')[0] for m in sys.modules})))\n"
+             "print('@@mods', ' '.join(sorted({m.split('.')[0] for m in sys.modules})))\n"
              "p = '/proc/self/maps'\nprint(open(p).read() if os.path.exists(p) else '')")
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
     p = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env,
                        check=True, timeout=120, cwd=ROOT)
-    first, _, maps = p.stdout.partition("\n")
+    _, _, tail = p.stdout.partition("@@mods ")
+    first, _, maps = tail.partition("\n")
     return set(first.split()), maps
 
 
@@ -93,3 +94,33 @@ def test_shadowing_is_detected(tmp_path: Path) -> None:
     (tmp_path / "shadow" / "sim" / "__init__.py").write_text("")
     origins = _origins(tmp_path, extra_path=str(tmp_path / "shadow"))
     assert not origins["sim"].is_relative_to(ROOT)
+
+
+def test_argument_parsing_lives_in_the_commands() -> None:
+    """Only the command line (bench/cli.py, bench/commands/) and the benchmark scripts it
+    runs (``f2f bench NAME``: bench/bench_*.py, bench/table*.py) import argparse."""
+    bad = []
+    for pkg in ("f2f", "sim", "faults", "datagen", "learn", "bench"):
+        for path in sorted((ROOT / pkg).rglob("*.py")):
+            rel = path.relative_to(ROOT)
+            if rel.parts[:2] == ("bench", "commands") or rel.as_posix() == "bench/cli.py":
+                continue
+            if rel.parts[0] == "bench" and rel.name.startswith(("bench_", "table")):
+                continue
+            if "argparse" in _imports(path):
+                bad.append(str(rel))
+    assert not bad, f"argparse outside bench/commands: {bad}"
+
+
+def test_top_level_help_imports_no_command() -> None:
+    mods, _ = _loaded_by("from bench.cli import main; main([])")
+    assert not mods & {"torch", "mujoco", "h5py", "ompl", "cv2", "sim", "datagen", "learn"}
+
+
+def test_layout_and_validate_load_no_mujoco_and_no_ompl(tmp_path: Path) -> None:
+    heavy = {"mujoco", "ompl", "mink", "torch"}
+    mods, _ = _loaded_by("import datagen.layout")
+    assert not mods & heavy
+    missing = str(tmp_path / "x.h5")
+    mods, _ = _loaded_by(f"from bench.cli import main; main(['validate', {missing!r}])")
+    assert "datagen" in mods and not mods & heavy

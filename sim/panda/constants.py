@@ -26,6 +26,10 @@ FINGER_BODIES: tuple[str, ...] = ("left_finger", "right_finger")
 FINGER_PAD_GEOMS: tuple[str, ...] = ("left_finger_pad", "right_finger_pad")
 TCP_SITE = "tcp"
 
+# The IK targets of one round, in the order of EpisodeResult.ik_targets's rows (and of the
+# dataset's ik_targets column).
+IK_NAMES: tuple[str, ...] = ("pregrasp", "grasp", "lift", "preplace", "place")
+
 WRIST_CAMERA = "wrist"
 OVERVIEW_CAMERA = "overview"
 

@@ -44,7 +44,7 @@ from sim.panda.types import Detection
 log = logging.getLogger(__name__)
 ou.setLogLevel(ou.LOG_NONE)  # OMPL reports every reseed as an error; the reseed is intended
 
-IK_NAMES: tuple[str, ...] = ("pregrasp", "grasp", "lift", "preplace", "place")
+IK_NAMES = C.IK_NAMES  # re-exported for callers of sim.panda.planning
 # Arm pose the posture task pulls toward (Franka "ready", hand turned by the look yaw).
 READY_Q = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
 LOOK_HAND_YAW = 0.0  # [rad] finger-closing axis (hand y) along world +x at the look pose
