@@ -27,9 +27,9 @@ from f2f.errors import InvalidParameterError
 from sim.config import apply_overrides, to_dict
 from sim.panda.config import PandaConfig, profile_overrides
 from sim.panda.types import Detection, EpisodeResult
+from sim.scenes import check_scene
 
 Counterfactual = Literal["auto", "always"]
-SCENES = ("panda",)
 SEED_RULE = "sample_seed = numpy.random.SeedSequence([job_seed, i]).generate_state(1)[0]"
 # Fault parameters: default_rng([sample_seed, 3]). Streams 0, 1, 2 of the sample seed are the
 # simulator's (layout, the fault's own noise, OMPL seeds): a separate stream keeps the fault
@@ -85,8 +85,7 @@ def make_spec(
     profile: str = "calibrated",
 ) -> JobSpec:
     """Validate the job's options and resolve its Panda config (profile, then ``--set``)."""
-    if scene not in SCENES:
-        raise InvalidParameterError(f"unknown scene {scene!r}; available scenes: {list(SCENES)}")
+    check_scene(scene)
     get_preset(preset)
     if n < 1:
         raise InvalidParameterError(f"--n must be at least 1, got {n}")

@@ -16,8 +16,11 @@ class InvalidParameterError(F2FError, ValueError):
     """A parameter is out of its valid range or of the wrong type."""
 
 
-class InvalidNameError(F2FError, KeyError):
-    """An unknown name (scene, fault, model, body, preset...); the message lists the valid ones."""
+class InvalidNameError(InvalidParameterError, KeyError):
+    """An unknown name (scene, fault, model, body, preset...); the message lists the valid ones.
+
+    A name is a parameter too: ``except InvalidParameterError`` also catches an unknown name,
+    so each kind of mistake raises one type wherever it is made."""
 
     def __str__(self) -> str:  # KeyError quotes its message; show it plainly.
         return str(self.args[0]) if self.args else ""

@@ -16,7 +16,8 @@ Seeding: frame ``t`` uses generators derived from ``(seed, event index, round(t 
 one for the per-frame gate and one for the fault, so the same seed and time give the same
 bytes whatever the call order or frame rate, and different frames get different noise.
 
-State: only ``frozen_frame`` keeps state (the held frame); events later in the list act on
+State: a fault whose spec is ``stateful`` (``frozen_frame``) keeps state, the held frame
+(its ``hold`` parameter says which); events later in the list act on
 the held frame, earlier ones fed it. Put ``frozen_frame`` last to freeze the faulty frame, as
 the paper's code did. One schedule per camera stream (or call ``reset()`` between streams).
 
@@ -39,7 +40,6 @@ import numpy as np
 
 from faults.base import ImageTransform, _run, check_image, names, params_for, spec
 from faults.errors import InvalidNameError, InvalidParameterError
-from faults.temporal import FROZEN_FRAME
 
 _EPS = 1e-9  # [s] tolerance on window boundaries (frame times are i / fps)
 
@@ -156,7 +156,7 @@ class FaultSchedule:
         for i, e in enumerate(self.events):
             s = spec(e.fault)
             act = acting[i]
-            if e.fault == FROZEN_FRAME:
+            if s.stateful:  # a held frame (frozen_frame): the schedule keeps the state
                 held = self._held[i]
                 if held is not None and held.shape != x.shape:
                     raise InvalidParameterError(
@@ -196,7 +196,7 @@ class FaultSchedule:
                 act = e.in_window(t)
                 if act and e.probability < 1.0:
                     act = bool(rng.random() < e.probability)
-                if act and e.fault != FROZEN_FRAME:
+                if act and not spec(e.fault).stateful:
                     x = _run(spec(e.fault), x, e.params, rng)
             return x.copy() if x is rgb else x
 

@@ -187,14 +187,30 @@ def to_json(cfg: Any) -> str:
     return json.dumps(to_dict(cfg), sort_keys=True)
 
 
+def _parsed(value: Any) -> Any:
+    """The JSON a command-line string holds, else the string itself."""
+    if not isinstance(value, str):
+        return value
+    try:
+        return json.loads(value)
+    except json.JSONDecodeError:
+        return value
+
+
 def _coerce(value: Any, tp: Any, where: str) -> Any:
-    """Convert a JSON/CLI value to the annotated field type ``tp``."""
+    """Convert a JSON value or a command-line string to the annotated field type ``tp``.
+
+    A string is read as the field's type wants it: as is for a ``str`` field (so
+    ``--set name=true`` stays the string "true"), as a number for a number, as JSON for a
+    section or ``Any``; an error names the field and the type it expected.
+    """
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
     if tp is Any:
-        return value
+        return _parsed(value)
     if origin in (typing.Union, types.UnionType):
-        if value is None and type(None) in args:
+        if type(None) in args and (value is None or (
+                isinstance(value, str) and value.strip().lower() in ("null", "none"))):
             return None
         errors = []
         for a in args:
@@ -206,6 +222,8 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
                 errors.append(str(e))
         raise InvalidParameterError(f"{where}: cannot read {value!r} as {tp}")
     if origin is typing.Literal:
+        if value not in args and _parsed(value) in args and not isinstance(_parsed(value), str):
+            value = _parsed(value)  # a Literal of numbers or booleans
         if value not in args:
             raise InvalidParameterError(f"{where}: {value!r} is not one of {list(args)}")
         return value
@@ -229,7 +247,10 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
         return from_dict(tp, value)
     if isinstance(tp, type) and issubclass(tp, Enum):
         try:
-            return tp(value)
+            try:
+                return tp(value)
+            except ValueError:
+                return tp(_parsed(value))  # an Enum of numbers
         except ValueError:
             raise InvalidParameterError(
                 f"{where}: {value!r} is not one of {[m.value for m in tp]}"
@@ -243,7 +264,11 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
             return False
         raise InvalidParameterError(f"{where}: expected true/false, got {value!r}")
     if tp in (int, float, str):
+        if tp is not str:
+            value = _parsed(value)
         try:
+            if isinstance(value, (str, bool)) and tp is not str:
+                raise ValueError  # a number field takes a number, not "abc" or true
             if tp is int and isinstance(value, float) and not value.is_integer():
                 raise ValueError
             return tp(value)
@@ -277,9 +302,11 @@ def _json_object(value: Any) -> Any:
         return None
 
 
-def replace_path(cfg: T, path: str, value: Any) -> T:
-    """Return ``cfg`` with the (dotted) field ``path`` set to ``value`` (converted to its type)."""
+def replace_path(cfg: T, path: str, value: Any, _where: str = "") -> T:
+    """Return ``cfg`` with the (dotted) field ``path`` set to ``value`` (converted to its type:
+    a string is parsed by the field's type, see :func:`_coerce`)."""
     head, _, rest = path.partition(".")
+    where = f"{_where}.{head}" if _where else head
     if not dataclasses.is_dataclass(cfg):
         raise InvalidParameterError(f"cannot set {path!r}: {type(cfg).__name__} has no fields")
     names = [f.name for f in dataclasses.fields(cfg)]
@@ -290,7 +317,7 @@ def replace_path(cfg: T, path: str, value: Any) -> T:
     current = getattr(cfg, head)
     try:
         if rest:
-            new = replace_path(current, rest, value)
+            new = replace_path(current, rest, value, where)
         else:
             if dataclasses.is_dataclass(current) and not isinstance(_json_object(value), dict):
                 sub = [f.name for f in dataclasses.fields(current)]
@@ -299,7 +326,7 @@ def replace_path(cfg: T, path: str, value: Any) -> T:
                     f"its fields, e.g. {head}.{sub[0]}=...; its fields: {sub}"
                 )
             hints = typing.get_type_hints(type(cfg))
-            new = _coerce(value, hints[head], f"{type(cfg).__name__}.{head}")
+            new = _coerce(value, hints[head], where)
     except ConfigValueError as e:  # refused inside the section: name it from here
         raise (e.within(head) if rest or e.owner else e) from None
     try:
@@ -309,14 +336,11 @@ def replace_path(cfg: T, path: str, value: Any) -> T:
 
 
 def apply_overrides(cfg: T, overrides: Iterable[str]) -> T:
-    """Apply ``key.sub=value`` strings (values parsed as JSON when they parse, else strings)."""
+    """Apply ``key.sub=value`` strings in order; each value is parsed by its field's type
+    (``planner.depth_source=true`` sets the string "true", ``flight.speed=1.5`` a float)."""
     for item in overrides:
         key, sep, raw = item.partition("=")
         if not sep or not key:
             raise InvalidParameterError(f"override {item!r} must look like 'section.field=value'")
-        try:
-            value: Any = json.loads(raw)
-        except json.JSONDecodeError:
-            value = raw
-        cfg = replace_path(cfg, key.strip(), value)
+        cfg = replace_path(cfg, key.strip(), raw)
     return cfg

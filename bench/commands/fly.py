@@ -45,7 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="config override, e.g. flight.speed=1.5 (repeatable)",
+        help="config override applied after --condition, e.g. flight.speed=1.5 (repeatable)",
     )
 
 
@@ -72,7 +72,8 @@ def main(args: argparse.Namespace) -> int:
     from sim.config import apply_overrides
     from sim.forest.config import SimConfig, condition
 
-    cfg = condition(args.condition, apply_overrides(SimConfig(), args.set))
+    # The named condition first, then --set (the rule of every command): a --set wins.
+    cfg = apply_overrides(condition(args.condition, SimConfig()), args.set)
     policy = make_policy(args.policy)
     fly(cfg, args.seed, args.distance, policy, args.out, video=not args.no_video,
         max_frames=args.max_frames, condition=args.condition, policy_name=args.policy)

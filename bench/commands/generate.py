@@ -25,15 +25,16 @@ from pathlib import Path
 
 from datagen.jobs import DEFAULT_SHARD_SIZE, run_job
 from datagen.presets import presets
-from datagen.sample import SCENES, make_spec
+from datagen.sample import make_spec
 from datagen.writer import COMPRESSIONS
 from sim.panda.config import PROFILES
+from sim.scenes import SCENES
 
 log = logging.getLogger(__name__)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scene", default="panda", choices=SCENES, help="simulator scene")
+    parser.add_argument("--scene", default="panda", help=f"simulator scene, one of {list(SCENES)}")
     parser.add_argument("--preset", default="combination", help="fault preset (see --list-presets)")
     parser.add_argument("--n", type=int, default=100, help="number of samples")
     parser.add_argument("--seed", type=int, default=0, help="job seed (non-negative)")

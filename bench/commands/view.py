@@ -17,10 +17,10 @@ import argparse
 import logging
 from pathlib import Path
 
-from f2f.errors import InvalidNameError, InvalidParameterError
+from f2f.errors import InvalidParameterError
+from sim.scenes import SCENES, check_scene
 
 log = logging.getLogger(__name__)
-SCENES = ("panda",)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -38,8 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     from bench.view import panda_mp4, panda_png
 
-    if args.scene not in SCENES:
-        raise InvalidNameError(f"Unknown scene {args.scene!r}; available: {', '.join(SCENES)}.")
+    check_scene(args.scene)
     out = Path(args.out)
     suffix = out.suffix.lower()
     if suffix == ".png":
