@@ -124,3 +124,17 @@ def test_layout_and_validate_load_no_mujoco_and_no_ompl(tmp_path: Path) -> None:
     missing = str(tmp_path / "x.h5")
     mods, _ = _loaded_by(f"from bench.cli import main; main(['validate', {missing!r}])")
     assert "datagen" in mods and not mods & heavy
+
+
+def test_readme_layout_table_matches_the_code() -> None:
+    """README's Layout table lists exactly the top-level folders, and names existing files."""
+    import re
+
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## Layout", 1)[1].split("\n## ", 1)[0]
+    folders = set(re.findall(r"^\| `([a-z0-9_]+)/` \|", section, flags=re.M))
+    assert folders == {*PACKAGES, "docs"}, folders ^ {*PACKAGES, "docs"}
+    for path in re.findall(r"`((?:f2f|sim|faults|datagen|learn|bench)/[a-z0-9_/]+\.py)`", section):
+        assert (ROOT / path).is_file(), path
+    for name in re.findall(r"^\| `f2f (\w+)", section, flags=re.M):
+        assert (ROOT / "bench" / "commands" / f"{name}.py").is_file(), name
