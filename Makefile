@@ -15,7 +15,10 @@ BIN := $(VENV)/bin
 export MUJOCO_GL ?= egl
 
 CONSTRAINTS ?= constraints.txt
-EXTRAS ?= test,dev,ray
+EXTRAS ?= test,dev,ray,gym,dmc,hf,lerobot
+# The reference ImageNet-C implementation the fault tests compare with, without its
+# opencv-python requirement (opencv-python-headless already provides cv2).
+REFERENCE_SPEC ?= imagecorruptions==1.1.2
 
 .PHONY: setup demo test lint bench clean test-latest constraints
 
@@ -24,6 +27,7 @@ $(BIN)/.f2f-installed: pyproject.toml $(CONSTRAINTS)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q $(if $(CONSTRAINTS),-c $(CONSTRAINTS)) "$(TORCH_SPEC)" $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX))
 	$(BIN)/python -m pip install -q $(if $(CONSTRAINTS),-c $(CONSTRAINTS)) -e ".[$(EXTRAS)]"
+	$(if $(findstring test,$(EXTRAS)),$(BIN)/python -m pip install -q --no-deps "$(REFERENCE_SPEC)")
 	touch $@
 
 setup: $(BIN)/.f2f-installed

@@ -12,6 +12,9 @@ Every fault is a pure function of (uint8 image, parameters, ``np.random.Generato
     p = faults.sample_params("blur", rng, k=(50, 70))         # the paper's K ~ U{50..70}
     transform = faults.make_transform("blur", k=60)          # episode image_transform hook
     sched = faults.FaultSchedule([faults.FaultEvent("dropped_frame", probability=0.1)], seed=0)
+    out = faults.corrupt(rgb, severity=3, corruption_name="fog", rng=rng)  # ImageNet-C's call
+    faults.get_corruption_names("all")                       # ImageNet-C's 19 names
+    t = faults.FaultTransform("snow", severity=2, seed=0)    # torchvision-v2-style transform
 
 See docs/faults.md for every fault, its parameters and its severity table.
 """
@@ -22,29 +25,42 @@ from faults import noise as _noise  # noqa: F401
 from faults import photometric as _photometric  # noqa: F401
 from faults import sensor as _sensor  # noqa: F401
 from faults import temporal as _temporal  # noqa: F401
+from faults import weather as _weather  # noqa: F401
 from faults.base import (
+    SCALES,
     SEVERITIES,
     FaultSpec,
     ImageTransform,
     Param,
+    Scale,
     apply,
+    imagenet_names,
     make_transform,
     names,
     params_for,
     sample_params,
     spec,
 )
+from faults.imagenet_c import CORRUPTIONS, corrupt, get_corruption_names
 from faults.schedule import FaultEvent, FaultSchedule, camera_schedule, scale_pixel_params
+from faults.transform import FaultTransform
 
 __all__ = [
+    "CORRUPTIONS",
+    "SCALES",
     "SEVERITIES",
     "FaultEvent",
     "FaultSchedule",
     "FaultSpec",
+    "FaultTransform",
     "ImageTransform",
     "Param",
+    "Scale",
     "apply",
     "camera_schedule",
+    "corrupt",
+    "get_corruption_names",
+    "imagenet_names",
     "make_transform",
     "names",
     "params_for",

@@ -26,11 +26,12 @@ from faults.errors import InvalidNameError, InvalidParameterError
 FaultFn = Callable[[np.ndarray, Mapping[str, Any], np.random.Generator], np.ndarray]
 ImageTransform = Callable[[np.ndarray, np.random.Generator], np.ndarray]
 ParamKind = Literal["int", "float", "str", "bool"]
-Family = Literal["paper", "noise", "blur", "photometric", "digital", "sensor", "temporal"]
+Family = Literal["paper", "noise", "blur", "photometric", "weather", "digital", "sensor",
+                 "temporal"]
 
 SEVERITIES: tuple[int, ...] = (1, 2, 3, 4, 5)
-FAMILIES: tuple[Family, ...] = ("paper", "noise", "blur", "photometric", "digital", "sensor",
-                                "temporal")  # the order of names()
+FAMILIES: tuple[Family, ...] = ("paper", "noise", "blur", "photometric", "weather", "digital",
+                                "sensor", "temporal")  # the order of names()
 
 
 @dataclass(frozen=True)
@@ -145,6 +146,10 @@ class FaultSpec:
     # to its own 5-entry table and ``severity`` is the table of the parameter's default.
     severity: tuple[Mapping[str, Any], ...]
     severity_by: tuple[str, Mapping[str, tuple[Mapping[str, Any], ...]]] | None = None
+    # ImageNet-C's corruption of the same name at severity 1..5 on 224x224 images, as this
+    # fault's parameters (its published constants, sizes in pixels of the 224-pixel image);
+    # None: not an ImageNet-C corruption. ``severity`` is the table for 480x640 frames.
+    imagenet224: tuple[Mapping[str, Any], ...] | None = None
     random: bool = True  # draws from rng (needs one)
     color_only: bool = False  # needs (H, W, 3)
     stateful: bool = False  # its stream behaviour needs FaultSchedule (frozen_frame)
@@ -196,7 +201,12 @@ def register(spec: FaultSpec) -> FaultSpec:
         raise InvalidNameError(f"fault {spec.name!r} is registered twice")
     if len(spec.severity) != len(SEVERITIES):
         raise InvalidParameterError(f"{spec.name}: severity table needs {len(SEVERITIES)} entries")
-    for table in [spec.severity, *(spec.severity_by[1].values() if spec.severity_by else [])]:
+    if spec.imagenet224 is not None and len(spec.imagenet224) != len(SEVERITIES):
+        raise InvalidParameterError(f"{spec.name}: imagenet224 table needs {len(SEVERITIES)} "
+                                    "entries")
+    tables = [spec.severity, *(spec.severity_by[1].values() if spec.severity_by else []),
+              *([spec.imagenet224] if spec.imagenet224 is not None else [])]
+    for table in tables:
         for entry in table:
             spec.validate(entry)  # a severity must be valid parameters
     _REGISTRY[spec.name] = spec
@@ -260,9 +270,22 @@ def apply(image: np.ndarray, name: str, rng: np.random.Generator | None = None,
     return _run(s, image, s.validate(params), rng)
 
 
-def params_for(name: str, severity: int | float, **fixed: Any) -> dict[str, Any]:
+Scale = Literal["frame", "imagenet224"]
+SCALES: tuple[Scale, ...] = ("frame", "imagenet224")
+
+
+def imagenet_names() -> list[str]:
+    """Registered faults that are ImageNet-C corruptions (they have an ``imagenet224`` table)."""
+    return [n for n in names() if _REGISTRY[n].imagenet224 is not None]
+
+
+def params_for(name: str, severity: int | float, *, scale: Scale = "frame", **fixed: Any
+               ) -> dict[str, Any]:
     """The full, validated parameters of fault ``name`` at severity 1-5.
 
+    ``scale="frame"`` (default): this project's table for 480x640 frames (ImageNet-C's sizes
+    x 480/224). ``scale="imagenet224"``: ImageNet-C's own constants for 224x224 images (only
+    for ImageNet-C's corruptions, :func:`imagenet_names`).
     ``fixed`` overrides parameters; for faults whose severity scale depends on a discrete
     parameter (``gaussian_noise``'s ``mode``) it also selects that table:
     ``params_for("gaussian_noise", 3, mode="uint8_wrap")``.
@@ -275,8 +298,19 @@ def params_for(name: str, severity: int | float, **fixed: Any) -> dict[str, Any]
             f"severity={severity!r} is not valid; valid: one of {SEVERITIES} (integers)"
         )
     severity = int(severity)  # 3.0 -> 3
-    variant = fixed.get(s.severity_by[0]) if s.severity_by else None
-    entry = dict(s.severity_table(variant)[severity - 1])
+    if scale == "imagenet224":
+        if s.imagenet224 is None:
+            raise InvalidNameError(
+                f"{name!r} is not an ImageNet-C corruption, so it has no scale='imagenet224' "
+                f"table; valid: {imagenet_names()} (or scale='frame')"
+            )
+        table = s.imagenet224
+    elif scale == "frame":
+        variant = fixed.get(s.severity_by[0]) if s.severity_by else None
+        table = s.severity_table(variant)
+    else:
+        raise InvalidParameterError(f"scale={scale!r} is not valid; valid: {list(SCALES)}")
+    entry = dict(table[severity - 1])
     entry.update(fixed)
     return s.validate(entry)
 

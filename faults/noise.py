@@ -83,6 +83,8 @@ register(FaultSpec(
     ),
     # ImageNet-C's [.08, .12, .18, .26, .38] x 255.
     severity=tuple({"sigma": s, "mode": "clip"} for s in (20.0, 31.0, 46.0, 66.0, 97.0)),
+    imagenet224=tuple({"sigma": round(c * 255.0, 2), "mode": "clip"}
+                      for c in (0.08, 0.12, 0.18, 0.26, 0.38)),
     severity_by=("mode", {
         "clip": tuple({"sigma": s, "mode": "clip"} for s in (20.0, 31.0, 46.0, 66.0, 97.0)),
         # The paper's range 1.5-3.0 in five equal steps.
@@ -122,6 +124,7 @@ register(FaultSpec(
               low=0.5, high=10000.0, sample=(3.0, 60.0), log=True),
     ),
     severity=tuple({"photons": s} for s in (60.0, 25.0, 12.0, 5.0, 3.0)),  # ImageNet-C
+    imagenet224=tuple({"photons": s} for s in (60.0, 25.0, 12.0, 5.0, 3.0)),  # scale-free
     cost_note="one random gather per channel value from a 2 MiB per-value table, plus exact "
               "resolution of straddling bins: ~3-5 ms alone, up to 2x when the cache is shared",
 ))
@@ -162,6 +165,7 @@ register(FaultSpec(
               sample=(0.15, 0.6)),
     ),
     severity=tuple({"sigma": s} for s in (0.15, 0.2, 0.35, 0.45, 0.6)),  # ImageNet-C
+    imagenet224=tuple({"sigma": s} for s in (0.15, 0.2, 0.35, 0.45, 0.6)),  # scale-free
     cost_note="one random gather per channel value from a 2 MiB per-value table, plus exact "
               "resolution of straddling bins: ~3-5 ms alone, up to 2x when the cache is shared",
 ))
@@ -219,4 +223,5 @@ register(FaultSpec(
               low=0.0, high=1.0),
     ),
     severity=tuple({"amount": s} for s in (0.03, 0.06, 0.09, 0.17, 0.27)),  # ImageNet-C
+    imagenet224=tuple({"amount": s} for s in (0.03, 0.06, 0.09, 0.17, 0.27)),  # scale-free
 ))

@@ -66,6 +66,8 @@ REQUIRED = {
     "under_exposure", "contrast", "jpeg_compression", "pixelate", "dead_pixels",
     "stuck_pixels", "dead_lines", "lens_occlusion", "channel_loss", "channel_swap",
     "vignetting", "frozen_frame", "dropped_frame",
+    # ImageNet-C's seven that f2f lacked (issue 18)
+    "glass_blur", "snow", "frost", "fog", "elastic_transform", "spatter", "saturate",
 }
 
 
@@ -239,7 +241,7 @@ MONOTONE = ["blur", "gaussian_noise", "shot_noise", "speckle_noise", "impulse_no
             "gaussian_blur", "defocus_blur", "zoom_blur", "brightness", "over_exposure",
             "under_exposure", "contrast", "vignetting", "jpeg_compression", "pixelate",
             "dead_pixels", "stuck_pixels", "dead_lines", "channel_loss", "motion_blur",
-            "lens_occlusion"]
+            "lens_occlusion", "glass_blur", "fog", "elastic_transform", "spatter"]
 
 
 @pytest.mark.parametrize("name", MONOTONE)
@@ -273,17 +275,24 @@ def test_zoom_blur_is_the_mean_of_zoomed_copies(texture: np.ndarray) -> None:
     h, w = texture.shape[:2]
     c = ((w - 1) / 2, (h - 1) / 2)
     m = np.array([[1.2, 0, c[0] * -0.2], [0, 1.2, c[1] * -0.2]])
-    ref = (texture.astype(np.float64) + cv2.warpAffine(texture, m, (w, h))) / 2
+    # The frame itself, then zooms 1.0 and 1.2 (ImageNet-C counts the unzoomed frame twice).
+    ref = (2 * texture.astype(np.float64) + cv2.warpAffine(texture, m, (w, h))) / 3
     assert np.abs(out - ref).max() <= 0.5 + 1e-9
 
 
-def test_motion_blur_kernel_is_a_normalized_line() -> None:
+def test_motion_blur_kernel_is_a_one_sided_streak() -> None:
     img = np.zeros((101, 101), np.uint8)
     img[50, 50] = 255
-    out = faults.apply(img, "motion_blur", rng=np.random.default_rng(0), length=41.0, angle=0.0)
-    assert out[50].astype(int).sum() == pytest.approx(255, abs=30)  # spread along the row
-    assert out[:45].max() == 0 and out[56:].max() == 0
-    assert (out[50, 32:69] > 0).all() and out[50, :25].max() == 0
+    out = faults.apply(img, "motion_blur", rng=np.random.default_rng(0), length=40.0,
+                       sigma=None, angle=0.0)
+    # out(p) = mean of img(p + d), d = 0..40 along +x: the dot spreads to columns 10..50.
+    assert out[50].astype(int).sum() == pytest.approx(255, abs=30)
+    assert out[:50].max() == 0 and out[51:].max() == 0
+    assert (out[50, 10:51] > 0).all() and out[50, :10].max() == 0 and out[50, 51:].max() == 0
+    g = faults.apply(img, "motion_blur", rng=np.random.default_rng(0), length=40.0,
+                     sigma=5.0, angle=90.0)  # upward: the dot spreads below it
+    col = g[:, 50].astype(int)
+    assert col[50] > col[55] > col[60] > col[66] and col[:50].max() == 0 and col[91:].max() == 0
 
 def test_channel_faults(scene: np.ndarray) -> None:
     assert np.array_equal(faults.apply(scene, "channel_swap", order="bgr"), scene[..., ::-1])
@@ -339,6 +348,7 @@ BAD = [
     ("gaussian_noise", {"mode": "wrap"}), ("gaussian_noise", {"sigma": float("nan")}),
     ("jpeg_compression", {"quality": 101}), ("channel_swap", {"order": "rrg"}),
     ("channel_loss", {"channel": 3}), ("motion_blur", {"length": None}),
+    ("spatter", {"mode": "oil"}), ("glass_blur", {"max_delta": -1}),
     ("dead_pixels", {"fraction": 1.5}),
 ]
 
