@@ -52,6 +52,7 @@ class Param:
     # or None: keep the default.
     sample: Any = None
     log: bool = False
+    pixels: bool = False  # a size in pixels of the frame: scales with the frame's width
 
     def sample_range(self, variant: str | None = None) -> Any:
         if isinstance(self.sample, Mapping):

@@ -42,7 +42,7 @@ register(FaultSpec(
     params=(
         # Kernel size: =U{50..70} in the paper (pixels of the 480x640 frame).
         Param("k", "int", 60, "box kernel size K [px of the frame]; paper U{50..70}",
-              low=1, high=255, sample=(50, 70)),
+              low=1, high=255, sample=(50, 70), pixels=True),
     ),
     severity=tuple({"k": k} for k in (15, 30, 50, 60, 70)),  # 3-5 span the paper's range
     random=False,
@@ -74,7 +74,8 @@ register(FaultSpec(
     summary="Gaussian blur with std sigma (separable kernel of about 6 sigma + 1 taps)",
     params=(
         # Std: =U(2.1, 12.9) px spans the severities (ImageNet-C [1, 2, 3, 4, 6] x 2.14).
-        Param("sigma", "float", 6.0, "Gaussian std [px]", low=0.1, high=50.0, sample=(2.1, 12.9)),
+        Param("sigma", "float", 6.0, "Gaussian std [px]", low=0.1, high=50.0, sample=(2.1, 12.9),
+              pixels=True),
     ),
     severity=tuple({"sigma": _px(s)} for s in (1, 2, 3, 4, 6)),
     imagenet224=tuple({"sigma": float(s)} for s in (1, 2, 3, 4, 6)),
@@ -109,7 +110,8 @@ register(FaultSpec(
     summary="defocus: convolution with a disk of the given radius (out-of-focus lens PSF)",
     params=(
         # Disk radius: =U(6.4, 21.4) px spans the severities (ImageNet-C [3, 4, 6, 8, 10] x 2.14).
-        Param("radius", "float", 13.0, "disk radius [px]", low=0.5, high=64.0, sample=(6.4, 21.4)),
+        Param("radius", "float", 13.0, "disk radius [px]", low=0.5, high=64.0, sample=(6.4, 21.4),
+              pixels=True),
         Param("alias_sigma", "float", 1.0, "Gaussian softening of the disk edge [px]",
               low=0.0, high=10.0),
     ),
@@ -150,11 +152,11 @@ register(FaultSpec(
     params=(
         # Streak length: =U(43, 86) px spans the severities (ImageNet-C's 2r = 20-40 x 2.14).
         Param("length", "float", 64.3, "length of the motion streak [px]", low=0.0, high=256.0,
-              sample=(42.9, 85.7)),
+              sample=(42.9, 85.7), pixels=True),
         # Weight decay along the streak: =U(6.4, 32.1) px spans the severities.
         Param("sigma", "float", 17.1, "Gaussian std of the tap weights along the streak [px]; "
               "None: uniform weights (constant-velocity motion)", low=0.1, high=256.0,
-              nullable=True, sample=(6.4, 32.1)),
+              nullable=True, sample=(6.4, 32.1), pixels=True),
         # Direction: =U(-45, 45) deg when None (drawn from rng per frame).
         Param("angle", "float", None, "streak direction [deg, counter-clockwise from +x]; "
               "None draws U(-45, 45) per frame", low=-360.0, high=360.0, nullable=True),
@@ -277,10 +279,10 @@ register(FaultSpec(
     params=(
         # Blur std: =U(1.5, 3.2) px spans the severities (ImageNet-C's 0.7-1.5 x 2.14).
         Param("sigma", "float", 2.1, "Gaussian std of the two blurs [px]", low=0.1, high=50.0,
-              sample=(1.5, 3.2)),
+              sample=(1.5, 3.2), pixels=True),
         # Shuffle radius: =U{2..9} px spans the severities (ImageNet-C's 1-4 x 2.14).
         Param("max_delta", "int", 4, "each pixel takes a neighbour's value up to this far [px]",
-              low=0, high=64, sample=(2, 9)),
+              low=0, high=64, sample=(2, 9), pixels=True),
         Param("iterations", "int", 2, "number of shuffle passes", low=0, high=10,
               sample=(1, 3)),
     ),

@@ -165,10 +165,10 @@ register(FaultSpec(
     params=(
         # RMS displacement: =U(2.2, 5.2) px spans the severities (ImageNet-C's x 2.14).
         Param("amplitude", "float", 3.7, "RMS displacement per axis [px]", low=0.0, high=100.0,
-              sample=(2.2, 5.2)),
+              sample=(2.2, 5.2), pixels=True),
         # Smoothness: 4.8 px on frames (ImageNet-C's 0.01 of the image height).
         Param("sigma", "float", 4.8, "Gaussian std of the field's smoothing [px]: its "
-              "correlation length", low=0.5, high=100.0),
+              "correlation length", low=0.5, high=100.0, pixels=True),
     ),
     severity=tuple({"amplitude": round(_imagenet_elastic_rms(a) * _SCALE_224, 2),
                     "sigma": round(2.24 * _SCALE_224, 2)} for a in _ELASTIC_ALPHA),

@@ -220,12 +220,11 @@ class FaultSchedule:
 def scale_pixel_params(name: str, params: Mapping[str, Any], scale: float) -> dict[str, Any]:
     """Scale the pixel-sized parameters of a fault defined for 640-wide frames by ``scale``.
 
-    Severities are defined for 480x640 frames (docs/faults.md); for another width, blur
-    kernels and radii, motion lengths and occlusion radii scale with it.
+    Severities are defined for 480x640 frames (docs/faults.md); for another width, every
+    parameter declared ``Param(pixels=True)`` (blur kernels and radii, motion lengths,
+    occlusion radii, texture cell sizes) scales with it.
     """
-    keys: tuple[str, ...] = ("k", "sigma", "radius", "length") if "blur" in name else ()
-    if name == "lens_occlusion":
-        keys = ("radius",)
+    keys = tuple(p.name for p in spec(name).params if p.pixels)  # Param(pixels=True)
     out = dict(params)
     for k in keys:
         v = out.get(k)

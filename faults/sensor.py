@@ -200,7 +200,7 @@ register(FaultSpec(
         # Blobs: =U{1..6}, mean radius =U(40, 120) px, opacity =U(0.6, 0.9) span the severities.
         Param("count", "int", 3, "number of blobs", low=1, high=64, sample=(1, 6)),
         Param("radius", "float", 80.0, "mean blob radius [px]", low=2.0, high=1000.0,
-              sample=(40.0, 120.0)),
+              sample=(40.0, 120.0), pixels=True),
         Param("opacity", "float", 0.8, "0: translucent smudge (a local blur), 1: opaque dirt",
               low=0.0, high=1.0, sample=(0.6, 0.9)),
         _MAP_SEED,

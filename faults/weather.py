@@ -39,7 +39,8 @@ def _px(v: float) -> float:
 
 def _grain_param(default: float = _GRAIN) -> Param:
     return Param("grain", "float", default, "texture cell size [px]: 1 = ImageNet-C on 224 "
-                 "px images, 2.14 = the same look on 480x640 frames", low=0.25, high=16.0)
+                 "px images, 2.14 = the same look on 480x640 frames", low=0.25, high=16.0,
+                 pixels=True)
 
 
 def _to_uint8(x: np.ndarray) -> np.ndarray:
@@ -131,7 +132,7 @@ register(FaultSpec(
         Param("frost_weight", "float", 0.7, "weight of the frost texture (0-255 values)",
               low=0.0, high=2.0, sample=(0.4, 0.75)),
         Param("crystal_px", "float", _px(24.0), "typical ice needle length [px]", low=2.0,
-              high=500.0),
+              high=500.0, pixels=True),
     ),
     severity=tuple({"image_weight": a, "frost_weight": b, "crystal_px": _px(24.0)}
                    for a, b in _FROST_224),
@@ -185,14 +186,14 @@ register(FaultSpec(
         Param("spread", "float", 0.3, "std of the flake noise", low=0.0, high=2.0),
         # Flake size: =U(4.3, 9.6) px spans the severities (ImageNet-C's zoom 2-4.5 x 2.14).
         Param("flake_px", "float", _px(4.0), "size of one noise cell: the flake size [px]",
-              low=0.25, high=64.0, sample=(4.3, 9.6)),
+              low=0.25, high=64.0, sample=(4.3, 9.6), pixels=True),
         # Flake threshold: =U(0.5, 0.9) spans the severities; higher = fewer flakes.
         Param("threshold", "float", 0.9, "noise below this is no flake", low=0.0, high=2.0,
               sample=(0.5, 0.9)),
         Param("length", "float", _px(24.0), "streak length [px]", low=0.0, high=256.0,
-              sample=(42.9, 51.4)),
+              sample=(42.9, 51.4), pixels=True),
         Param("sigma", "float", _px(8.0), "Gaussian std of the streak weights [px]", low=0.1,
-              high=256.0, sample=(8.6, 25.7)),
+              high=256.0, sample=(8.6, 25.7), pixels=True),
         # Fall direction: =U(-135, -45) deg when None (drawn from rng per frame).
         Param("angle", "float", None, "streak direction [deg, counter-clockwise from +x]; "
               "None draws U(-135, -45) per frame", low=-360.0, high=360.0, nullable=True),
@@ -274,12 +275,12 @@ register(FaultSpec(
         Param("spread", "float", 0.3, "std of the liquid noise", low=0.0, high=2.0),
         # Smoothing: =U(2.1, 8.6) px spans the severities (ImageNet-C's 1-4 cells x 2.14).
         Param("sigma", "float", _px(2.0), "Gaussian std of the liquid's smoothing [px]: "
-              "larger = bigger, rarer drops", low=0.1, high=100.0, sample=(2.1, 8.6)),
+              "larger = bigger, rarer drops", low=0.1, high=100.0, sample=(2.1, 8.6), pixels=True),
         Param("threshold", "float", 0.68, "liquid below this is dry", low=0.0, high=2.0,
               sample=(0.65, 0.69)),
         Param("gain", "float", 0.5, "water: brightness of the drop rims", low=0.0, high=4.0),
         Param("soften", "float", _px(1.5), "mud: Gaussian std of the blob edges [px]",
-              low=0.0, high=100.0),
+              low=0.0, high=100.0, pixels=True),
         _grain_param(),
     ),
     severity=tuple({"mode": "mud" if mud else "water", "loc": a, "spread": b, "sigma": _px(s),

@@ -304,3 +304,15 @@ def test_psnr_within_tolerance_of_imagecorruptions(reference, images224: list[np
         assert r.ok, (f"{name} severity {r.severity}: f2f {r.f2f_db:.2f} dB vs reference "
                       f"{r.ref_db:.2f} dB (diff {r.diff_db:+.2f}, tolerance "
                       f"{r.tolerance_db:.2f})")
+
+
+def test_pixel_sizes_scale_with_the_frame_width() -> None:
+    """Param(pixels=True) marks what scales for a 320-wide camera (forest streams)."""
+    half = faults.scale_pixel_params("motion_blur", faults.params_for("motion_blur", 3), 0.5)
+    assert half["length"] == pytest.approx(64.3 / 2) and half["sigma"] == pytest.approx(17.1 / 2)
+    assert faults.scale_pixel_params("snow", faults.params_for("snow", 3), 0.5)[
+        "flake_px"] == pytest.approx(8.6 / 2)
+    assert faults.scale_pixel_params("pixelate", {"factor": 0.2}, 0.5) == {"factor": 0.2}
+    noise = faults.params_for("gaussian_noise", 3)
+    assert faults.scale_pixel_params("gaussian_noise", noise, 0.5) == noise  # intensity units
+    assert faults.scale_pixel_params("blur", {"k": 60}, 0.5) == {"k": 30}
