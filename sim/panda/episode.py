@@ -32,10 +32,15 @@ from sim.errors import InvalidParameterError
 from sim.panda import constants as C
 from sim.panda.camera import Cameras, project
 from sim.panda.config import PandaConfig
-from sim.panda.executor import Executor
+from sim.panda.executor import ExecutionRun, Executor
 from sim.panda.labels import label, measure
 from sim.panda.perception import cube_found, cylinder_found, detect, masked_image
-from sim.panda.planning import IK_NAMES, MotionPlanner, pick_place_points, time_parameterize
+from sim.panda.planning import (
+    IK_NAMES,
+    MotionPlanner,
+    pick_place_points,
+    time_parameterize_segments,
+)
 from sim.panda.scene import Layout, apply_layout, build_robot_model, build_scene, sample_layout
 from sim.panda.types import Detection, EpisodeResult, Outcome
 
@@ -127,6 +132,22 @@ class PandaSim:
         before planning (controlled experiments). See the module docstring for the seeding
         and the counterfactual guarantee.
         """
+        rnd = self.begin(seed, image_transform, detection_transform)
+        rnd.advance(rnd.n_ticks)
+        return rnd.result()
+
+    def begin(
+        self,
+        seed: int,
+        image_transform: ImageTransform | None = None,
+        detection_transform: DetectionTransform | None = None,
+    ) -> Round:
+        """A round up to its plan: look, render, detect, plan; the arm has not moved.
+
+        :meth:`Round.advance` executes it tick by tick (e.g. one plan segment at a time) and
+        :meth:`Round.result` labels it; ``run`` is ``begin``, ``advance`` to the end,
+        ``result``, so a round executed in pieces ends in the same state and label.
+        """
         cfg = self.config
         seed = int(seed)
         timings: dict[str, float] = {}
@@ -167,6 +188,7 @@ class PandaSim:
         place_px = project(K, T, place_xyz) if np.all(np.isfinite(place_xyz)) else nan2.copy()
         ik_targets = np.full((len(IK_NAMES), 7), np.nan)
         waypoints, wtimes, grip = np.zeros((0, 7)), np.zeros(0), np.zeros(0, dtype=np.int8)
+        segment_ends = np.zeros(0)
         measurements = None
         t0 = time.perf_counter()
         plan = None
@@ -187,18 +209,14 @@ class PandaSim:
             if not plan.ok:
                 info["reason"] = plan.reason
         timings["plan"] = time.perf_counter() - t0
+        run = None
         if plan is not None and plan.ok:
-            waypoints, wtimes, grip = time_parameterize(plan.segments, cfg.planner)
-            t0 = time.perf_counter()
-            ex = self.executor.execute(d, waypoints, wtimes, grip, target)
-            timings["execute"] = time.perf_counter() - t0
-            info["sim_time"] = ex.sim_time
-            info["physics_steps"] = ex.steps
-            measurements = measure(m, d, cfg, target, ex)
-            outcome = label(measurements, cfg)
+            waypoints, wtimes, grip, segment_ends = time_parameterize_segments(
+                plan.segments, cfg.planner
+            )
+            run = self.executor.begin(d, waypoints, wtimes, grip, target)
         tgt_mask = perc.color_masks[target]
-        timings["total"] = time.perf_counter() - t_start
-        return EpisodeResult(
+        partial = EpisodeResult(
             seed=seed,
             target_color=target,
             outcome=outcome,
@@ -224,6 +242,74 @@ class PandaSim:
             timings=timings,
             info=info,
         )
+        return Round(self, partial, run, segment_ends, t_start)
+
+
+class Round:
+    """One round between its plan and its label (:meth:`PandaSim.begin`).
+
+    ``partial`` holds everything that exists before the arm moves (images, detections, the
+    plan); ``segment_ticks`` the control tick at which each plan segment ends. Rounds without
+    a plan (a missed detection, a planning failure) have nothing to execute.
+    """
+
+    def __init__(self, sim: PandaSim, partial: EpisodeResult, run: ExecutionRun | None,
+                 segment_ends: np.ndarray, t_start: float) -> None:
+        self.sim = sim
+        self.partial = partial
+        self.run = run
+        self._t_start = t_start
+        self._execute_s = 0.0
+        dt = run.dt if run is not None else 1.0
+        # Tick k applies the reference at time k * dt: a segment ending at t is done after
+        # ceil(t / dt) ticks; the last "segment" is the final settle (all ticks).
+        ends = [min(run.n_ticks, int(np.ceil(t / dt - 1e-9))) for t in segment_ends] \
+            if run is not None else []
+        self.segment_ticks: tuple[int, ...] = tuple(ends) + ((run.n_ticks,) if run else ())
+
+    @property
+    def n_ticks(self) -> int:
+        return 0 if self.run is None else self.run.n_ticks
+
+    @property
+    def tick(self) -> int:
+        return 0 if self.run is None else self.run.tick
+
+    @property
+    def done(self) -> bool:
+        return self.run is None or self.run.done
+
+    def advance(self, n_ticks: int) -> None:
+        """Execute up to ``n_ticks`` more control ticks (nothing when there is no plan)."""
+        if self.run is None:
+            return
+        t0 = time.perf_counter()
+        self.sim.executor.advance(self.sim.data, self.run, n_ticks)
+        self._execute_s += time.perf_counter() - t0
+
+    def advance_to(self, tick: int) -> None:
+        self.advance(int(tick) - self.tick)
+
+    def result(self) -> EpisodeResult:
+        """The labelled round; it must have been executed to the end (:attr:`done`)."""
+        if not self.done:
+            raise InvalidParameterError(
+                f"the round is at tick {self.tick} of {self.n_ticks}: advance it to the end "
+                "before labelling it (abort = leave it unlabelled)"
+            )
+        p = self.partial
+        timings = dict(p.timings)
+        info = dict(p.info)
+        measurements, outcome = p.measurements, p.outcome
+        if self.run is not None:
+            cfg, sim = self.sim.config, self.sim
+            timings["execute"] = self._execute_s
+            info["sim_time"] = self.run.log.sim_time
+            info["physics_steps"] = self.run.log.steps
+            measurements = measure(sim.model, sim.data, cfg, p.target_color, self.run.log)
+            outcome = label(measurements, cfg)
+        timings["total"] = time.perf_counter() - self._t_start
+        return replace(p, outcome=outcome, measurements=measurements, timings=timings, info=info)
 
 
 @functools.lru_cache(maxsize=2)

@@ -30,6 +30,28 @@ class ExecutionLog:
     steps: int = 0
 
 
+@dataclass
+class ExecutionRun:
+    """An execution in progress (:meth:`Executor.begin`, then :meth:`Executor.advance`)."""
+
+    log: ExecutionLog
+    ref: np.ndarray  # (n_ticks, 7) servo targets [rad]
+    grip: np.ndarray  # (n_ticks,) finger targets [m]
+    n_sub: int  # physics steps per control tick
+    dt: float  # control tick [s]
+    cube_body: int
+    cube_geom: int
+    tick: int = 0  # ticks run so far
+
+    @property
+    def n_ticks(self) -> int:
+        return len(self.ref)
+
+    @property
+    def done(self) -> bool:
+        return self.tick >= self.n_ticks
+
+
 class Executor:
     """Runs waypoints in a scene model's physics; build once per scene model."""
 
@@ -83,25 +105,32 @@ class Executor:
         q[done], v[done], g[done] = waypoints[-1], 0.0, grip_val[-1]
         return q + self.ff * v, g
 
-    def execute(
+    def begin(
         self,
         data: mujoco.MjData,
         waypoints: np.ndarray,
         times: np.ndarray,
         gripper: np.ndarray,
         target: str,
-    ) -> ExecutionLog:
-        """Follow (times, waypoints) with the gripper commands, then settle; monitor contacts."""
-        m, ec, lc = self.model, self.cfg.executor, self.cfg.labels
+    ) -> ExecutionRun:
+        """Start following (times, waypoints): the per-tick targets, nothing stepped yet."""
+        m, ec = self.model, self.cfg.executor
         n_sub = max(1, int(round(ec.control_dt / m.opt.timestep)))
         dt = n_sub * m.opt.timestep
         cube_body = int(m.body(C.cube_body(target)).id)
         cube_geom = int(m.geom(C.cube_geom(target)).id)
         log = ExecutionLog(cube_start_z=float(data.xpos[cube_body, 2]))
         ref, grip = self.reference(waypoints, times, gripper, dt)
-        n_ticks = len(ref)
+        return ExecutionRun(log, ref, grip, n_sub, dt, cube_body, cube_geom)
+
+    def advance(self, data: mujoco.MjData, run: ExecutionRun, n_ticks: int) -> None:
+        """Run up to ``n_ticks`` more control ticks of ``run`` (stops at its end)."""
+        m, ec, lc = self.model, self.cfg.executor, self.cfg.labels
+        log, ref, grip, n_sub = run.log, run.ref, run.grip, run.n_sub
+        cube_body, cube_geom = run.cube_body, run.cube_geom
         force = self._force
-        for k in range(n_ticks):
+        end = min(run.n_ticks, run.tick + max(0, int(n_ticks)))
+        for k in range(run.tick, end):
             g = grip[k]
             data.ctrl[self.arm_act] = ref[k]
             data.ctrl[self.finger_act] = g
@@ -122,6 +151,19 @@ class Executor:
                     rg, og = (g1, g2) if rob[c, 0] else (g2, g1)
                     log.contact_pairs.add(f"{m.geom(rg).name}|{m.geom(og).name}")
                     log.max_contact_force = max(log.max_contact_force, fn)
-        log.sim_time = n_ticks * dt
-        log.steps = n_ticks * n_sub
-        return log
+        run.tick = end
+        log.sim_time = run.tick * run.dt
+        log.steps = run.tick * n_sub
+
+    def execute(
+        self,
+        data: mujoco.MjData,
+        waypoints: np.ndarray,
+        times: np.ndarray,
+        gripper: np.ndarray,
+        target: str,
+    ) -> ExecutionLog:
+        """Follow (times, waypoints) with the gripper commands, then settle; monitor contacts."""
+        run = self.begin(data, waypoints, times, gripper, target)
+        self.advance(data, run, run.n_ticks)
+        return run.log

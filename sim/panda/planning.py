@@ -440,9 +440,18 @@ def time_parameterize(
     ``max_joint_speed`` and ``max_joint_accel`` scaled by the segment's speed factor); a
     gripper segment holds its pose for its dwell time with the new gripper command.
     """
+    q, t, g, _ = time_parameterize_segments(segments, cfg)
+    return q, t, g
+
+
+def time_parameterize_segments(
+    segments: list[Segment], cfg: PlannerConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`time_parameterize` and the time each segment ends (len(segments),) [s]."""
     qs: list[np.ndarray] = []
     ts: list[float] = []
     gs: list[int] = []
+    ends: list[float] = []
     t0 = 0.0
     for seg in segments:
         if len(seg.path) == 1:
@@ -451,6 +460,7 @@ def time_parameterize(
             ts += [t0, t0 + seg.dwell]
             gs += [seg.gripper, seg.gripper]
             t0 += seg.dwell
+            ends.append(t0)
             continue
         path = resample(seg.path, cfg.waypoint_step)
         ds = np.max(np.abs(np.diff(path, axis=0)), axis=1)
@@ -463,4 +473,5 @@ def time_parameterize(
         ts += list(t0 + t[start:])
         gs += [seg.gripper] * (len(path) - start)
         t0 += float(t[-1])
-    return np.array(qs), np.array(ts), np.array(gs, dtype=np.int8)
+        ends.append(t0)
+    return np.array(qs), np.array(ts), np.array(gs, dtype=np.int8), np.array(ends)
