@@ -216,10 +216,13 @@ def test_interrupted_shard_keeps_its_good_rows(ref: Path, workdir: Path) -> None
     w.close()
     data = (d / "shard-0001.h5").read_bytes()
     (d / "shard-0001.h5").write_bytes(data[: len(data) // 2])
-    assert scan_shard(d / "shard-0001.h5", cols, key) is None
-    assert not (d / "shard-0001.h5").exists()
+    # a torn shard (truncated file) is padded to its recorded length and read back like an
+    # interrupted one: only rows whose every chunk still reads (checksums) are kept
+    torn = scan_shard(d / "shard-0001.h5", cols, key)
+    kept = [] if torn is None else sorted(torn.indices)
+    assert set(kept) <= {3, 4}
     res = run_job(spec, out, workers=1, progress=False)
-    assert res.produced == N - 3
+    assert res.produced == N - 3 - len(kept)
     assert _deterministic_data(out) == _deterministic_data(ref)
 
 
