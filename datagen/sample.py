@@ -35,6 +35,9 @@ SEED_RULE = "sample_seed = numpy.random.SeedSequence([job_seed, i]).generate_sta
 # simulator's (layout, the fault's own noise, OMPL seeds): a separate stream keeps the fault
 # parameters independent of the planner's randomness.
 FAULT_RNG_KEY = 3
+MAX_SEED = 2**63 - 1  # job seeds are stored as an int64 attribute (SeedSequence takes any int)
+MAX_SAMPLES = 10_000_000  # ~3 TB of samples; the plan and the merge hold per-sample state
+MAX_WMAX = 10_000  # waypoint rows per sample (each costs 28 bytes in every row)
 
 
 def sample_seed(job_seed: int, i: int) -> int:
@@ -87,12 +90,20 @@ def make_spec(
     """Validate the job's options and resolve its Panda config (profile, then ``--set``)."""
     check_scene(scene)
     get_preset(preset)
-    if n < 1:
-        raise InvalidParameterError(f"--n must be at least 1, got {n}")
-    if seed < 0:
-        raise InvalidParameterError(f"--seed must be a non-negative integer, got {seed}")
-    if wmax < 1:
-        raise InvalidParameterError(f"--wmax must be at least 1, got {wmax}")
+    if not 1 <= n <= MAX_SAMPLES:
+        raise InvalidParameterError(
+            f"--n must be in [1, {MAX_SAMPLES}], got {n} (a job plans and merges its rows in "
+            "memory; split a larger dataset into jobs with different --seed)"
+        )
+    if not 0 <= seed <= MAX_SEED:
+        raise InvalidParameterError(
+            f"--seed must be an integer in [0, {MAX_SEED}] (the file stores it as int64), "
+            f"got {seed}"
+        )
+    if not 1 <= wmax <= MAX_WMAX:
+        raise InvalidParameterError(
+            f"--wmax must be in [1, {MAX_WMAX}] waypoint rows (episodes plan 70-170), got {wmax}"
+        )
     cfg = apply_overrides(PandaConfig(), profile_overrides(profile) + tuple(overrides))
     return JobSpec(scene, preset, n, seed, cfg, wmax, compression, counterfactual)
 
