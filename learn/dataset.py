@@ -418,7 +418,59 @@ def open_dataset(
     parts = [str(p) for p in paths]
     if len(parts) == 1:
         return F2FDataset(parts[0], config)
-    return ConcatF2F([F2FDataset(p, config) for p in parts])
+    datasets = [F2FDataset(p, config) for p in parts]  # each file exists and is a dataset
+    check_distinct(parts)
+    return ConcatF2F(datasets)
+
+
+def _row_digests(path: str) -> list[bytes]:
+    """A digest of each row's stored ``faulty_rgb`` bytes (the compressed chunk, not decoded)."""
+    with h5py.File(path, "r") as f:
+        ds = f[C.SAMPLES_GROUP][C.COL_FAULTY_RGB]
+        zeros = (0,) * (ds.ndim - 1)
+        per_row = ds.chunks is not None and ds.chunks[0] == 1
+        out = []
+        for r in range(ds.shape[0]):
+            raw = ds.id.read_direct_chunk((r, *zeros))[1] if per_row else ds[r].tobytes()
+            out.append(hashlib.blake2b(raw, digest_size=16).digest())
+    return out
+
+
+def check_distinct(paths: list[str]) -> dict[tuple[str, str], int]:
+    """Refuse a file given twice (by content); report rows that repeat across the files.
+
+    Rows are compared by their stored faulty image bytes: the same sample generated twice
+    (the same sample seed and config, e.g. ``--n 2000`` and ``--n 4000`` of one job seed) is
+    byte-identical, and would fall on both sides of a train/test split. Returns
+    ``{(earlier file, later file): repeated rows}`` (each pair is also logged).
+
+    Raises:
+        InvalidParameterError: two of ``paths`` have the same content (SHA-256).
+    """
+    by_sha: dict[str, str] = {}
+    for p in paths:
+        sha = file_sha256(p)
+        if sha in by_sha:
+            first = by_sha[sha]
+            same = Path(first).resolve() == Path(p).resolve()
+            what = (f"--data lists {p} twice" if same else
+                    f"--data {first} and {p} have the same content (sha256 {sha[:12]}...)")
+            raise InvalidParameterError(
+                f"{what}; give each dataset once (a repeated file puts copies of training rows "
+                "in the test split)"
+            )
+        by_sha[sha] = p
+    seen: dict[bytes, str] = {}
+    repeats: dict[tuple[str, str], int] = {}
+    for p in paths:
+        for d in _row_digests(p):
+            first = seen.setdefault(d, p)
+            if first != p:
+                repeats[(first, p)] = repeats.get((first, p), 0) + 1
+    for (a, b), k in repeats.items():
+        log.warning("%d rows of %s repeat rows of %s (byte-identical faulty images): a repeated "
+                    "row can fall in both the training and the test split", k, b, a)
+    return repeats
 
 
 def joined_path(paths: str | list[str]) -> str:
