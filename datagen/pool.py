@@ -61,6 +61,8 @@ def run_local(spec: JobSpec, units: list[Unit], key_json: str, workers: int, bar
     A worker that dies (segfault, OOM kill) breaks the pool: the job stops with an error
     instead of waiting forever, and a rerun resumes from the committed rows.
     """
+    if not units:  # every sample is saved already: nothing to produce
+        return
     if workers <= 1 or len(units) == 1 and len(units[0].indices) == 1:
         for u in units:
             write_unit(spec, u, key_json, on_row=lambda _i: bar.update(1))

@@ -169,12 +169,18 @@ def test_mismatched_rerun_is_refused(ref: Path, workdir: Path) -> None:
         run_job(_spec(preset="blur"), ref, workers=1, progress=False)
     with pytest.raises(DatasetError, match="--overwrite"):
         run_job(_spec(overrides=("camera.look_height=0.55",)), ref, workers=1, progress=False)
-    # unfinished shards of another job
+    # unfinished shards of another job: refused while they hold a saved sample
+    other = workdir / "other.h5"
+    run_job(_spec(n=1, preset="blur"), other, workers=1, progress=False, keep_shards=True)
     out = workdir / "unfinished.h5"
-    shards_dir(out).mkdir()
-    (shards_dir(out) / "job.json").write_text(json.dumps({"preset": "other"}))
+    shutil.copytree(shards_dir(other), shards_dir(out))
     with pytest.raises(DatasetError, match="another --out"):
         run_job(_spec(), out, workers=1, progress=False)
+    # ... and replaced when they hold none (an earlier attempt that stopped at once)
+    for p in shards_dir(out).glob("shard-*.h5"):
+        p.unlink()
+    (shards_dir(out) / "job.json").write_text(json.dumps({"preset": "other"}))
+    assert run_job(_spec(), out, workers=1, progress=False).produced == N
     # the same command on a complete file is a no-op
     assert run_job(_spec(), ref, workers=1, progress=False).produced == 0
 

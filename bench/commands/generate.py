@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import logging
 import os
-from pathlib import Path
 
 from datagen.jobs import DEFAULT_SHARD_SIZE, run_job
 from datagen.presets import presets
@@ -42,7 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="worker processes (local) / ignored by ray (default: all cores)")
     parser.add_argument("--backend", default="local", choices=("local", "ray"))
     parser.add_argument("--ray-address", default=None, help="Ray cluster address (ray backend)")
-    parser.add_argument("--out", type=Path, help="output HDF5 file")
+    parser.add_argument("--out", help="output HDF5 file")
     parser.add_argument("--profile", default="calibrated", choices=sorted(PROFILES),
                         help="scene profile (sim/panda/config.py PROFILES): calibrated = the "
                              "paper's Table I; naive_rgb = blob-centroid detection, faults "
