@@ -23,6 +23,7 @@ import importlib
 import logging
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 # name -> one-line help; the command's module is bench/commands/<name>.py
 COMMANDS: dict[str, str] = {
@@ -39,9 +40,21 @@ COMMANDS: dict[str, str] = {
 }
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (the usage is one ``--help`` away)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {one_line(message)} (see {self.prog} --help)\n")
+
+
+def one_line(text: object) -> str:
+    """``text`` with its whitespace runs (HDF5 messages hold newlines) collapsed to spaces."""
+    return " ".join(str(text).split())
+
+
 def _top_parser() -> argparse.ArgumentParser:
     lines = "\n".join(f"  {name:<10} {text}" for name, text in COMMANDS.items())
-    return argparse.ArgumentParser(
+    return OneLineParser(
         prog="f2f",
         description="f2f: a MuJoCo suite for fault-to-failure prediction.",
         epilog=f"commands:\n{lines}\n\nRun `f2f <command> --help` for a command's options.",
@@ -72,7 +85,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.getLogger("OpenGL").setLevel(logging.WARNING)  # "no OpenGL_accelerate" chatter
     text = COMMANDS[ns.command]
     module = importlib.import_module(f"bench.commands.{ns.command}")
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog=f"f2f {ns.command}",
         description=(module.__doc__ or text),
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -82,7 +95,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(module.main(args) or 0)
     except F2FError as e:
-        print(f"f2f {ns.command}: error: {e}", file=sys.stderr)
+        print(f"f2f {ns.command}: error: {one_line(e)}", file=sys.stderr)
+        return 2
+    except OSError as e:  # the environment refused (a disk, a permission): not a bug to trace
+        print(f"f2f {ns.command}: error: {one_line(e)}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print(f"f2f {ns.command}: error: out of memory; use smaller inputs or a machine with "
+              "more memory", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"f2f {ns.command}: interrupted", file=sys.stderr)

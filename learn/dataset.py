@@ -309,12 +309,19 @@ class F2FDataset(Dataset[dict[str, torch.Tensor]]):
         if i in self._cache:
             return self._cache[i]
         g = self._file()[C.SAMPLES_GROUP]
-        out = {
-            C.KEY_RGB: self._resize(g[C.COL_FAULTY_RGB][i]),
-            C.KEY_MASK: self._resize(g[C.COL_MASK][i]),
-        }
+        cols = {C.KEY_RGB: C.COL_FAULTY_RGB, C.KEY_MASK: C.COL_MASK}
         if self.config.with_clean:
-            out[C.KEY_CLEAN] = self._resize(g[C.COL_CLEAN_RGB][i])
+            cols[C.KEY_CLEAN] = C.COL_CLEAN_RGB
+        out = {}
+        for key, col in cols.items():
+            try:
+                raw = g[col][i]
+            except OSError as e:  # a damaged chunk: its checksum or its decompression fails
+                raise DatasetError(
+                    f"{self.path}: row {i} of {col} is unreadable ({' '.join(str(e).split())});"
+                    " the file is damaged: check it with `f2f validate`, then regenerate it"
+                ) from None
+            out[key] = self._resize(raw)
         if self.config.cache:
             self._cache[i] = out
         return out

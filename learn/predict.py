@@ -8,6 +8,7 @@ from typing import Any
 
 import torch
 
+from f2f.errors import InvalidParameterError
 from learn import constants as C
 from learn.checkpoint import load_checkpoint
 from learn.dataset import F2FDataset, collate
@@ -26,7 +27,14 @@ def predict(aead_dir: str, mfp_dir: str, data: str, index: int,
         raise CheckpointError(f"--aead {aead_dir!r} holds a {ae_ck.name!r} model, not aead")
     if not isinstance(fp, FailurePredictor):
         raise CheckpointError(f"--mfp {mfp_dir!r} holds {fp_ck.name!r}, not a failure predictor")
+    if not 0 <= threshold <= 1:
+        raise InvalidParameterError(
+            f"--threshold {threshold} is not a probability; use a value in [0, 1]")
     ae_ds = F2FDataset(data, data_config_of(ae_ck.train_config))
+    if not 0 <= index < len(ae_ds):
+        raise InvalidParameterError(
+            f"--index {index} is out of range: {data} has {len(ae_ds)} samples "
+            f"(0..{len(ae_ds) - 1})")
     item = collate([ae_ds[index]])
     with torch.inference_mode():
         score = float(aead.anomaly_score(item[C.KEY_RGB])[0])

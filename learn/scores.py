@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 
 import numpy as np
 import torch
@@ -14,9 +15,24 @@ from f2f.errors import InvalidParameterError
 from learn import constants as C
 from learn.models.aead import AEAD
 from learn.models.base import FailurePredictor, inputs_from_batch
+from sim.config import ConfigValueError
+
+DEVICE = re.compile(r"auto|cpu|mps|cuda(:\d+)?")  # the names --device accepts
+DEVICES = "auto, cpu, cuda, cuda:N or mps"
+
+
+def check_device(name: str, owner: str = "") -> None:
+    """Refuse a device name torch would not parse (before any work starts).
+
+    Raises:
+        ConfigValueError: naming ``device`` and the accepted names.
+    """
+    if not isinstance(name, str) or not DEVICE.fullmatch(name):
+        raise ConfigValueError("device", name, DEVICES, owner=owner)
 
 
 def resolve_device(name: str) -> torch.device:
+    check_device(name)
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if name.startswith("cuda") and not torch.cuda.is_available():

@@ -28,7 +28,7 @@ import logging
 import os
 import time
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 import torch
@@ -53,18 +53,28 @@ from learn.models.registry import build_model, entry
 from learn.scores import (
     aead_frames,
     aead_scores,
+    check_device,
     predict_scores,
     resolve_device,
     set_threads,
     to_device,
 )
-from sim.config import to_dict
+from sim.config import (
+    ANY,
+    Checked,
+    ConfigValueError,
+    Range,
+    at_least,
+    between,
+    positive,
+    to_dict,
+)
 
 log = logging.getLogger(__name__)
 
 
 @dataclasses.dataclass(frozen=True)
-class TrainConfig:
+class TrainConfig(Checked):
     """One training run. Defaults are the paper's protocol (NOTES, Sec. III-B)."""
 
     model: str = "mfp"
@@ -87,6 +97,21 @@ class TrainConfig:
     quantile: float = 0.99  # AEAD: quantile of validation clean errors
     data: DataConfig = DataConfig()
     model_fields: tuple[tuple[str, Any], ...] = ()  # extra model config fields (--set model.x=)
+
+    RANGES: ClassVar[dict[str, Range]] = {
+        "epochs": at_least(1), "batch_size": at_least(1), "lr": positive(),
+        "test_frac": between(0, 1, low_open=True, high_open=True),
+        "val_frac": between(0, 1, low_open=True, high_open=True),
+        "quantile": between(0, 1, low_open=True, high_open=True),
+        "model_fields": ANY,  # each model's own config checks its values
+    }
+
+    def check(self) -> None:
+        check_device(self.device, owner="TrainConfig")
+        if self.test_frac + self.val_frac >= 1:
+            raise ConfigValueError("val_frac", self.val_frac,
+                                   f"test_frac + val_frac < 1 (test_frac is {self.test_frac})",
+                                   owner="TrainConfig")
 
 
 def model_fields(cfg: TrainConfig) -> dict[str, Any]:

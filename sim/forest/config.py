@@ -23,7 +23,7 @@ from sim.config import (
     between,
     positive,
 )
-from sim.errors import InvalidNameError
+from sim.errors import InvalidNameError, InvalidParameterError
 from sim.forest.constants import CONDITIONS
 
 IMAGE_PX = between(32, 4096, "px")  # smaller images leave GFTT no room for corners
@@ -261,9 +261,16 @@ def condition(name: str, base: SimConfig | None = None) -> SimConfig:
     cfg = base or SimConfig()
     if name.startswith("fault:"):
         family, _, sev = name.removeprefix("fault:").partition("@")
-        return dataclasses.replace(
-            cfg, fault=FaultConfig(name=family, severity=int(sev) if sev else 3)
-        )
+        try:
+            severity = int(sev) if sev else 3
+        except ValueError:
+            severity = -1
+        if not family or not 1 <= severity <= 5:
+            raise InvalidParameterError(
+                f"condition {name!r}: use 'fault:<family>' or 'fault:<family>@<severity>' "
+                "with a severity 1..5, e.g. 'fault:motion_blur@3'"
+            )
+        return dataclasses.replace(cfg, fault=FaultConfig(name=family, severity=severity))
     if name == "good":
         return cfg
     if name == "gain":  # over-exposure: 8x the normal exposure clips most of the scene
