@@ -15,9 +15,12 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+from pathlib import Path
 
 import cv2
 import numpy as np
+
+from f2f.errors import InvalidParameterError
 
 log = logging.getLogger(__name__)
 
@@ -60,7 +63,10 @@ def main(args: argparse.Namespace) -> int:
     psim.reset(args.seed)
     rgb = psim.cameras.wrist_rgb(psim.data)
     grid = gallery(rgb, args.severity, args.cols, args.tile_width)
-    cv2.imwrite(args.out, cv2.cvtColor(grid, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, 9])
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(args.out, cv2.cvtColor(grid, cv2.COLOR_RGB2BGR),
+                       [cv2.IMWRITE_PNG_COMPRESSION, 9]):  # OpenCV reports a failure by False
+        raise InvalidParameterError(f"--out {args.out}: OpenCV could not write it as PNG")
     import faults
 
     n = len(faults.names())

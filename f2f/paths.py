@@ -44,8 +44,14 @@ def _can_create_in(directory: Path) -> OSError | None:
     return None
 
 
-def _check_parent(path: Path, flag: str) -> None:
-    base = _nearest_existing(path.parent if str(path.parent) else Path("."))
+def _check_parent(path: Path, flag: str, parent_must_exist: bool = False) -> None:
+    parent = path.parent if str(path.parent) else Path(".")
+    if parent_must_exist and not parent.exists():
+        raise InvalidParameterError(
+            f"{flag} {path}: directory {parent} does not exist; create it (mkdir -p {parent}) "
+            "or choose another path"
+        )
+    base = _nearest_existing(parent)
     if not base.is_dir():
         raise InvalidParameterError(
             f"{flag} {path}: {base} is not a directory; choose a path inside a directory"
@@ -59,12 +65,13 @@ def _check_parent(path: Path, flag: str) -> None:
 
 
 def output_file(value: str | os.PathLike[str], flag: str = "--out",
-                suffixes: tuple[str, ...] = ()) -> Path:
+                suffixes: tuple[str, ...] = (), parent_must_exist: bool = False) -> Path:
     """``value`` as the path of a file to create or replace; raise naming ``flag``.
 
     Refused: an empty value, a directory (``/`` included), a path under ``/proc``, ``/sys``
-    or ``/dev``, a parent that is a file, a location where no file can be created, and
-    (when ``suffixes`` is given) any other file extension.
+    or ``/dev``, a parent that is a file, a location where no file can be created, (when
+    ``suffixes`` is given) any other file extension, and (``parent_must_exist``) a missing
+    directory; otherwise missing directories are the caller's to create.
     """
     text = os.fspath(value)
     if not text.strip():
@@ -85,7 +92,7 @@ def output_file(value: str | os.PathLike[str], flag: str = "--out",
         raise InvalidParameterError(
             f"{flag} {path}: expected a file ending in {' or '.join(suffixes)}"
         )
-    _check_parent(path, flag)
+    _check_parent(path, flag, parent_must_exist)
     return path
 
 

@@ -21,7 +21,7 @@ import json
 import logging
 import os
 from pathlib import Path
-from typing import Any, Literal, NamedTuple
+from typing import Any, ClassVar, Literal, NamedTuple
 
 import cv2
 import h5py
@@ -39,6 +39,7 @@ from learn.waypoints2img import (
     dot_image,
     project_points,
 )
+from sim.config import Checked, Range, at_least
 
 log = logging.getLogger(__name__)
 
@@ -46,7 +47,7 @@ PointSource = Literal["fk", "xyz"]
 
 
 @dataclasses.dataclass(frozen=True)
-class DataConfig:
+class DataConfig(Checked):
     """How samples become model inputs."""
 
     height: int = C.INPUT_HEIGHT  # model input height [px] (images are resized to it)
@@ -58,15 +59,9 @@ class DataConfig:
     with_clean: bool = False  # also return the clean frame (AEAD training and evaluation)
     cache: bool = False  # keep decoded, resized samples in memory (per process)
 
-    def __post_init__(self) -> None:
-        if self.height < 16 or self.width < 16:
-            raise InvalidParameterError(f"input size {self.height}x{self.width} is below 16x16")
-        if self.n_waypoints < 1:
-            raise InvalidParameterError("n_waypoints must be >= 1")
-        if self.point_source not in ("fk", "xyz"):
-            raise InvalidParameterError(
-                f"point_source {self.point_source!r} is not one of ['fk', 'xyz']"
-            )
+    RANGES: ClassVar[dict[str, Range]] = {
+        "height": at_least(16, "px"), "width": at_least(16, "px"), "n_waypoints": at_least(1),
+    }
 
 
 class Split(NamedTuple):

@@ -17,11 +17,12 @@ import statistics
 import textwrap
 import time
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 from f2f.errors import InvalidParameterError
 from learn.dataset import ConcatF2F, DataConfig, F2FDataset
 from learn.train import TrainConfig, train
+from sim.config import Checked, Range, at_least, positive
 
 log = logging.getLogger(__name__)
 
@@ -167,7 +168,7 @@ def merge(dirs: list[str], out: Path, plot: Path | None = None) -> str:
 
 
 @dataclasses.dataclass(frozen=True)
-class ProtocolConfig:
+class ProtocolConfig(Checked):
     """One protocol for every model, dataset and seed (``f2f protocol``'s options)."""
 
     models: tuple[str, ...] = ("mfp", "fino", "paad", "cui")
@@ -183,6 +184,11 @@ class ProtocolConfig:
     combination: bool = False  # also run on all files together (the paper's Combination)
     only_combination: bool = False  # run on the files together only
     threads: int = 0  # torch CPU threads (0: all cores)
+
+    RANGES: ClassVar[dict[str, Range]] = {
+        "epochs": at_least(1), "height": at_least(16, "px"), "width": at_least(16, "px"),
+        "batch_size": at_least(1), "lr": positive(),
+    }
 
 
 PAPER: dict[str, Any] = {"epochs": 50, "height": 240, "width": 320, "max_samples": 0, "lr": 5e-5,

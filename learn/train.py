@@ -181,7 +181,6 @@ def train(cfg: TrainConfig, data_path: str | os.PathLike[str], out: str | os.Pat
     set_threads(cfg.threads)
     device = resolve_device(cfg.device)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
     if dataset is not None and dataclasses.replace(dataset.config, cache=False) != \
             dataclasses.replace(cfg.data, cache=False):
@@ -192,6 +191,7 @@ def train(cfg: TrainConfig, data_path: str | os.PathLike[str], out: str | os.Pat
     if len(split["train"]) == 0 or len(split["val"]) == 0 or len(split["test"]) == 0:
         raise InvalidParameterError(f"split too small: { {k: len(v) for k, v in split.items()} }"
                                     "; use more samples")
+    out.mkdir(parents=True, exist_ok=True)  # once the data opened and split
     t0 = time.perf_counter()
     sha = file_sha256(data_path)
     log.info("data %s: %d samples (%d failures), sha256 %s.. (%.1fs); split %s", data_path,

@@ -234,7 +234,8 @@ def test_interrupted_shard_keeps_its_good_rows(ref: Path, workdir: Path) -> None
 
 def _validate_cli(path: Path, capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
     rc = validate_main(argparse.Namespace(files=[path], quick=False))
-    return rc, capsys.readouterr().out
+    out = capsys.readouterr()
+    return rc, out.out + out.err  # problems on stdout, a file that cannot be checked on stderr
 
 
 def test_validate_names_each_problem(ref: Path, workdir: Path,

@@ -37,6 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    from bench.cli import OneLineParser
     from f2f.errors import InvalidNameError
 
     names = _available()
@@ -47,7 +48,24 @@ def main(args: argparse.Namespace) -> int:
         raise InvalidNameError(f"unknown benchmark {args.name!r}; available: {names}")
     mod_name = args.name if args.name.startswith("table") else f"bench_{args.name}"
     module = importlib.import_module(f"bench.{mod_name}")
-    sub = argparse.ArgumentParser(prog=f"f2f bench {args.name}", description=module.__doc__,
-                                  formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = OneLineParser(prog=f"f2f bench {args.name}", description=module.__doc__,
+                        formatter_class=argparse.RawDescriptionHelpFormatter)
     module.add_arguments(sub)
-    return int(module.main(sub.parse_args(args.rest)) or 0)
+    bench_args = sub.parse_args(args.rest)
+    check_outputs(bench_args)
+    return int(module.main(bench_args) or 0)
+
+
+# A benchmark's output options, checked before it runs: (option, suffixes, its folder must
+# exist). --out of bench generate is a dataset, whose folder a job creates.
+OUTPUTS = {"plot": ((".png",), True), "json": ((".json",), True), "out": ((), False)}
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Check every output file option a benchmark was given (see :data:`OUTPUTS`)."""
+    from f2f.paths import output_file
+
+    for name, (suffixes, must_exist) in OUTPUTS.items():
+        value = getattr(args, name, None)
+        if value:
+            output_file(value, f"--{name}", suffixes=suffixes, parent_must_exist=must_exist)

@@ -26,11 +26,13 @@ from pathlib import Path
 
 import torch
 
+from f2f.errors import InvalidParameterError
+from f2f.paths import input_file, output_file
 from learn.checkpoint import load_checkpoint
 from learn.dataset import joined_path
 from learn.evaluate import evaluate, timing
 from learn.metrics import format_table
-from learn.scores import set_threads
+from learn.scores import check_device, set_threads
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -50,6 +52,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    if args.json is not None:
+        output_file(args.json, "--json", suffixes=(".json",), parent_must_exist=True)
+    for path in args.data:
+        input_file(path, "--data")
+    if args.batch_size < 1:
+        raise InvalidParameterError(f"--batch-size must be at least 1, got {args.batch_size}")
+    if args.timing_batches < 0 or args.timing_budget_s <= 0:
+        raise InvalidParameterError("--timing-batches must be >= 0 (0: no timing) and "
+                                    "--timing-budget-s > 0")
+    if args.threads < 0:
+        raise InvalidParameterError(f"--threads must be >= 0 (0: all cores), got {args.threads}")
+    check_device(args.device)
     set_threads(args.threads)
     args.data = joined_path(args.data)
     result = evaluate(args.checkpoint, args.data, args.split, args.batch_size, args.device)

@@ -22,7 +22,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from f2f.errors import InvalidNameError
+from f2f.errors import InvalidNameError, InvalidParameterError
+from f2f.paths import output_dir
 from sim.forest import constants as C
 
 
@@ -37,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="good",
         help=f"one of {list(C.CONDITIONS)} or fault:<family>[@severity]",
     )
-    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--no-video", action="store_true", help="skip flight.mp4")
     parser.add_argument("--max-frames", type=int, default=0, help="stop after this many frames")
     parser.add_argument(
@@ -72,9 +73,19 @@ def main(args: argparse.Namespace) -> int:
     from sim.config import apply_overrides
     from sim.forest.config import SimConfig, condition
 
+    out = output_dir(args.out, "--out")
+    if args.seed < 0:
+        raise InvalidParameterError(f"--seed must be a non-negative integer, got {args.seed}")
+    if not args.distance > 0:
+        raise InvalidParameterError(f"--distance is the route length: use > 0 m, got "
+                                    f"{args.distance}")
+    if args.max_frames < 0:
+        raise InvalidParameterError(f"--max-frames must be >= 0 (0: no limit), got "
+                                    f"{args.max_frames}")
     # The named condition first, then --set (the rule of every command): a --set wins.
     cfg = apply_overrides(condition(args.condition, SimConfig()), args.set)
     policy = make_policy(args.policy)
+    args.out = out
     fly(cfg, args.seed, args.distance, policy, args.out, video=not args.no_video,
         max_frames=args.max_frames, condition=args.condition, policy_name=args.policy)
     return 0

@@ -16,6 +16,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from f2f.errors import InvalidParameterError
+from f2f.paths import input_file
 from learn.predict import predict
 from learn.scores import set_threads
 
@@ -32,6 +34,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    input_file(args.data, "--data")
+    if args.threads < 0:
+        raise InvalidParameterError(f"--threads must be >= 0 (0: all cores), got {args.threads}")
     set_threads(args.threads)
     out = predict(args.aead, args.mfp, args.data, args.index, args.threshold)
     if args.json:

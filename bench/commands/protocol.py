@@ -22,6 +22,7 @@ import dataclasses
 from pathlib import Path
 
 from f2f.errors import InvalidParameterError
+from f2f.paths import input_file, output_dir, output_file
 from learn.models.registry import MODEL_NAMES
 from learn.protocol import PAPER, ProtocolConfig, merge, run
 
@@ -57,6 +58,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    output_dir(args.out, "--out")
+    if args.plot is not None:
+        output_file(args.plot, "--plot", suffixes=(".png",), parent_must_exist=True)
+    for path in args.data or []:
+        input_file(path, "--data")
+    for path in args.merge or []:
+        if not Path(path).is_dir():
+            raise InvalidParameterError(f"--merge {path} is not a protocol output directory")
     if args.merge:
         print(merge(args.merge, Path(args.out), args.plot))
         return 0

@@ -19,6 +19,9 @@ import argparse
 import json
 from pathlib import Path
 
+from f2f.errors import InvalidParameterError
+from f2f.paths import output_file
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--forests", type=int, default=12, help="forests to fly")
@@ -31,6 +34,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from learn.forest_response import experiment
+
+    if args.forests < 1 or not args.seconds > 0:
+        raise InvalidParameterError(
+            f"--forests must be >= 1 and --seconds > 0, got {args.forests} and {args.seconds}")
+    output_file(args.out, "--out", suffixes=(".pkl",), parent_must_exist=True)
+    if not args.cases.exists():
+        output_file(args.cases, "--cases", suffixes=(".pkl",), parent_must_exist=True)
+    elif args.cases.is_dir():
+        raise InvalidParameterError(f"--cases {args.cases} is a directory; name a .pkl file")
 
     print(json.dumps(experiment(args.forests, args.seconds, args.cases, args.out), indent=1))
     return 0

@@ -32,6 +32,7 @@ import argparse
 import json
 from typing import Any
 
+from f2f.paths import input_file, output_dir
 from learn.dataset import DataConfig, joined_path
 from learn.metrics import format_table
 from learn.models.registry import MODEL_NAMES
@@ -98,6 +99,9 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
 
 
 def main(args: argparse.Namespace) -> int:
+    for path in args.data:
+        input_file(path, "--data")
+    output_dir(args.out, "--out")
     cfg = config_from_args(args)
     data = joined_path(args.data)
     result = train(cfg, data, args.out, progress=not args.no_progress)

@@ -12,10 +12,12 @@ that is not HDF5, is truncated or cannot be opened is reported as one clear erro
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from datagen.errors import DatasetError
 from datagen.validate import check_file
+from f2f.errors import InvalidParameterError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -25,12 +27,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    for path in args.files:
+        if path.is_dir():
+            raise InvalidParameterError(f"{path} is a directory; name dataset files")
     status = 0
     for path in args.files:
         try:
             n, problems = check_file(path, quick=args.quick)
-        except DatasetError as e:
-            print(f"FAIL {e}")
+        except DatasetError as e:  # not checkable at all: an error line, like every command's
+            print(f"f2f validate: error: {' '.join(str(e).split())}", file=sys.stderr)
             status = max(status, 2)
             continue
         if problems:

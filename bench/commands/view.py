@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import argparse
 import logging
-from pathlib import Path
 
 from f2f.errors import InvalidParameterError
+from f2f.paths import output_file
 from sim.scenes import SCENES, check_scene
 
 log = logging.getLogger(__name__)
@@ -39,7 +39,15 @@ def main(args: argparse.Namespace) -> int:
     from bench.view import panda_mp4, panda_png
 
     check_scene(args.scene)
-    out = Path(args.out)
+    out = output_file(args.out, "--out", suffixes=(".png", ".mp4"))
+    if args.seed < 0:
+        raise InvalidParameterError(f"--seed must be a non-negative integer, got {args.seed}")
+    if args.blur < 0 or args.noise < 0:
+        raise InvalidParameterError(
+            f"--blur and --noise are fault severities (kernel px, sigma): use values >= 0, got "
+            f"--blur {args.blur} --noise {args.noise}")
+    if args.fps < 1:
+        raise InvalidParameterError(f"--fps must be at least 1, got {args.fps}")
     suffix = out.suffix.lower()
     if suffix == ".png":
         outcome = panda_png(args.seed, out, args.blur, args.noise, args.profile)
