@@ -27,14 +27,14 @@ import math
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
 
+from datagen import forest_layout as FL
 from datagen.forest_conditions import draw
-from datagen.forest_frames import LABELS, labels_of, make_flight, thumbnail
-from datagen.schema import Column
+from datagen.forest_frames import labels_of, make_flight, thumbnail
+from datagen.forest_layout import LABELS, FailuresConfig, probes_per_maneuver
 from sim.forest.config import SimConfig
 from sim.forest.constants import MANEUVERS
 
@@ -64,70 +64,6 @@ class Detector(Protocol):
 
 
 DetectorFactory = Callable[[], Detector]
-
-
-@dataclass(frozen=True)
-class FailuresConfig:
-    height: int = 60  # thumbnail [px]
-    width: int = 80
-    window: int = 8  # frames stored up to and including the trigger frame
-    max_seconds: float = 40.0  # give up looking for a failure after this much flight [s]
-    delay: tuple[float, float] = (1.0, 4.0)  # eligible after warm-up + =U(lo, hi) s of flight
-    route: float = 150.0  # forest length flown along [m]
-    keep: float = 0.1  # L1 thinning ratio (Eq. 1)
-    mixture: str = "failures"
-
-
-def probes_per_maneuver(cfg: SimConfig) -> int:
-    """Probe frames in a full maneuver (from the end of the first hover to the end)."""
-    mc = cfg.maneuver
-    dt = 1.0 / cfg.camera.fps
-    n = int(round((mc.hover_before + mc.duration + mc.hover_after) / dt))
-    first = int(round(mc.hover_before / dt))
-    return len(range(first, n, mc.probe_every))
-
-
-def failure_columns(fc: FailuresConfig, cfg: SimConfig, feature_dim: int,
-                    response_dim: int) -> tuple[Column, ...]:
-    P, W, L, A = probes_per_maneuver(cfg), fc.window, len(LABELS), len(MANEUVERS)
-    img = (fc.height, fc.width, 3)
-    return (
-        Column("has_failure", (), "bool", "scalar", "the detector raised an alarm"),
-        Column("failure_score", (), "float32", "scalar", "detector score at the trigger"),
-        Column("trigger_images", (W, *img), "uint8", "image",
-               "the last frames up to the trigger frame (last row), oldest first"),
-        Column("trigger_valid", (W,), "bool", "array", "row holds a frame of this segment"),
-        Column("trigger_scores", (W,), "float32", "array", "detector score of each frame"),
-        Column("trigger_labels", (W, L), "int8", "array",
-               f"ground-truth failure labels {list(LABELS)} of each frame"),
-        Column("trigger_features", (W, feature_dim), "float16", "array",
-               "detector features of each frame (online, with motion history)"),
-        Column("trigger_response_features", (response_dim,), "float32", "array",
-               "the trigger frame's response features (spatial fc7)"),
-        Column("maneuver_images", (A, P, *img), "uint8", "image",
-               f"probe frames of each maneuver {list(MANEUVERS)}, until recovery or end"),
-        Column("maneuver_valid", (A, P), "bool", "array", "probe row recorded"),
-        Column("maneuver_labels", (A, P, L), "int8", "array",
-               "ground-truth labels of each probe (the recovery judgement)"),
-        Column("maneuver_features", (A, P, response_dim), "float16", "array",
-               "response features (spatial fc7) of each probe frame"),
-        Column("maneuver_kept", (A, P), "bool", "array",
-               "kept by greedy L1 thinning to 10 % per maneuver (Eq. 1)"),
-        Column("maneuver_epsilon", (A,), "float32", "array", "Eq. 1's epsilon per maneuver"),
-        Column("recovered", (A,), "bool", "array", "the maneuver recovered perception"),
-        Column("recovery_probe", (A,), "int16", "array", "probe row of the recovery (-1)"),
-        Column("crashed", (A,), "bool", "array", "the maneuver ended in a crash"),
-        Column("executed", (), "int8", "scalar", "maneuver the flight executed (uniform draw)"),
-        Column("family", (), "str", "str", "situation family (condition)"),
-        Column("situation", (), "str", "str", "the situation's drawn parameters (JSON)"),
-        Column("start_x", (), "float32", "scalar", "start along the route [m]"),
-        Column("flight_s", (), "float32", "scalar", "simulated flight before the alert [s]"),
-        Column("trigger_xyz_yaw", (4,), "float32", "array", "pose at the alert [m, rad]"),
-        Column("seed", (), "int64", "scalar", "the sample's seed: forest, situation, flight"),
-        Column("sample_index", (), "int64", "scalar", "index i of the sample in its job"),
-        Column("time_sample", (), "float64", "scalar", "wall seconds to produce the sample",
-               deterministic=False),
-    )
 
 
 def l1_thin_mask(x: np.ndarray, keep: float) -> tuple[np.ndarray, float]:
@@ -194,20 +130,20 @@ def collect_failure(seed: int, index: int, fc: FailuresConfig, base: SimConfig,
     D, R = int(det.feature_dim), int(det.response_dim)
     img = (fc.height, fc.width, 3)
     row: dict[str, Any] = {
-        "has_failure": np.bool_(False), "failure_score": np.float32(np.nan),
-        "trigger_images": np.zeros((W, *img), np.uint8), "trigger_valid": np.zeros(W, bool),
-        "trigger_scores": np.zeros(W, np.float32), "trigger_labels": np.zeros((W, L), np.int8),
-        "trigger_features": np.zeros((W, D), np.float16),
-        "trigger_response_features": np.zeros(R, np.float32),
-        "maneuver_images": np.zeros((A, P, *img), np.uint8),
-        "maneuver_valid": np.zeros((A, P), bool), "maneuver_labels": np.zeros((A, P, L), np.int8),
-        "maneuver_features": np.zeros((A, P, R), np.float16),
-        "maneuver_kept": np.zeros((A, P), bool), "maneuver_epsilon": np.zeros(A, np.float32),
-        "recovered": np.zeros(A, bool), "recovery_probe": -np.ones(A, np.int16),
-        "crashed": np.zeros(A, bool), "executed": np.int8(executed), "family": sit.family,
-        "situation": json.dumps(sit.params, sort_keys=True), "start_x": np.float32(start_x),
-        "flight_s": np.float32(0.0), "trigger_xyz_yaw": np.zeros(4, np.float32),
-        "seed": np.int64(seed), "sample_index": np.int64(index),
+        FL.HAS_FAILURE: np.bool_(False), FL.FAILURE_SCORE: np.float32(np.nan),
+        FL.TRIGGER_IMAGES: np.zeros((W, *img), np.uint8), FL.TRIGGER_VALID: np.zeros(W, bool),
+        FL.TRIGGER_SCORES: np.zeros(W, np.float32), FL.TRIGGER_LABELS: np.zeros((W, L), np.int8),
+        FL.TRIGGER_FEATURES: np.zeros((W, D), np.float16),
+        FL.TRIGGER_RESPONSE: np.zeros(R, np.float32),
+        FL.MANEUVER_IMAGES: np.zeros((A, P, *img), np.uint8),
+        FL.MANEUVER_VALID: np.zeros((A, P), bool), FL.MANEUVER_LABELS: np.zeros((A, P, L), np.int8),
+        FL.MANEUVER_FEATURES: np.zeros((A, P, R), np.float16),
+        FL.MANEUVER_KEPT: np.zeros((A, P), bool), FL.MANEUVER_EPSILON: np.zeros(A, np.float32),
+        FL.RECOVERED: np.zeros(A, bool), FL.RECOVERY_PROBE: -np.ones(A, np.int16),
+        FL.CRASHED: np.zeros(A, bool), FL.EXECUTED: np.int8(executed), FL.FAMILY: sit.family,
+        FL.SITUATION: json.dumps(sit.params, sort_keys=True), FL.START_X: np.float32(start_x),
+        FL.FLIGHT_S: np.float32(0.0), FL.TRIGGER_POSE: np.zeros(4, np.float32),
+        FL.SEED: np.int64(seed), FL.SAMPLE_INDEX: np.int64(index),
     }
     fl = make_flight(sit, seed, start_x + fc.route)
     try:
@@ -230,7 +166,7 @@ def collect_failure(seed: int, index: int, fc: FailuresConfig, base: SimConfig,
             streak = streak + 1 if det.alarm(score) else 0
             if streak >= cfg.flight.trigger_frames and since > eligible:
                 found = True
-                row["flight_s"] = np.float32((k + 1) / cfg.camera.fps)
+                row[FL.FLIGHT_S] = np.float32((k + 1) / cfg.camera.fps)
                 break
             fl.fly_frame(obs)
             event = ("crash" if fl.crashed() else
@@ -244,7 +180,7 @@ def collect_failure(seed: int, index: int, fc: FailuresConfig, base: SimConfig,
             _fill_failure(row, fl, det, window, fc, P)
     finally:
         fl.close()
-    row["time_sample"] = np.float64(time.perf_counter() - t0)
+    row[FL.TIME_SAMPLE] = np.float64(time.perf_counter() - t0)
     return row
 
 
@@ -253,31 +189,31 @@ def _fill_failure(row: dict[str, Any], fl: Any, det: Any, window: deque[Any],
     W = fc.window
     off = W - len(window)
     for j, (th, sc, lab, feat) in enumerate(window):
-        row["trigger_images"][off + j] = th
-        row["trigger_valid"][off + j] = True
-        row["trigger_scores"][off + j] = sc
-        row["trigger_labels"][off + j] = lab
-        row["trigger_features"][off + j] = feat
-    row["has_failure"] = np.bool_(True)
-    row["failure_score"] = np.float32(window[-1][1])
-    row["trigger_response_features"] = det.response_features(window[-1][0][None])[0]
+        row[FL.TRIGGER_IMAGES][off + j] = th
+        row[FL.TRIGGER_VALID][off + j] = True
+        row[FL.TRIGGER_SCORES][off + j] = sc
+        row[FL.TRIGGER_LABELS][off + j] = lab
+        row[FL.TRIGGER_FEATURES][off + j] = feat
+    row[FL.HAS_FAILURE] = np.bool_(True)
+    row[FL.FAILURE_SCORE] = np.float32(window[-1][1])
+    row[FL.TRIGGER_RESPONSE] = det.response_features(window[-1][0][None])[0]
     p = fl.pos()
-    row["trigger_xyz_yaw"] = np.array([*p, fl.yaw()], np.float32)
+    row[FL.TRIGGER_POSE] = np.array([*p, fl.yaw()], np.float32)
     for a, res, probes in counterfactual_frames(fl, fc):
         n = min(len(probes), P)
         for j in range(n):
-            row["maneuver_images"][a, j] = probes[j][0]
-            row["maneuver_labels"][a, j] = probes[j][1]
-        row["maneuver_valid"][a, :n] = True
-        row["recovered"][a] = res.recovered
-        row["recovery_probe"][a] = n - 1 if res.recovered else -1
-        row["crashed"][a] = res.crashed
+            row[FL.MANEUVER_IMAGES][a, j] = probes[j][0]
+            row[FL.MANEUVER_LABELS][a, j] = probes[j][1]
+        row[FL.MANEUVER_VALID][a, :n] = True
+        row[FL.RECOVERED][a] = res.recovered
+        row[FL.RECOVERY_PROBE][a] = n - 1 if res.recovered else -1
+        row[FL.CRASHED][a] = res.crashed
         if n:
-            f = det.response_features(row["maneuver_images"][a, :n])
-            row["maneuver_features"][a, :n] = f
+            f = det.response_features(row[FL.MANEUVER_IMAGES][a, :n])
+            row[FL.MANEUVER_FEATURES][a, :n] = f
             mask, eps = l1_thin_mask(np.asarray(f, np.float32), fc.keep)
-            row["maneuver_kept"][a, :n] = mask
-            row["maneuver_epsilon"][a] = eps if math.isfinite(eps) else 0.0
+            row[FL.MANEUVER_KEPT][a, :n] = mask
+            row[FL.MANEUVER_EPSILON][a] = eps if math.isfinite(eps) else 0.0
 
 
 def counterfactual_frames(

@@ -11,18 +11,15 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import cv2
 import numpy as np
 
+from datagen import forest_layout as FL
 from datagen.forest_conditions import Situation, draw
-from datagen.schema import Column
+from datagen.forest_layout import LABELS, FramesConfig
 from sim.forest.config import SimConfig
-
-# Ground-truth failure labels stored per frame, in this order.
-LABELS: tuple[str, ...] = ("depth",)
 
 
 def labels_of(obs: Any) -> np.ndarray:
@@ -40,38 +37,6 @@ def make_flight(situation: Situation, seed: int, distance: float) -> Any:
 
     return ForestFlight(situation.cfg, seed=seed, distance=distance,
                         frame_transform=situation.frame_transform(seed))
-
-
-@dataclass(frozen=True)
-class FramesConfig:
-    seconds: float = 20.0  # simulated flight per sample [s]
-    height: int = 60  # thumbnail [px]
-    width: int = 80
-    mixture: str = "introspection"  # datagen.forest_conditions.MIXTURES key
-
-    def frames(self, fps: float) -> int:
-        return int(round(self.seconds * fps))
-
-
-def frames_columns(fc: FramesConfig, fps: float) -> tuple[Column, ...]:
-    n, L = fc.frames(fps), len(LABELS)
-    return (
-        Column("images", (n, fc.height, fc.width, 3), "uint8", "image",
-               "camera frames (after illumination and fault) as thumbnails, in time order"),
-        Column("labels", (n, L), "int8", "array",
-               f"ground-truth perception failure per frame, columns {list(LABELS)}"),
-        Column("segment", (n,), "int16", "array",
-               "flight segment of each frame (a new one after every intervention)"),
-        Column("flying", (n,), "bool", "array", "frame flown in flight mode"),
-        Column("family", (), "str", "str", "situation family (condition) of the flight"),
-        Column("situation", (), "str", "str", "the situation's drawn parameters (JSON)"),
-        Column("distance", (), "float32", "scalar", "distance flown [m]"),
-        Column("interventions", (), "int32", "scalar", "interventions during the flight"),
-        Column("seed", (), "int64", "scalar", "the sample's seed: forest, situation, flight"),
-        Column("sample_index", (), "int64", "scalar", "index i of the sample in its job"),
-        Column("time_sample", (), "float64", "scalar", "wall seconds to produce the sample",
-               deterministic=False),
-    )
 
 
 def fly_frames(seed: int, index: int, fc: FramesConfig, base: SimConfig) -> dict[str, Any]:
@@ -100,9 +65,9 @@ def fly_frames(seed: int, index: int, fc: FramesConfig, base: SimConfig) -> dict
     finally:
         fl.close()
     return {
-        "images": images, "labels": labels, "segment": segment, "flying": flying,
-        "family": sit.family, "situation": json.dumps(sit.params, sort_keys=True),
-        "distance": np.float32(dist), "interventions": np.int32(inter),
-        "seed": np.int64(seed), "sample_index": np.int64(index),
-        "time_sample": np.float64(time.perf_counter() - t0),
+        FL.IMAGES: images, FL.LABELS_COL: labels, FL.SEGMENT: segment, FL.FLYING: flying,
+        FL.FAMILY: sit.family, FL.SITUATION: json.dumps(sit.params, sort_keys=True),
+        FL.DISTANCE: np.float32(dist), FL.INTERVENTIONS: np.int32(inter),
+        FL.SEED: np.int64(seed), FL.SAMPLE_INDEX: np.int64(index),
+        FL.TIME_SAMPLE: np.float64(time.perf_counter() - t0),
     }

@@ -25,15 +25,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from datagen import forest_layout as FL
 from datagen.errors import DatasetError
-from datagen.forest_failures import (
-    Detector,
+from datagen.forest_failures import Detector, collect_failure
+from datagen.forest_frames import fly_frames
+from datagen.forest_layout import (
+    LABELS,
+    RECOVERY_LABEL,
     FailuresConfig,
-    collect_failure,
+    FramesConfig,
     failure_columns,
+    frames_columns,
 )
-from datagen.forest_frames import LABELS, FramesConfig, fly_frames, frames_columns
-from datagen.schema import Column
+from datagen.layout import Column
 from f2f.errors import InvalidNameError, InvalidParameterError
 from sim.config import apply_overrides, to_dict
 from sim.forest.config import SimConfig
@@ -83,6 +89,7 @@ class ForestJobSpec:
         return {"schema_version": SCHEMA_VERSION, "scene": self.scene, "preset": self.preset,
                 "n": self.n, "seed": self.seed, "compression": self.compression,
                 "introspection_sha256": self.introspection_sha256,
+                "detector_dims": list(self.detector_dims),
                 "labels": list(LABELS), "forest": to_dict(self.config)}
 
     def columns(self) -> tuple[Column, ...]:
@@ -157,3 +164,46 @@ def make_forest_spec(*, preset: str, n: int, seed: int, overrides: tuple[str, ..
 
 def json_key(spec: ForestJobSpec) -> str:
     return json.dumps(spec.key(), sort_keys=True)
+
+
+def columns_from_config(config: dict[str, Any]) -> tuple[Column, ...]:
+    """The columns of a forest file from its ``config`` attribute (``f2f validate``)."""
+    from sim.config import from_dict
+
+    job = config["job"]
+    cfg = from_dict(ForestDataConfig, config["forest"])
+    dims = tuple(int(d) for d in job.get("detector_dims", (1, 1)))
+    spec = ForestJobSpec(str(job["preset"]), int(job["n"]), int(job["seed"]), cfg,
+                         detector_dims=(dims[0], dims[1]))
+    return spec.columns()
+
+
+def check_rows(d: dict[str, np.ndarray], n: int, problems: list[str]) -> None:
+    """Label consistency of a forest file's small columns ``d`` (name -> array)."""
+
+    def bad_rows(mask: Any) -> str:
+        rows = np.flatnonzero(mask)
+        return f"rows {rows[:5].tolist()}{' ...' if len(rows) > 5 else ''}"
+
+    for name in (FL.LABELS_COL, FL.TRIGGER_LABELS, FL.MANEUVER_LABELS):
+        if name in d:
+            bad = ~np.isin(d[name], (0, 1)).reshape(n, -1).all(axis=1)
+            if bad.any():
+                problems.append(f"/samples/{name}: labels other than 0/1 at {bad_rows(bad)}")
+    if FL.MANEUVER_VALID in d and FL.MANEUVER_KEPT in d:
+        bad = (d[FL.MANEUVER_KEPT] & ~d[FL.MANEUVER_VALID]).reshape(n, -1).any(axis=1)
+        if bad.any():
+            problems.append(f"/samples/{FL.MANEUVER_KEPT} marks unrecorded probes at "
+                            f"{bad_rows(bad)}")
+    if all(k in d for k in (FL.RECOVERED, FL.RECOVERY_PROBE, FL.MANEUVER_LABELS,
+                            FL.HAS_FAILURE)):
+        # A recovered maneuver's recovering probe is labelled ok on the recovery label.
+        rec, rp, lab = d[FL.RECOVERED], d[FL.RECOVERY_PROBE], d[FL.MANEUVER_LABELS]
+        i, a = np.nonzero(rec)
+        j = np.maximum(rp[i, a], 0)
+        bad = np.zeros(n, bool)
+        bad[i[(rp[i, a] < 0) | (lab[i, a, j, RECOVERY_LABEL] != 0)]] = True
+        bad |= rec.any(axis=1) & ~d[FL.HAS_FAILURE]
+        if bad.any():
+            problems.append(f"/samples/{FL.RECOVERED} disagrees with the probe labels at "
+                            f"{bad_rows(bad)}")

@@ -88,7 +88,7 @@ def make_spec(
     profile: str = "calibrated",
 ) -> JobSpec:
     """Validate the job's options and resolve its Panda config (profile, then ``--set``)."""
-    check_scene(scene)
+    check_scene(scene, ("panda",))  # the forest's jobs: datagen.forest_jobs
     get_preset(preset)
     if not 1 <= n <= MAX_SAMPLES:
         raise InvalidParameterError(

@@ -15,6 +15,7 @@ from datagen import layout
 from datagen.errors import DatasetError
 from datagen.layout import OUTCOME_NAMES
 from datagen.sample import sample_seed
+from f2f.errors import F2FError
 
 log = logging.getLogger(__name__)
 
@@ -95,12 +96,19 @@ def _check_open(f: h5py.File, problems: list[str], quick: bool) -> tuple[int, li
     version = int(f.attrs.get(layout.ATTR_SCHEMA, -1))
     if version != layout.SCHEMA_VERSION:
         problems.append(f"schema_version {version}, this f2f reads {layout.SCHEMA_VERSION}")
+    forest = False
     try:
         config = json.loads(str(f.attrs.get(layout.ATTR_CONFIG, "{}")))
-        cam = config["panda"]["camera"]
-        h, w = int(cam["height"]), int(cam["width"])
-        wmax = int(config["job"]["wmax"])
-    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
+        if config.get("job", {}).get("scene") == "forest":
+            from datagen.forest_jobs import columns_from_config
+
+            forest, wmax = True, 0
+            forest_cols = columns_from_config(config)
+        else:
+            cam = config["panda"]["camera"]
+            h, w = int(cam["height"]), int(cam["width"])
+            wmax = int(config["job"]["wmax"])
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError, F2FError) as e:
         problems.append(f"attribute 'config' is not the expected JSON ({e}); cannot check shapes")
         return 0, problems
     try:
@@ -112,7 +120,7 @@ def _check_open(f: h5py.File, problems: list[str], quick: bool) -> tuple[int, li
         problems.append(f"no /{layout.SAMPLES} group")
         return n, problems
     g = f[layout.SAMPLES]
-    cols = layout.columns(h, w, wmax)
+    cols = forest_cols if forest else layout.columns(h, w, wmax)
     known = {c.name for c in cols}
     for extra in sorted(set(g) - known):
         problems.append(f"unexpected dataset /samples/{extra}")
@@ -142,8 +150,29 @@ def _check_open(f: h5py.File, problems: list[str], quick: bool) -> tuple[int, li
         arr = _read_all(ds, c.kind == "image", problems, quick)
         if arr is not None:
             data[c.name] = arr
-    _check_labels(f, data, n, wmax, problems)
+    if forest:
+        from datagen.forest_jobs import check_rows
+
+        check_rows(data, n, problems)
+        _check_seeds(f, data, n, problems)
+    else:
+        _check_labels(f, data, n, wmax, problems)
     return n, problems
+
+
+def _check_seeds(f: h5py.File, d: dict[str, np.ndarray], n: int, problems: list[str]) -> None:
+    if layout.SAMPLE_INDEX in d:
+        bad = d[layout.SAMPLE_INDEX] != np.arange(n)
+        if bad.any():
+            problems.append(f"/samples/sample_index is not 0..{n - 1} in order at "
+                            f"{_bad_rows(bad)}")
+    if layout.SEED in d and layout.ATTR_SEED in f.attrs:
+        job_seed = int(f.attrs[layout.ATTR_SEED])
+        expect = np.asarray([sample_seed(job_seed, i) for i in range(n)], dtype=np.int64)
+        bad = d[layout.SEED] != expect
+        if bad.any():
+            problems.append(f"/samples/seed does not follow the sample seed rule at "
+                            f"{_bad_rows(bad)}")
 
 
 def _bad_rows(mask: np.ndarray) -> str:
@@ -178,18 +207,7 @@ def _check_labels(f: h5py.File, d: dict[str, np.ndarray], n: int, wmax: int,
         bad = (wl < 0) | (wl > wmax)
         if bad.any():
             problems.append(f"/samples/waypoints_len outside 0..{wmax} at {_bad_rows(bad)}")
-    if layout.SAMPLE_INDEX in d:
-        bad = d[layout.SAMPLE_INDEX] != np.arange(n)
-        if bad.any():
-            problems.append(f"/samples/sample_index is not 0..{n - 1} in order at "
-                            f"{_bad_rows(bad)}")
-    if layout.SEED in d and layout.ATTR_SEED in f.attrs:
-        job_seed = int(f.attrs[layout.ATTR_SEED])
-        expect = np.asarray([sample_seed(job_seed, i) for i in range(n)], dtype=np.int64)
-        bad = d[layout.SEED] != expect
-        if bad.any():
-            problems.append(f"/samples/seed does not follow the sample seed rule at "
-                            f"{_bad_rows(bad)}")
+    _check_seeds(f, d, n, problems)
     if layout.FAULT_TYPE in d and layout.OUTCOME in d and layout.OUTCOME_CLEAN in d:
         none = layout.NO_FAULT
         clean = np.asarray([x in (none, none.encode()) for x in d[layout.FAULT_TYPE]])

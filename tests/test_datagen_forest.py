@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 
 from datagen.forest_conditions import MIXTURES, draw
-from datagen.forest_failures import (
+from datagen.forest_failures import collect_failure, counterfactual_frames, l1_thin_mask
+from datagen.forest_frames import fly_frames, make_flight
+from datagen.forest_layout import (
     FailuresConfig,
-    collect_failure,
-    counterfactual_frames,
+    FramesConfig,
     failure_columns,
-    l1_thin_mask,
+    frames_columns,
     probes_per_maneuver,
 )
-from datagen.forest_frames import FramesConfig, fly_frames, frames_columns, make_flight
 from datagen.schema import check_row
 from f2f.errors import InvalidNameError
 from learn.forest.thinning import l1_thin
@@ -111,7 +111,7 @@ def test_forest_job_writes_a_resumable_dataset(tmp_path) -> None:
 
     from datagen.forest_jobs import make_forest_spec
     from datagen.jobs import run_job
-    from datagen.schema import ATTR_CONFIG, ATTR_MJCF, SAMPLES
+    from datagen.layout import ATTR_CONFIG, ATTR_MJCF, SAMPLES
 
     over = ("frames.seconds=0.5", "sim.forest.length=30")
     spec = make_forest_spec(preset="introspection", n=2, seed=5, overrides=over)
@@ -133,3 +133,37 @@ def test_forest_job_writes_a_resumable_dataset(tmp_path) -> None:
         make_forest_spec(preset="blur", n=1, seed=0)
     with pytest.raises(Exception, match="--introspection"):
         make_forest_spec(preset="failures", n=1, seed=0)
+
+
+def test_generate_and_validate_forest_files_from_the_cli(tmp_path, capsys) -> None:
+    from bench.cli import main
+
+    small = ["--set", "sim.forest.length=40", "--set", "sim.forest.width=16",
+             "--set", "sim.maneuver.duration=0.5", "--set", "sim.maneuver.hover_before=0.25",
+             "--set", "sim.maneuver.hover_after=0.25", "--set", "sim.maneuver.probe_every=4"]
+    fr, fa = tmp_path / "frames.h5", tmp_path / "fail.h5"
+    assert main(["generate", "--scene", "forest", "--preset", "introspection", "--n", "1",
+                 "--workers", "1", "--no-progress", "--set", "frames.seconds=0.5", *small,
+                 "--out", str(fr)]) == 0
+    assert main(["generate", "--scene", "forest", "--preset", "failures_gt", "--n", "1",
+                 "--seed", "9", "--workers", "1", "--no-progress", "--set",
+                 "failures.max_seconds=3", "--set", "failures.delay=[0.0,0.2]", *small,
+                 "--out", str(fa)]) == 0
+    assert main(["validate", str(fr), str(fa)]) == 0
+    assert capsys.readouterr().out.count("OK ") == 2
+    import h5py
+
+    with h5py.File(fa, "r+") as f:  # a kept probe that was never recorded: caught
+        kept = f["samples/maneuver_kept"][:]
+        kept[0, 0, -1] = True
+        f["samples/maneuver_valid"][0, 0, -1] = False
+        f["samples/maneuver_kept"][...] = kept
+    assert main(["validate", str(fa)]) == 1
+    assert "maneuver_kept marks unrecorded probes" in capsys.readouterr().out
+    assert main(["generate", "--scene", "forest", "--list-presets"]) == 0
+    assert "failures_gt" in capsys.readouterr().out
+    assert main(["generate", "--scene", "forest", "--preset", "failures", "--n", "1",
+                 "--out", str(tmp_path / "x.h5")]) == 2
+    assert "--introspection" in capsys.readouterr().err
+    assert main(["view", "--scene", "forest", "--out", str(tmp_path / "v.png")]) == 2
+    assert "f2f fly" in capsys.readouterr().err

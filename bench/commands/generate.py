@@ -7,13 +7,19 @@ Examples::
     f2f generate --preset combination --n 4000 --backend ray --out combination.h5
     f2f generate --preset clean --n 100 --out clean.h5 --set camera.look_height=0.55
     f2f generate --profile naive_rgb --preset blur --n 2000 --out data/blur_rgb.h5
+    f2f generate --scene forest --preset introspection --n 48 --seed 1601 --out frames.h5
+    f2f generate --scene forest --preset failures --introspection intro.pt --n 1000 \
+        --seed 1603 --set sim.maneuver.probe_every=4 --out failures.h5
 
 Sample i uses seed SeedSequence([S, i]).generate_state(1)[0], so the same
 (preset, --seed, --n, --set ...) gives the same sample bytes on any worker count or backend.
 Killed? Rerun the same command: finished samples are kept (OUT.shards/), the rest produced,
 and OUT is written atomically at the end. A different job into the same OUT is refused:
 pass --overwrite or choose another --out. Presets: blur, noise, combination, clean, and one
-per further fault of faults/ (`f2f generate --list-presets`).
+per further fault of faults/ (`f2f generate --list-presets`). The forest's presets
+(`--scene forest --list-presets`): recorded flights for the introspection network, and
+failures replayed with every maneuver (datagen/forest_jobs.py); its --set applies to
+ForestDataConfig (sim.*, frames.*, failures.*).
 """
 
 from __future__ import annotations
@@ -21,13 +27,14 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+from typing import Any
 
 from datagen.jobs import DEFAULT_SHARD_SIZE, run_job
 from datagen.presets import presets
 from datagen.sample import make_spec
 from datagen.writer import COMPRESSIONS
 from sim.panda.config import PROFILES
-from sim.scenes import SCENES
+from sim.scenes import SCENES, check_scene
 
 log = logging.getLogger(__name__)
 
@@ -61,18 +68,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--keep-shards", action="store_true", help="keep OUT.shards/ after merge")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--list-presets", action="store_true", help="list presets and exit")
+    parser.add_argument("--introspection", default="",
+                        help="forest preset failures: the introspection model that triggers")
 
 
 def main(args: argparse.Namespace) -> int:
     logging.getLogger("OpenGL").setLevel(logging.WARNING)  # PyOpenGL's import-time INFO line
+    check_scene(args.scene)
     if args.list_presets:
-        for name, p in presets().items():
-            print(f"{name:<24} {p.description}")
+        listed = presets().items() if args.scene == "panda" else _forest_presets().items()
+        for name, p in listed:
+            print(f"{name:<24} {getattr(p, 'description', p)}")
         return 0
     if args.out is None:
         from f2f.errors import InvalidParameterError
 
         raise InvalidParameterError("--out FILE.h5 is required")
+    if args.scene == "forest":
+        return _report(run_job(_forest_spec(args), args.out, workers=args.workers,
+                               backend=args.backend, overwrite=args.overwrite,
+                               progress=not args.no_progress, keep_shards=args.keep_shards,
+                               shard_size=args.shard_size, ray_address=args.ray_address))
     spec = make_spec(
         scene=args.scene, preset=args.preset, n=args.n, seed=args.seed,
         overrides=tuple(args.overrides), wmax=args.wmax, compression=args.compression,
@@ -83,6 +99,33 @@ def main(args: argparse.Namespace) -> int:
         progress=not args.no_progress, keep_shards=args.keep_shards,
         shard_size=args.shard_size, ray_address=args.ray_address,
     )
+    return _report(res)
+
+
+def _forest_presets() -> dict[str, str]:
+    from datagen.forest_jobs import PRESETS
+
+    return dict(PRESETS)
+
+
+def _forest_spec(args: argparse.Namespace) -> Any:
+    """The forest job; the introspection model's detector is built here (``datagen`` does
+    not import ``learn``) as a picklable factory every worker calls once."""
+    import functools
+
+    from datagen.forest_jobs import make_forest_spec
+
+    det = None
+    if args.preset == "failures" and args.introspection:
+        from learn.forest.introspection import load_detector
+
+        det = functools.partial(load_detector, str(args.introspection))
+    return make_forest_spec(preset=args.preset, n=args.n, seed=args.seed,
+                            overrides=tuple(args.overrides), compression=args.compression,
+                            introspection=str(args.introspection), detector=det)
+
+
+def _report(res: Any) -> int:
     if res.produced == 0 and res.merge_s == 0.0:
         print(f"{res.out}: already complete ({res.n} samples); nothing to do")
         return 0

@@ -18,13 +18,13 @@ import logging
 
 from f2f.errors import InvalidParameterError
 from f2f.paths import output_file
-from sim.scenes import SCENES, check_scene
+from sim.scenes import VIEWABLE, check_scene
 
 log = logging.getLogger(__name__)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scene", default="panda", help=f"scene name, one of {SCENES}")
+    parser.add_argument("--scene", default="panda", help=f"scene name, one of {VIEWABLE}")
     parser.add_argument("--seed", type=int, default=0, help="sample seed (layout, target, planner)")
     parser.add_argument("--out", required=True, help="output file: .png (stills) or .mp4 (episode)")
     parser.add_argument("--blur", type=int, default=0, help="box-blur the detection image, K px")
@@ -38,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     from bench.view import panda_mp4, panda_png
 
-    check_scene(args.scene)
+    check_scene(args.scene, VIEWABLE)
     out = output_file(args.out, "--out", suffixes=(".png", ".mp4"))
     if args.seed < 0:
         raise InvalidParameterError(f"--seed must be a non-negative integer, got {args.seed}")

@@ -19,8 +19,9 @@ from typing import Any
 import h5py
 import numpy as np
 
+from datagen import forest_layout as FL
 from datagen.errors import DatasetError
-from datagen.schema import SAMPLES
+from datagen.layout import SAMPLES
 from learn.forest.introspection import (
     Frames,
     IntrospectionConfig,
@@ -47,11 +48,11 @@ def read_frames(paths: Sequence[str | Path], rows: slice | None = None) -> Frame
             with h5py.File(p, "r") as f:
                 g = f[SAMPLES]
                 sl = rows or slice(None)
-                im = g["images"][sl]
-                lab = g["labels"][sl].astype(np.float32)
-                seg = g["segment"][sl].astype(np.int64)
-                fam = [s.decode() if isinstance(s, bytes) else str(s) for s in g["family"][sl]]
-                seed = g["seed"][sl]
+                im = g[FL.IMAGES][sl]
+                lab = g[FL.LABELS_COL][sl].astype(np.float32)
+                seg = g[FL.SEGMENT][sl].astype(np.int64)
+                fam = [s.decode() if isinstance(s, bytes) else str(s) for s in g[FL.FAMILY][sl]]
+                seed = g[FL.SEED][sl]
         except (OSError, KeyError) as e:
             raise DatasetError(f"{p} is not a forest frames dataset ({e}); generate one with "
                                "`f2f generate --scene forest --preset introspection`") from e

@@ -28,8 +28,9 @@ from typing import Any
 import h5py
 import numpy as np
 
+from datagen import forest_layout as FL
 from datagen.errors import DatasetError
-from datagen.schema import SAMPLES
+from datagen.layout import SAMPLES
 from f2f.errors import InvalidParameterError
 from learn.forest.bandit import ContextMap, LinearThompson, LinUCB, OnlineRun, run_online
 from learn.forest.data import N_ARMS, FailureSet, FrameSet
@@ -61,17 +62,17 @@ def read_failures(paths: Sequence[str | Path], kept_only: bool = True
         try:
             with h5py.File(p, "r") as f:
                 g = f[SAMPLES]
-                has = g["has_failure"][:]
+                has = g[FL.HAS_FAILURE][:]
                 rows = np.flatnonzero(has)
-                x = g["trigger_response_features"][:][rows].astype(np.float32)
-                r = g["recovered"][:][rows].astype(bool)
-                seed = g["seed"][:][rows]
+                x = g[FL.TRIGGER_RESPONSE][:][rows].astype(np.float32)
+                r = g[FL.RECOVERED][:][rows].astype(bool)
+                seed = g[FL.SEED][:][rows]
                 fam = np.asarray([s.decode() if isinstance(s, bytes) else str(s)
-                                  for s in g["family"][:]], object)[rows]
-                e = g["executed"][:][rows].astype(np.int64)
-                mf = g["maneuver_features"][:][rows].astype(np.float32)  # (n, A, P, d)
-                mv = g["maneuver_valid"][:][rows]
-                mk = g["maneuver_kept"][:][rows]
+                                  for s in g[FL.FAMILY][:]], object)[rows]
+                e = g[FL.EXECUTED][:][rows].astype(np.int64)
+                mf = g[FL.MANEUVER_FEATURES][:][rows].astype(np.float32)  # (n, A, P, d)
+                mv = g[FL.MANEUVER_VALID][:][rows]
+                mk = g[FL.MANEUVER_KEPT][:][rows]
         except (OSError, KeyError) as err:
             raise DatasetError(f"{p} is not a forest failures dataset ({err}); generate one "
                                "with `f2f generate --scene forest --preset failures`") from err
