@@ -16,7 +16,8 @@ Every fault is a pure function of (uint8 image, parameters, ``np.random.Generato
     faults.get_corruption_names("all")                       # ImageNet-C's 19 names
     t = faults.FaultTransform("snow", severity=2, seed=0)    # torchvision-v2-style transform
 
-See docs/faults.md for every fault, its parameters and its severity table.
+See docs/faults.md for every fault, its parameters and its severity table. Other packages
+add faults through the ``f2f.faults`` entry-point group (``faults.load_plugins``).
 """
 
 from faults import blur as _blur  # noqa: F401  (importing registers the faults)
@@ -27,6 +28,7 @@ from faults import sensor as _sensor  # noqa: F401
 from faults import temporal as _temporal  # noqa: F401
 from faults import weather as _weather  # noqa: F401
 from faults.base import (
+    ENTRY_POINT_GROUP,
     SCALES,
     SEVERITIES,
     FaultSpec,
@@ -35,12 +37,15 @@ from faults.base import (
     Scale,
     apply,
     imagenet_names,
+    load_plugins,
     make_transform,
     names,
     params_for,
+    register,
     sample_params,
     spec,
 )
+from faults.errors import FaultPluginError
 from faults.imagenet_c import CORRUPTIONS, corrupt, get_corruption_names
 from faults.schedule import FaultEvent, FaultSchedule, camera_schedule, scale_pixel_params
 from faults.transform import FaultTransform
@@ -48,7 +53,9 @@ from faults.transform import FaultTransform
 __all__ = [
     "CORRUPTIONS",
     "SCALES",
+    "ENTRY_POINT_GROUP",
     "SEVERITIES",
+    "FaultPluginError",
     "FaultEvent",
     "FaultSchedule",
     "FaultSpec",
@@ -61,9 +68,11 @@ __all__ = [
     "corrupt",
     "get_corruption_names",
     "imagenet_names",
+    "load_plugins",
     "make_transform",
     "names",
     "params_for",
+    "register",
     "sample_params",
     "scale_pixel_params",
     "spec",

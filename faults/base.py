@@ -10,18 +10,27 @@ A fault is a pure function ``fn(image, params, rng) -> new image``:
 
 Each fault is described by a :class:`FaultSpec` (parameters with type, valid range, default
 and a one-line distribution comment; a severity 1-5 mapping) and registered by name.
+
+Other packages add faults without editing f2f through the ``f2f.faults`` entry-point group
+(see :func:`load_plugins`); they are discovered lazily, on the first :func:`names` call or
+the first lookup of a name that is not built in.
 """
 
 from __future__ import annotations
 
+import logging
 import math
-from collections.abc import Callable, Mapping, Sequence
+import threading
+import types
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
 
-from faults.errors import InvalidNameError, InvalidParameterError
+from faults.errors import FaultPluginError, InvalidNameError, InvalidParameterError
+
+log = logging.getLogger(__name__)
 
 FaultFn = Callable[[np.ndarray, Mapping[str, Any], np.random.Generator], np.ndarray]
 ImageTransform = Callable[[np.ndarray, np.random.Generator], np.ndarray]
@@ -194,12 +203,21 @@ class FaultSpec:
 
 
 _REGISTRY: dict[str, FaultSpec] = {}
+ENTRY_POINT_GROUP = "f2f.faults"  # entry-point group other distributions register faults in
+_plugins_state = {"loaded": False}
+_plugins_lock = threading.RLock()  # reentrant: a plugin module may call names() on import
 
 
 def register(spec: FaultSpec) -> FaultSpec:
     """Add ``spec`` to the registry (called once per fault at import of its family module)."""
+    if not isinstance(spec, FaultSpec):
+        raise InvalidParameterError(f"register() takes a faults.FaultSpec, got {type(spec)}")
     if spec.name in _REGISTRY:
         raise InvalidNameError(f"fault {spec.name!r} is registered twice")
+    if spec.family not in FAMILIES:
+        raise InvalidParameterError(
+            f"fault {spec.name!r} has family {spec.family!r}; valid: {list(FAMILIES)}"
+        )
     if len(spec.severity) != len(SEVERITIES):
         raise InvalidParameterError(f"{spec.name}: severity table needs {len(SEVERITIES)} entries")
     if spec.imagenet224 is not None and len(spec.imagenet224) != len(SEVERITIES):
@@ -214,8 +232,81 @@ def register(spec: FaultSpec) -> FaultSpec:
     return spec
 
 
+def _plugin_specs(obj: Any, where: str) -> list[FaultSpec]:
+    """The FaultSpecs an entry point's object stands for (see :func:`load_plugins`)."""
+    if isinstance(obj, FaultSpec):
+        return [obj]
+    if isinstance(obj, types.ModuleType):  # a module: importing it registered its faults
+        return []
+    if callable(obj):
+        obj = obj()
+        if isinstance(obj, FaultSpec):
+            return [obj]
+    if isinstance(obj, Iterable) and not isinstance(obj, (str, bytes, Mapping)):
+        items = list(obj)
+        if all(isinstance(x, FaultSpec) for x in items):
+            return items
+    raise FaultPluginError(
+        f"{where} is a {type(obj).__name__}; it must be a faults.FaultSpec, a module that "
+        "calls faults.base.register on import, or a callable returning FaultSpec(s)"
+    )
+
+
+def load_plugins() -> list[str]:
+    """Register the faults other distributions declare in the ``f2f.faults`` entry points.
+
+    A distribution declares, in its ``pyproject.toml``::
+
+        [project.entry-points."f2f.faults"]
+        my_smear = "my_pkg.faults:SMEAR"       # a faults.FaultSpec (or a callable returning
+                                               # FaultSpec(s), or a module that registers)
+
+    Runs once per process (later calls return ``[]``), from :func:`names` and from
+    :func:`spec` on a name that is not built in, so importing ``faults`` stays cheap. Imports
+    only :mod:`importlib.metadata` and the plugins themselves. Returns the names added.
+
+    Raises:
+        FaultPluginError: a plugin does not import, or is not a FaultSpec (the message names
+            the entry point, its distribution and the fix).
+    """
+    with _plugins_lock:
+        if _plugins_state["loaded"]:
+            return []
+        _plugins_state["loaded"] = True  # before loading: a plugin may call names() on import
+        from importlib import metadata
+
+        added: list[str] = []
+        for ep in sorted(metadata.entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
+            dist = getattr(ep, "dist", None)
+            src = f"{dist.name} {dist.version}" if dist is not None else "unknown distribution"
+            where = f"fault plugin {ep.name!r} ({ep.value!r} from {src})"
+            before = set(_REGISTRY)
+            try:
+                obj = ep.load()
+            except Exception as e:  # any import-time error of foreign code
+                raise FaultPluginError(
+                    f"{where} failed to import ({type(e).__name__}: {e}); fix or uninstall "
+                    f"{src.split()[0]!r}"
+                ) from e
+            for fs in _plugin_specs(obj, where):
+                if _REGISTRY.get(fs.name) is not fs:
+                    if fs.name in _REGISTRY:
+                        raise FaultPluginError(
+                            f"{where} registers {fs.name!r}, a name already taken; rename it"
+                        )
+                    register(fs)
+            new = sorted(set(_REGISTRY) - before)
+            log.debug("%s registered %s", where, new)
+            added += new
+        return added
+
+
 def names() -> list[str]:
-    """Names of every registered fault: the paper's first, then by family (FAMILIES)."""
+    """Names of every registered fault: the paper's first, then by family (FAMILIES).
+
+    Includes the faults of installed plugins (``f2f.faults`` entry points, :func:`load_plugins`).
+    """
+    load_plugins()
     order = {n: i for i, n in enumerate(_REGISTRY)}
     return sorted(_REGISTRY, key=lambda n: (FAMILIES.index(_REGISTRY[n].family), order[n]))
 
@@ -225,7 +316,10 @@ def spec(name: str) -> FaultSpec:
     try:
         return _REGISTRY[name]
     except (KeyError, TypeError):
-        raise InvalidNameError(f"unknown fault {name!r}; valid: {names()}") from None
+        pass
+    if isinstance(name, str) and load_plugins():
+        return spec(name)
+    raise InvalidNameError(f"unknown fault {name!r}; valid: {names()}") from None
 
 
 def check_image(image: Any, fault: FaultSpec | None = None) -> np.ndarray:

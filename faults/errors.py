@@ -8,8 +8,13 @@ from __future__ import annotations
 
 from f2f.errors import F2FError, InvalidNameError, InvalidParameterError
 
-__all__ = ["CodecError", "F2FError", "InvalidNameError", "InvalidParameterError"]
+__all__ = ["CodecError", "F2FError", "FaultPluginError", "InvalidNameError",
+           "InvalidParameterError"]
 
 
 class CodecError(F2FError, RuntimeError):
     """An image codec the fault needs failed (e.g. OpenCV built without JPEG)."""
+
+
+class FaultPluginError(F2FError, RuntimeError):
+    """A fault plugin (an ``f2f.faults`` entry point) does not load or is not a FaultSpec."""
