@@ -9,6 +9,7 @@ Examples::
     f2f bench table1 blur.h5 noise.h5
     f2f train --model mfp --data combination.h5 --out runs/mfp
     f2f fly --seed 0 --distance 200 --out runs/fly
+    f2f regress run --baseline baseline.json --junit report.xml
 
 Each subcommand ``NAME`` lives in its own module ``bench/commands/NAME.py``, which exposes
 ``add_arguments(parser)`` and ``main(args) -> int`` and holds all of that command's argument
@@ -37,6 +38,7 @@ COMMANDS: dict[str, str] = {
     "fly": "fly the forest quadrotor and log failures and recoveries",
     "response": "learn the forest's failure response from counterfactual maneuvers",
     "bench": "benchmarks and the paper's tables from generated data",
+    "regress": "CI regression suite: run, compare with a baseline, bless one",
 }
 
 
