@@ -1,6 +1,8 @@
 # f2f: the two commands of the README, and a few more.
 #   make demo   -- set up everything, then generate a small dataset, print Table I, draw a picture
 #   make test   -- set up everything, then run the test suite
+#   make regress -- the regression suite against the committed baseline (fails on a regression)
+#   make bless  -- re-bless that baseline after an intended change (then commit it)
 #   make test-latest -- maintainers: the suite against the newest releases (no constraints), in .venv-latest
 #   make constraints -- maintainers: refresh constraints.txt from a passing unconstrained venv
 # Set-up is a virtual environment in .venv with a CPU build of torch (no multi-GB CUDA download),
@@ -20,7 +22,7 @@ EXTRAS ?= test,dev,ray,gym,dmc,hf,lerobot
 # opencv-python requirement (opencv-python-headless already provides cv2).
 REFERENCE_SPEC ?= imagecorruptions==1.1.2
 
-.PHONY: setup demo test lint bench clean test-latest constraints
+.PHONY: setup demo test lint bench clean test-latest constraints regress bless
 
 $(BIN)/.f2f-installed: pyproject.toml $(CONSTRAINTS)
 	$(PYTHON) -m venv $(VENV)
@@ -49,6 +51,18 @@ lint: setup
 bench: setup
 	$(BIN)/f2f bench episode
 	$(BIN)/f2f bench faults
+
+# The default regress suite against the baseline blessed on this project's CI renderer (llvmpipe).
+REGRESS_BASELINE ?= bench/regress/baselines/default-llvmpipe.json
+REGRESS_WORKERS ?= 2
+
+regress: setup
+	mkdir -p out
+	$(BIN)/f2f regress run --baseline $(REGRESS_BASELINE) --workers $(REGRESS_WORKERS) \
+		--out out/regress.json --junit out/regress.xml --no-progress
+
+bless: setup
+	$(BIN)/f2f regress bless --out $(REGRESS_BASELINE) --workers $(REGRESS_WORKERS)
 
 # The newest releases inside pyproject's ranges, without constraints: catches the next upstream
 # break before it reaches users. Not part of .ci/run.
