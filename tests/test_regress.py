@@ -264,6 +264,12 @@ def test_junit_without_baseline_and_bad_inputs(tmp_path: Path, baseline: dict[st
     r = _cli(["run", "--suite", str(_suite(tmp_path, TINY)), "--predictor",
               "regress_predictors:nope"], [TESTS])
     assert r.returncode == 2 and "has no 'nope'" in r.stderr
+    for args, what in ((["run", "--out", str(tmp_path / "r.txt")], "--out"),
+                       (["run", "--junit", str(tmp_path)], "--junit"),
+                       (["run", "--workers", "0"], "--workers"),
+                       (["bless", "--out", str(tmp_path)], "--out")):
+        r = _cli(args, [TESTS])  # refused before anything runs
+        assert r.returncode == 2 and r.stderr.count("\n") == 1 and what in r.stderr, r.stderr
 
 
 def test_shipped_default_suite_loads() -> None:

@@ -76,15 +76,22 @@ def main(args: argparse.Namespace) -> int:
     from bench.regress.junit import write_junit
     from bench.regress.run import false_alarm_table, read_json, summary_text, write_json
     from bench.regress.suite import load
-    from f2f.errors import InvalidNameError
+    from f2f.errors import InvalidNameError, InvalidParameterError
+    from f2f.paths import output_file
 
     if args.action == "false-alarms":
         print("\n".join(false_alarm_table(load(args.suite))))
         return 0
+    if args.workers < 1:
+        raise InvalidParameterError(f"--workers must be at least 1, got {args.workers}")
     if args.action == "run":
         bad = sorted(set(args.warn) - set(CHECKS))
         if bad:
             raise InvalidNameError(f"--warn {bad}: unknown check; valid: {list(CHECKS)}")
+        if args.out:
+            output_file(args.out, "--out", (".json",))
+        if args.junit:
+            output_file(args.junit, "--junit", (".xml",))
         base = read_json(args.baseline) if args.baseline else None  # fail before running
         doc = _run_doc(args)
         print(summary_text(doc))
@@ -98,6 +105,7 @@ def main(args: argparse.Namespace) -> int:
             write_junit(args.junit, doc, report)
         return 0 if report is None else report.exit_code
     # bless
+    output_file(args.out, "--out", (".json",))
     doc = read_json(args.source, "results") if args.source else _run_doc(args)
     if not args.source:
         print(summary_text(doc))

@@ -96,6 +96,7 @@ def _callable(spec: str) -> Predictor:
 
 
 def _checkpoint(path: Path, spec: str) -> Predictor:
+    import h5py
     import torch
     from torch.utils.data import DataLoader
 
@@ -123,7 +124,8 @@ def _checkpoint(path: Path, spec: str) -> Predictor:
             with ShardWriter(f, columns(h, w, wmax), "none", "regress") as wr:
                 for r in rows:
                     wr.append(r)
-                wr.f.attrs[ATTR_CONFIG] = config_json  # Waypoints2Img reads the table height
+            with h5py.File(f, "a") as fh:
+                fh.attrs[ATTR_CONFIG] = config_json  # Waypoints2Img reads the table height
             ds = F2FDataset(f, dcfg)
             dl = DataLoader(ds, batch_size=BATCH_SIZE, collate_fn=collate)
             with torch.inference_mode():
