@@ -96,6 +96,37 @@ def split_indices(
     return Split(*(np.sort(np.concatenate(parts[k])).astype(np.int64) for k in Split._fields))
 
 
+def kfold_split(
+    labels: np.ndarray, fold: int, n_folds: int = 5, seed: int = 0, val_frac: float = 0.1
+) -> Split:
+    """Fold ``fold`` of a stratified ``n_folds``-fold split: that fold is test, ``val_frac``
+    of the rest (stratified) is validation, the remainder train.
+
+    Every fold of one (labels, n_folds, seed) partitions the same permutation, so the test
+    sets of different folds are disjoint and together cover every sample once: predictions
+    of several folds pool into one test set of distinct items. Deterministic.
+    """
+    if n_folds < 2 or not 0 <= fold < n_folds:
+        raise InvalidParameterError(f"fold {fold} of {n_folds}: need n_folds >= 2 and "
+                                    f"0 <= fold < n_folds")
+    if not 0.0 <= val_frac < 1.0:
+        raise InvalidParameterError(f"bad validation fraction {val_frac}")
+    rng = np.random.default_rng(seed)
+    labels = np.asarray(labels).astype(bool)
+    parts: dict[str, list[np.ndarray]] = {"train": [], "val": [], "test": []}
+    for cls in (False, True):
+        idx = np.flatnonzero(labels == cls)
+        idx = idx[rng.permutation(len(idx))]
+        chunks = np.array_split(idx, n_folds)
+        rest = np.concatenate([c for k, c in enumerate(chunks) if k != fold])
+        rest = rest[np.random.default_rng([seed, fold, int(cls)]).permutation(len(rest))]
+        n_val = int(round(val_frac * len(rest)))
+        parts["test"].append(chunks[fold])
+        parts["val"].append(rest[:n_val])
+        parts["train"].append(rest[n_val:])
+    return Split(*(np.sort(np.concatenate(parts[k])).astype(np.int64) for k in Split._fields))
+
+
 _SHA_CACHE: dict[tuple[str, int, int], str] = {}
 
 

@@ -6,9 +6,17 @@ Protocol: the samples are split 80/20 into train/test (stratified by label, seed
 train is held out as validation. BCE loss (plus each model's own terms), Adam with the
 paper's defaults (lr 5e-5, weight decay 1.5e-4, batch 32, 50 epochs). The epoch kept is the
 one with the best validation F1 (ties: lower validation loss); the test split is used once,
-after training, and never for any choice. Writes ``OUT/model.pt`` (the kept epoch's
-weights, full config, data hash, split), ``OUT/metrics.csv`` (per epoch) and
-``OUT/test_metrics.json``.
+after training, and never for any choice. ``fold`` >= 0 replaces the 80/20 split by fold
+``fold`` of a stratified ``n_folds``-fold split (:func:`learn.dataset.kfold_split`; the
+folds' test sets are disjoint). Writes ``OUT/model.pt`` (the kept epoch's weights, full
+config, data hash, split), ``OUT/metrics.csv`` (per epoch), ``OUT/test_metrics.json`` and
+``OUT/predictions.npz`` (validation and test rows, labels and scores, and the F1-best
+validation threshold: what a benchmark pools across runs).
+
+A model whose registry entry names a ``pretrained_by`` model (``paad_frozen``) starts from
+the run directory ``init_from`` of that model, which must have been trained on the same
+split. ``amp="bf16"`` runs the training forward and backward passes under bf16 autocast
+(CPU); validation and test are always computed in float32.
 
 AEAD: trained on clean frames of the train split only (pixel MSE); the kept epoch has the
 lowest validation reconstruction loss. Anomaly threshold, from validation data only:
@@ -44,6 +52,7 @@ from learn.dataset import (
     F2FDataset,
     collate,
     file_sha256,
+    kfold_split,
     open_dataset,
     split_indices,
 )
@@ -87,6 +96,10 @@ class TrainConfig(Checked):
     test_frac: float = 0.2
     val_frac: float = 0.1
     max_samples: int = 0  # 0: all; else a stratified subset drawn with split_seed
+    fold: int = -1  # -1: the 80/20 split; k >= 0: fold k of an n_folds split (split_seed)
+    n_folds: int = 5
+    amp: Literal["off", "bf16"] = "off"  # autocast of the training passes
+    init_from: str = ""  # run directory of the pretrained_by model (paad_frozen)
     num_workers: int = 0
     threads: int = 0  # torch CPU threads; 0: all cores
     device: str = "auto"
@@ -114,10 +127,14 @@ class TrainConfig(Checked):
                                    owner="TrainConfig")
 
 
-def model_fields(cfg: TrainConfig) -> dict[str, Any]:
-    """The model config fields implied by the data config, plus the user's overrides."""
+def model_fields(cfg: TrainConfig, n_train: int = 0) -> dict[str, Any]:
+    """The model config fields implied by the data config and the training split (models
+    take what they have a field for: PAAD's loss weight needs the batches per epoch), plus
+    the user's overrides."""
     fields: dict[str, Any] = {"height": cfg.data.height, "width": cfg.data.width,
                               "n_waypoints": cfg.data.n_waypoints}
+    if n_train > 0:
+        fields["n_train_batches"] = -(-n_train // cfg.batch_size)
     user = dict(cfg.model_fields)
     cfg_cls = entry(cfg.model).cls.config_cls  # type: ignore[attr-defined]
     valid = {f.name for f in dataclasses.fields(cfg_cls)}
@@ -145,7 +162,10 @@ def subset_indices(labels: np.ndarray, n: int, seed: int) -> np.ndarray:
 def make_split(ds: F2FDataset | ConcatF2F, cfg: TrainConfig) -> dict[str, np.ndarray]:
     """Train/val/test indices into ``ds`` (after the optional subset)."""
     base = subset_indices(ds.labels, cfg.max_samples, cfg.split_seed)
-    sp = split_indices(ds.labels[base], cfg.split_seed, cfg.test_frac, cfg.val_frac)
+    if cfg.fold >= 0:
+        sp = kfold_split(ds.labels[base], cfg.fold, cfg.n_folds, cfg.split_seed, cfg.val_frac)
+    else:
+        sp = split_indices(ds.labels[base], cfg.split_seed, cfg.test_frac, cfg.val_frac)
     return {"train": base[sp.train], "val": base[sp.val], "test": base[sp.test]}
 
 
@@ -197,8 +217,10 @@ def train(cfg: TrainConfig, data_path: str | os.PathLike[str], out: str | os.Pat
     log.info("data %s: %d samples (%d failures), sha256 %s.. (%.1fs); split %s", data_path,
              len(ds), int(ds.labels.sum()), sha[:12], time.perf_counter() - t0,
              {k: len(v) for k, v in split.items()})
-    model = build_model(cfg.model, model_fields(cfg)).to(device)
-    model = model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+    model = build_model(cfg.model, model_fields(cfg, len(split["train"])))
+    if e.pretrained_by or cfg.init_from:
+        init_from_run(model, cfg, e.pretrained_by, split)
+    model = model.to(device).to(memory_format=torch.channels_last)  # type: ignore[call-overload]
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     gen = torch.Generator().manual_seed(cfg.seed)
     dl_train = loader(ds, split["train"], cfg, True, gen)
@@ -221,10 +243,11 @@ def train(cfg: TrainConfig, data_path: str | os.PathLike[str], out: str | os.Pat
                    disable=not progress, unit="batch")
         for batch in bar:
             batch = to_device(batch, device)
-            if anomaly:
-                loss = model.loss(batch[C.KEY_CLEAN])  # type: ignore[operator]
-            else:
-                loss, _ = model.loss(batch)  # type: ignore[operator]
+            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=cfg.amp == "bf16"):
+                if anomaly:
+                    loss = model.loss(batch[C.KEY_CLEAN])  # type: ignore[operator]
+                else:
+                    loss, _ = model.loss(batch)  # type: ignore[operator]
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -275,9 +298,19 @@ def train(cfg: TrainConfig, data_path: str | os.PathLike[str], out: str | os.Pat
         result = binary_metrics(*aead_frames(clean_t, faulty_t, flags_t), threshold=thr)
         result["threshold_rule"] = cfg.threshold
         result["task"] = "anomaly detection: faulty vs clean frames"
+        preds = {"val": (split["val"], *aead_frames(clean_v, faulty_v, flags_v), flags_v),
+                 "test": (split["test"], *aead_frames(clean_t, faulty_t, flags_t), flags_t)}
+        write_predictions(out, {k: (frame_rows(i, f), y, s) for k, (i, y, s, f) in
+                                preds.items()}, thr)
     else:
         yt, pt, lt = predict_scores(model, dl_test, device)  # type: ignore[arg-type]
+        yv, pv, _ = predict_scores(model, dl_val, device)  # type: ignore[arg-type]
+        thr = best_f1_threshold(yv, pv)
+        write_predictions(out, {"val": (split["val"], yv, pv), "test": (split["test"], yt, pt)},
+                          thr)
         result = binary_metrics(yt, pt)
+        result["val_threshold"] = thr
+        result["f1_at_val_threshold"] = binary_metrics(yt, pt, threshold=thr)["f1"]
         t_idx = np.asarray(split["test"], dtype=np.int64)
         result["by_outcome"] = by_outcome(pt, ds.outcomes[t_idx], ds.failure_clean[t_idx])
         result["test_loss"] = lt
@@ -286,8 +319,59 @@ def train(cfg: TrainConfig, data_path: str | os.PathLike[str], out: str | os.Pat
                   selected_epoch=best_epoch, seed=cfg.seed, split_seed=cfg.split_seed,
                   epochs=cfg.epochs, height=cfg.data.height, width=cfg.data.width,
                   n_train=len(split["train"]), n_val=len(split["val"]),
-                  n_test=len(split["test"]))
+                  n_test=len(split["test"]), config=cfg_dict)
     (out / "test_metrics.json").write_text(json.dumps(result, indent=2))
     if dataset is None:
         ds.close()
     return result
+
+
+def frame_rows(rows: np.ndarray, flags: np.ndarray) -> np.ndarray:
+    """The dataset row of every frame of :func:`learn.scores.aead_frames` (the clean frame
+    of each row, then the faulty frame of each faulted row)."""
+    rows = np.asarray(rows, dtype=np.int64)
+    return np.concatenate([rows, rows[np.asarray(flags, dtype=bool)]])
+
+
+def write_predictions(out: Path, parts: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
+                      threshold: float) -> None:
+    """``OUT/predictions.npz``: ``<part>_index`` (dataset rows), ``<part>_label`` and
+    ``<part>_prob`` (failure probability; the AEAD's anomaly score) for val and test, and
+    ``val_threshold`` (the F1-best threshold on validation; the AEAD's calibrated one)."""
+    arrays: dict[str, np.ndarray] = {"val_threshold": np.asarray(threshold, dtype=np.float64)}
+    for part, (idx, y, score) in parts.items():
+        arrays[f"{part}_index"] = np.asarray(idx, dtype=np.int64)
+        arrays[f"{part}_label"] = np.asarray(y, dtype=np.int8)
+        arrays[f"{part}_prob"] = np.asarray(score, dtype=np.float64)
+    tmp = out / "predictions.tmp.npz"
+    np.savez_compressed(tmp, **arrays)  # type: ignore[arg-type]
+    os.replace(tmp, out / "predictions.npz")
+
+
+def init_from_run(model: torch.nn.Module, cfg: TrainConfig, pretrained_by: str,
+                  split: dict[str, np.ndarray]) -> None:
+    """Load the pretrained part of ``model`` from ``cfg.init_from`` (a run directory of the
+    ``pretrained_by`` model on the same split).
+
+    Raises:
+        InvalidParameterError: no or a foreign run, or one trained on another split.
+    """
+    from learn.checkpoint import load_checkpoint
+
+    if not pretrained_by:
+        raise InvalidParameterError(f"model {cfg.model!r} takes no pretrained weights; drop "
+                                    "init_from")
+    if not cfg.init_from:
+        raise InvalidParameterError(
+            f"model {cfg.model!r} starts from a trained {pretrained_by!r}: train that first "
+            f"on the same split and pass its run directory as init_from")
+    ck = load_checkpoint(cfg.init_from)
+    if ck.name != pretrained_by:
+        raise InvalidParameterError(f"init_from {cfg.init_from!r} holds a {ck.name!r}, not "
+                                    f"the {pretrained_by!r} that {cfg.model!r} needs")
+    theirs = ck.extra.get("split", {})
+    if any(list(theirs.get(k, [])) != split[k].tolist() for k in ("train", "val")):
+        raise InvalidParameterError(
+            f"init_from {cfg.init_from!r} was trained on another split; pretrain on the same "
+            "data, fold and split seed")
+    model.init_from(ck.model)  # type: ignore[operator]

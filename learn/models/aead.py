@@ -85,7 +85,7 @@ class AEAD(nn.Module):
 
     def loss(self, x: torch.Tensor) -> torch.Tensor:
         """Mean pixel MSE of the reconstruction."""
-        return nn.functional.mse_loss(self(x), x)
+        return nn.functional.mse_loss(self(x).float(), x)
 
     @torch.no_grad()
     def score(self, x: torch.Tensor) -> torch.Tensor:

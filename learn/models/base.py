@@ -66,7 +66,7 @@ class FailurePredictor(nn.Module):
 
     def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         """(mean BCE loss, logits) on a collated batch (on this model's device)."""
-        logits = self(*inputs_from_batch(batch))
+        logits = self(*inputs_from_batch(batch)).float()  # float32 under autocast too
         target = batch[C.KEY_LABEL].to(logits.dtype)
         return nn.functional.binary_cross_entropy_with_logits(logits, target), logits
 

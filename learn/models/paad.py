@@ -188,11 +188,11 @@ class PAAD(FailurePredictor):
 
     def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         rgb, mask, pick, place, _ = inputs_from_batch(batch)
-        logits, mu, logvar = self._predict(rgb, mask, pick, place)
+        logits, mu, logvar = (t.float() for t in self._predict(rgb, mask, pick, place))
         target = batch[C.KEY_LABEL].to(logits.dtype)
         bce = nn.functional.binary_cross_entropy_with_logits(logits, target, reduction="sum")
         z = mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
-        recon = nn.functional.mse_loss(self.svae.decode(z), mask, reduction="sum")
+        recon = nn.functional.mse_loss(self.svae.decode(z).float(), mask, reduction="sum")
         kl = -0.5 * torch.sum(1 + logvar - mu.pow(2) - logvar.exp())
         cfg = self.config
         total = cfg.recon_weight * recon + cfg.beta * kl + cfg.alpha * bce
