@@ -57,19 +57,30 @@ def _bn_stats(model: torch.nn.Module, seed: int = 0) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    torch.set_num_threads(args.threads if args.threads > 0 else (os.cpu_count() or 1))
-    cuda = torch.cuda.is_available() and not args.cpu_only
+    return time_forms(args.models, args.forms, batch_size=args.batch_size,
+                      batches=args.batches, warmup=args.warmup, budget_s=args.budget_s,
+                      height=args.height, width=args.width, threads=args.threads,
+                      compile_=args.compile, fast_mfp=args.fast_mfp, cpu_only=args.cpu_only)
+
+
+def time_forms(  # noqa: PLR0913
+    models: list[str], forms: list[str], *, batch_size: int = 64, batches: int = 100,
+    warmup: int = 1, budget_s: float = 60.0, height: int = 240, width: int = 320,
+    threads: int = 0, compile_: bool = False, fast_mfp: bool = True, cpu_only: bool = False,
+) -> dict[str, Any]:
+    """Time every model in every form on CPU (and CUDA when present); the summary."""
+    torch.set_num_threads(threads if threads > 0 else (os.cpu_count() or 1))
+    cuda = torch.cuda.is_available() and not cpu_only
     devices = ["cpu"] + (["cuda"] if cuda else [])
-    forms = [f for f in args.forms if f != "compiled"] + (["compiled"] if args.compile else [])
+    forms = [f for f in forms if f != "compiled"] + (["compiled"] if compile_ else [])
     bad = [f for f in forms if f not in FORMS]
     if bad:
         raise InvalidParameterError(f"unknown form(s) {bad}; choose from {list(FORMS)}")
-    fields = {"height": args.height, "width": args.width}
+    fields = {"height": height, "width": width}
     rows: list[dict[str, Any]] = []
     for dev in devices:
-        x = tuple(t.to(dev) for t in example_inputs(args.batch_size, args.height, args.width,
-                                                       32, seed=0))
-        for name in args.models:
+        x = tuple(t.to(dev) for t in example_inputs(batch_size, height, width, 32, seed=0))
+        for name in models:
             torch.manual_seed(0)
             model = build_model(name, fields).eval()
             _bn_stats(model)
@@ -77,7 +88,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             with torch.inference_mode():
                 ref = model(*x)
             variants = [(f, f) for f in forms]
-            if isinstance(model, MFP) and dev == "cpu" and args.fast_mfp:
+            if isinstance(model, MFP) and dev == "cpu" and fast_mfp:
                 variants.append((FAST_MFP, "fast"))
             for label, form in variants:
                 fn: Callable[[], Any]
@@ -89,21 +100,19 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 t0 = time.perf_counter()
                 with torch.inference_mode():
                     diff = float((fn() - ref).abs().max())  # also the first warm-up
-                r = time_batches(fn, args.batches, warmup=args.warmup, budget_s=args.budget_s,
-                                 device=dev)
+                r = time_batches(fn, batches, warmup=warmup, budget_s=budget_s, device=dev)
                 r.update(model=name, form=label, applied=APPLIED.get(form, "MFP-only schedule"),
                          max_abs_diff=diff, wall_s=time.perf_counter() - t0,
                          load_average_1min=os.getloadavg()[0])
                 rows.append(r)
                 log.info("%s %s %s: %.2f ms (%d batches)", name, label, dev, r["mean_ms"],
                          r["n_batches"])
-    summary: dict[str, Any] = {
-        "rows": rows, "batch_size": args.batch_size, "input": [args.height, args.width],
+    return {
+        "rows": rows, "batch_size": batch_size, "input": [height, width],
         "threads": torch.get_num_threads(), "torch": torch.__version__,
         "load_average_1_5_15": list(os.getloadavg()), "forms": forms,
         "cuda_device": torch.cuda.get_device_name() if cuda else None,
         "ratios": ratios(rows)}
-    return summary
 
 
 def ratios(rows: list[dict[str, Any]], ref: str = "mfp") -> dict[str, dict[str, float]]:
