@@ -116,11 +116,15 @@ class TrainConfig(Checked):
         "test_frac": between(0, 1, low_open=True, high_open=True),
         "val_frac": between(0, 1, low_open=True, high_open=True),
         "quantile": between(0, 1, low_open=True, high_open=True),
+        "fold": at_least(-1), "n_folds": at_least(2),
         "model_fields": ANY,  # each model's own config checks its values
     }
 
     def check(self) -> None:
         check_device(self.device, owner="TrainConfig")
+        if self.fold >= self.n_folds:
+            raise ConfigValueError("fold", self.fold, f"-1 or 0 .. n_folds - 1 (n_folds is "
+                                   f"{self.n_folds})", owner="TrainConfig")
         if self.test_frac + self.val_frac >= 1:
             raise ConfigValueError("val_frac", self.val_frac,
                                    f"test_frac + val_frac < 1 (test_frac is {self.test_frac})",
