@@ -18,6 +18,7 @@ import dataclasses
 import json
 import logging
 import multiprocessing
+import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -27,6 +28,7 @@ import numpy as np
 from tqdm import tqdm
 
 from bench.paper1.scales import Scale
+from f2f.workers import exit_with_parent
 from learn.dataset import ConcatF2F, DataConfig, F2FDataset
 from learn.models.registry import entry
 from learn.train import TrainConfig, train
@@ -169,7 +171,8 @@ def run_all(units: list[list[Job]], workers: int, progress: bool = True
             bar.set_postfix_str(f"{rows[-1]['dataset']} {rows[-1]['model']}")
     else:
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=exit_with_parent,
+                                 initargs=(os.getpid(),)) as pool:
             futures = [pool.submit(run_unit, u) for u in units]
             for fut in as_completed(futures):
                 rows = fut.result()

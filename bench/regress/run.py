@@ -32,6 +32,7 @@ from bench.regress.env import env_key, environment, timing_key
 from bench.regress.runners import TaskResult, cfg_json_key, config_json, run_task
 from bench.regress.suite import Case, Suite, split_overrides
 from f2f.errors import InvalidParameterError
+from f2f.workers import exit_with_parent
 
 log = logging.getLogger(__name__)
 
@@ -61,7 +62,8 @@ def _execute(tasks: list[tuple[Case, tuple[int, ...]]], predictor: str | None, w
                 bar.update()
             return results
         # Spawned workers: never fork a process that holds GL contexts.
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
+                                 initializer=exit_with_parent, initargs=(os.getpid(),)) as pool:
             futures = [pool.submit(run_task, c, s, predictor) for c, s in tasks]
             for f in futures:
                 f.add_done_callback(lambda _f: bar.update())
