@@ -9,7 +9,8 @@
   quadrant a Waypoints2Img dot lies, and the 10x10 px square (at 480x640) is 2.5 px wide.
   1000 samples per fault, 3 of 5 folds, 8 epochs, Adam lr 1e-3, bf16 autocast on CPU for
   every model (2.6x faster FINO-Net training, measured). Designed for <= 2 h on 2 quiet
-  cores, it needs about a day there (estimated from FINO-Net's measured epochs; docs/benchmark.md).
+  cores, it needs about a day there (estimated from FINO-Net's measured epochs,
+  docs/benchmark.md).
 - ``full``: the paper's protocol (240x320, 50 epochs, Adam lr 5e-5, weight decay 1.5e-4,
   batch 32, 2000 samples per fault, 80/20) for every model, over all 5 folds and 3 init
   seeds: a GPU machine's job (docs/benchmark.md gives the command and its expected time).
