@@ -6,8 +6,10 @@ Panda: ``sim`` takes a frame transform and builds no faults, so :func:`make_flig
 the configured fault's stream (``faults.camera_schedule``) and hands it to
 :class:`~sim.forest.flight.ForestFlight`. :func:`fly` flies a route and writes to ``out``:
 ``frames.csv`` (one row per frame: pose, failure flags and reasons, chosen primitive,
-maneuver, events), ``summary.json`` (distance, interventions by kind, maneuvers and
-recoveries, failure rate, timings), ``config.json`` (the whole SimConfig) and, with
+maneuver, events; the layout is this module's, :data:`FRAME_COLUMNS` and
+:func:`frame_row`, from the flight's :class:`~sim.forest.record.FrameRecord` log),
+``summary.json`` (distance, interventions by kind, maneuvers and recoveries, failure rate,
+timings), ``config.json`` (the whole SimConfig) and, with
 ``video``, ``flight.mp4`` from the camera with overlays (estimated points coloured by depth
 error, failure flag, mode, primitive).
 """
@@ -29,9 +31,50 @@ from sim.forest.config import SimConfig
 
 if TYPE_CHECKING:
     from sim.forest.flight import ForestFlight, Policy
+    from sim.forest.record import FrameRecord
     from sim.forest.transform import FrameTransform
 
 log = logging.getLogger(__name__)
+
+# The columns of frames.csv, in order (one row per logged frame: flight frames, and in a
+# maneuver each probe frame; see frame_row for the units and empty cells).
+FRAME_COLUMNS = (
+    "frame", "t", "x", "y", "z", "yaw", "raw_failed", "rel_error", "coverage", "n_points",
+    "reason", "render_ms", "perception_ms", "mode", "failed", "primitive", "p_collision",
+    "maneuver", "event",
+)
+
+
+def frame_row(rec: FrameRecord) -> dict[str, Any]:
+    """The ``frames.csv`` row of a flight's record, keyed by :data:`FRAME_COLUMNS`.
+
+    Times [s], positions [m] and yaw [rad] to 4 decimals, timings [ms] to 2; ``rel_error``
+    is empty with no points and ``p_collision`` empty where the planner did not choose
+    (maneuver frames, triggers); ``raw_failed`` is the frame's label, ``failed`` the flag
+    the flight acted on (with ``failure.hold_frames``; in a maneuver, the probe's label).
+    """
+    lab = rec.label
+    return dict(
+        frame=rec.frame,
+        t=round(rec.t, 4),
+        x=round(rec.x, 4),
+        y=round(rec.y, 4),
+        z=round(rec.z, 4),
+        yaw=round(rec.yaw, 4),
+        raw_failed=bool(lab.failed),
+        rel_error=round(lab.rel_error, 4) if lab.n_points else "",
+        coverage=round(lab.coverage, 4),
+        n_points=lab.n_points,
+        reason=lab.reason,
+        render_ms=round(rec.render_ms, 2),
+        perception_ms=round(rec.perception_ms, 2),
+        mode=rec.mode,
+        failed=rec.failed,
+        primitive=rec.primitive,
+        p_collision="" if rec.p_collision is None else round(rec.p_collision, 4),
+        maneuver=rec.maneuver,
+        event=rec.event,
+    )
 
 
 def fault_stream(cfg: SimConfig, seed: int) -> FrameTransform | None:
@@ -58,7 +101,8 @@ def make_flight(cfg: SimConfig, seed: int, distance: float = 100.0) -> ForestFli
 
 
 def overlay(image: np.ndarray, obs: Any, row: dict[str, Any]) -> np.ndarray:
-    """The camera frame with estimated points (green good, red bad) and a status line."""
+    """The camera frame with estimated points (green good, red bad) and a status line
+    (``row``: the frame's :func:`frame_row`)."""
     from sim.forest.failure import point_errors
 
     img = np.ascontiguousarray(image.copy())
@@ -124,8 +168,8 @@ def fly(
         writer = imageio.get_writer(str(out / "flight.mp4"), fps=cfg.camera.fps,
                                     macro_block_size=8)
 
-        def on_frame(obs: Any, row: dict[str, Any]) -> None:
-            writer.append_data(overlay(obs.image, obs, row))
+        def on_frame(obs: Any, rec: FrameRecord) -> None:
+            writer.append_data(overlay(obs.image, obs, frame_row(rec)))
 
         flight.on_frame = on_frame
     t0 = time.perf_counter()
@@ -147,10 +191,10 @@ def fly(
     n = max(flight.stats.flight_frames, 1)
     flight.stats.render_ms /= n
     flight.stats.perception_ms /= n
-    rows = flight.log
+    rows = [frame_row(r) for r in flight.log]
     if rows:
         with open(out / "frames.csv", "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w = csv.DictWriter(fh, fieldnames=FRAME_COLUMNS)
             w.writeheader()
             w.writerows(rows)
     summary = dict(

@@ -227,7 +227,7 @@ def counterfactual_frames(
         fl.restore(snap)
         probes: list[tuple[np.ndarray, np.ndarray]] = []
 
-        def on_frame(obs: Any, _row: dict[str, Any], probes: list[Any] = probes) -> None:
+        def on_frame(obs: Any, _rec: Any, probes: list[Any] = probes) -> None:
             probes.append((thumbnail(obs.image, fc.height, fc.width), labels_of(obs)))
 
         fl.on_frame = on_frame

@@ -166,7 +166,7 @@ def cfg_json_key(cfg_json: str) -> str:
 
 def run_forest(case: Case, seed: int) -> TaskResult:
     """One short flight of ``case`` from forest ``seed`` (policy none: no maneuvers)."""
-    from datagen.forest import make_flight
+    from datagen.forest import frame_row, make_flight
 
     cfg = forest_config(case)
     key = cfg_json_key(config_json(case))
@@ -178,7 +178,7 @@ def run_forest(case: Case, seed: int) -> TaskResult:
     out = TaskResult(case.name, [])
     count = [0]
 
-    def on_frame(obs: Any, row: dict[str, Any]) -> None:
+    def on_frame(obs: Any, _rec: Any) -> None:
         img.add(obs.image).add(obs.depth)
         if count[0] % FOREST_THUMB_EVERY == 0:
             out.thumbs[f"forest:{key}:{seed}:{count[0]}"] = R.thumbnail(obs.image)
@@ -196,9 +196,10 @@ def run_forest(case: Case, seed: int) -> TaskResult:
     lab = R.Hasher()
     keys = ("frame", "x", "y", "z", "yaw", "failed", "raw_failed", "reason", "rel_error",
             "coverage", "n_points", "primitive", "event")
-    for row in flight.log:
+    rows = [frame_row(r) for r in flight.log]
+    for row in rows:
         lab.add(json.dumps([row.get(k) for k in keys]))
-    failed = [int(bool(r["failed"])) for r in flight.log][case.skip:]
+    failed = [int(bool(r["failed"])) for r in rows][case.skip:]
     out.records.append({
         "seed": int(seed), "img": img.hexdigest(), "lab": lab.hexdigest(),
         "failed_frames": "".join(str(f) for f in failed),

@@ -17,88 +17,61 @@ Branching: :meth:`ForestFlight.snapshot` saves the physics with ``mj_getState`` 
 ``mjSTATE_INTEGRATION``) and the Python-side state (reference, perception buffer, RNG state,
 fault state); :meth:`ForestFlight.restore` puts both back, so a failure replays bit-exactly
 with each maneuver (:meth:`ForestFlight.counterfactual`).
+
+This module is the loop; each concept it drives has its own module, re-exported here:
+:mod:`~sim.forest.reference` (the reference path), :mod:`~sim.forest.imaging` (render,
+illumination, fault), :mod:`~sim.forest.observation` (one perceived frame),
+:mod:`~sim.forest.probe` (the two-view recovery probe), :mod:`~sim.forest.safety` (crash,
+trunk clearance, where to resume), :mod:`~sim.forest.snapshot` (branching),
+:mod:`~sim.forest.recovery` (flying and judging maneuvers) and :mod:`~sim.forest.record`
+(per-frame records and totals; ``frames.csv`` is written by :func:`datagen.forest.fly`).
 """
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import logging
 import math
-import time
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Any, NamedTuple
 
-import cv2
 import numpy as np
 
 from sim._mujoco import mujoco
 from sim.errors import InvalidParameterError
 from sim.forest import constants as C
 from sim.forest import failure as F
-from sim.forest import maneuvers as M
-from sim.forest.camera import CameraPose, ForestCamera
+from sim.forest import probe as P
+from sim.forest import recovery as R
+from sim.forest import safety as S
+from sim.forest import snapshot as B
+from sim.forest.camera import ForestCamera
 from sim.forest.config import SimConfig
 from sim.forest.forest import Forest, build_forest, sun_direction
-from sim.forest.illumination import apply_illumination, sun_pixel, sun_visibility
-from sim.forest.perception import DepthEstimate, DepthFromMotion
+from sim.forest.imaging import ImagePipeline
+from sim.forest.observation import Observation, observe
+from sim.forest.perception import DepthFromMotion
 from sim.forest.planner import PrimitivePlanner
 from sim.forest.quadrotor import Quadrotor, Reference, yaw_of
+from sim.forest.record import FlightStats, FrameRecord, Mode
+from sim.forest.recovery import ManeuverResult
+from sim.forest.reference import ReferencePath
+from sim.forest.snapshot import STATE_SPEC, Snapshot
 from sim.forest.transform import FrameTransform
 
+__all__ = [
+    "STATE_SPEC",
+    "FlightStats",
+    "ForestFlight",
+    "FrameRecord",
+    "ManeuverResult",
+    "Observation",
+    "Policy",
+    "Snapshot",
+    "fixed_policy",
+    "random_policy",
+]
+
 log = logging.getLogger(__name__)
-
-STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
-
-
-class Observation(NamedTuple):
-    image: np.ndarray  # (h, w, 3) uint8, what the camera delivers (illumination, fault)
-    depth: np.ndarray  # (h, w) float32 true z-depth [m]
-    pose: CameraPose
-    estimate: DepthEstimate
-    label: F.FailureLabel
-    render_ms: float
-    perception_ms: float
-
-
-class ManeuverResult(NamedTuple):
-    name: str
-    recovered: bool
-    recovery_frame: int  # frames into the maneuver of the first successful probe (-1: none)
-    frames: int  # frames flown
-    crashed: bool
-    labels: tuple[F.FailureLabel, ...]  # one per probe
-
-
-class Snapshot(NamedTuple):
-    mj: np.ndarray  # mj_getState(..., mjSTATE_INTEGRATION)
-    py: dict[str, Any]
-
-
-@dataclass
-class FlightStats:
-    frames: int = 0
-    flight_frames: int = 0
-    failed_frames: int = 0
-    distance: float = 0.0  # flown in flight mode [m]
-    maneuvers: int = 0
-    recovered: int = 0
-    interventions: int = 0
-    crashes: int = 0
-    too_close: int = 0
-    failed_recoveries: int = 0  # interventions from successive failed recoveries
-    wall_s: float = 0.0
-    render_ms: float = 0.0  # mean
-    perception_ms: float = 0.0  # mean
-
-    def as_dict(self) -> dict[str, float]:
-        d = dataclasses.asdict(self)
-        d["distance_per_intervention"] = self.distance / max(self.interventions, 1)
-        d["failure_rate"] = self.failed_frames / max(self.frames, 1)
-        d["recovery_rate"] = self.recovered / max(self.maneuvers, 1)
-        return d
-
 
 Policy = Callable[["ForestFlight", Observation], str]
 
@@ -144,27 +117,61 @@ class ForestFlight:
         self.frame_dt = self.steps_per_frame * self.dt
         self.to_sun = -sun_direction(fcfg.sun_azimuth, fcfg.sun_elevation)
         self.far = float(self.model.vis.map.zfar * self.model.stat.extent)
+        self.images = ImagePipeline(
+            self.camera, cfg.illumination, self.to_sun, self.far, self.rng, frame_transform
+        )
         self.state_size = mujoco.mj_stateSize(self.model, STATE_SPEC)
         self.frame = 0
         self.memory: list[np.ndarray] = []  # estimated world points of recent frames
         self.stats = FlightStats()
-        self.log: list[dict[str, Any]] = []
-        self.on_frame: Callable[[Observation, dict[str, Any]], None] | None = None
+        self.log: list[FrameRecord] = []
+        self.on_frame: Callable[[Observation, FrameRecord], None] | None = None
+        self.reference = ReferencePath(np.zeros(3), 0.0)
         self.place(np.array([0.0, 0.0, cfg.flight.altitude]), 0.0)
 
     # -- placement and reference ---------------------------------------------------------
     def place(self, pos: np.ndarray, yaw: float) -> None:
         """Hover at ``pos``/``yaw`` with a fresh perception buffer and reference."""
         self.quad.place(self.data, pos, yaw)
-        self.ref_pos = np.asarray(pos, float).copy()
-        self.ref_heading = float(yaw)
-        self.ref_speed = 0.0
-        self.kappa = 0.0
+        self.reference.reset(pos, yaw)
         self.fail_streak = 0
         self.failed_in_row = 0
         self.since_resume = 0
         self.perception.reset()
         self.memory = []
+
+    # The reference path's state, as attributes of the flight (callers set them on resume).
+    @property
+    def ref_pos(self) -> np.ndarray:
+        return self.reference.pos
+
+    @ref_pos.setter
+    def ref_pos(self, pos: np.ndarray) -> None:
+        self.reference.pos = pos
+
+    @property
+    def ref_heading(self) -> float:
+        return self.reference.heading
+
+    @ref_heading.setter
+    def ref_heading(self, heading: float) -> None:
+        self.reference.heading = heading
+
+    @property
+    def ref_speed(self) -> float:
+        return self.reference.speed
+
+    @ref_speed.setter
+    def ref_speed(self, speed: float) -> None:
+        self.reference.speed = speed
+
+    @property
+    def kappa(self) -> float:
+        return self.reference.kappa
+
+    @kappa.setter
+    def kappa(self, kappa: float) -> None:
+        self.reference.kappa = kappa
 
     def pos(self) -> np.ndarray:
         return self.data.qpos[self.quad.qadr : self.quad.qadr + 3].copy()
@@ -173,93 +180,19 @@ class ForestFlight:
         return yaw_of(self.quad.state(self.data)[2])
 
     def _fly_reference(self) -> Reference:
-        fl = self.cfg.flight
-        accel = 1.5  # speed ramp after a hover [m/s^2]
-        v_prev = self.ref_speed
-        v = min(fl.speed, v_prev + accel * self.dt)
-        self.ref_speed = v
-        self.ref_heading += self.kappa * v * self.dt
-        c, s = math.cos(self.ref_heading), math.sin(self.ref_heading)
-        self.ref_pos = self.ref_pos + v * self.dt * np.array([c, s, 0.0])
-        self.ref_pos[2] = fl.altitude
-        vel = v * np.array([c, s, 0.0])
-        acc = v * v * self.kappa * np.array([-s, c, 0.0]) + (v - v_prev) / self.dt * np.array(
-            [c, s, 0.0]
-        )
-        yaw, rate, yacc = self.ref_heading, self.kappa * v, 0.0
-        if fl.yaw_weave_deg > 0:
-            A = math.radians(fl.yaw_weave_deg)
-            w = 2 * math.pi / fl.yaw_weave_period
-            t = self.data.time
-            yaw += A * math.sin(w * t)
-            rate += A * w * math.cos(w * t)
-            yacc = -A * w * w * math.sin(w * t)
-        return Reference(self.ref_pos.copy(), vel, acc, yaw, rate, yacc)
+        return self.reference.advance(self.cfg.flight, self.dt, self.data.time)
 
     # -- perception ------------------------------------------------------------------------
-    def _image(
-        self,
-        rgb: np.ndarray,
-        depth: np.ndarray,
-        pose: CameraPose,
-        gyro: np.ndarray,
-        ahead_s: float = 0.0,
-    ) -> np.ndarray:
-        """The camera's frame: illumination effects, then the scheduled fault at the frame
-        time (``ahead_s`` later for a probe view, so that it gets its own noise)."""
-        il = self.cfg.illumination
-        px = sun_pixel(pose, self.camera.K, self.to_sun)
-        vis = sun_visibility(depth, px, self.far, radius=int(0.08 * depth.shape[1]))
-        f = self.camera.K[0, 0]
-        motion = (f * gyro[2] * il.exposure_s, f * gyro[1] * il.exposure_s)
-        img = apply_illumination(rgb, il, self.rng, sun_px=px, sun_visible=vis, motion_px=motion)
-        if self.frame_transform is None:
-            return img
-        return np.asarray(self.frame_transform(img, float(self.data.time) + ahead_s), np.uint8)
-
-    def _render(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray, CameraPose, float]:
-        t0 = time.perf_counter()
-        rgb, depth = self.camera.render(data)
-        assert depth is not None
-        return rgb, depth, self.camera.pose(data), (time.perf_counter() - t0) * 1e3
-
     def observe(self) -> Observation:
         """Render, post-process, estimate depth and label failure at the current state."""
-        mujoco.mj_kinematics(self.model, self.data)
-        mujoco.mj_camlight(self.model, self.data)
-        rgb, depth, pose, render_ms = self._render(self.data)
-        gyro = self.quad.state(self.data)[3]
-        img = self._image(rgb, depth, pose, gyro)
-        t0 = time.perf_counter()
-        gray = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
-        est = self.perception.update(gray, pose, self.rng)
-        perception_ms = (time.perf_counter() - t0) * 1e3
-        lab = F.label(est, depth, self.cfg.failure)
-        return Observation(img, depth, pose, est, lab, render_ms, perception_ms)
+        return observe(self.model, self.data, self.quad, self.images, self.perception,
+                       self.rng, self.cfg.failure)
 
     def probe(self) -> tuple[F.FailureLabel, Observation]:
         """Judge perception here: current view vs. one ``probe_baseline`` ahead (see module)."""
-        mujoco.mj_kinematics(self.model, self.data)
-        mujoco.mj_camlight(self.model, self.data)
-        rgb, depth, pose, render_ms = self._render(self.data)
-        gyro = self.quad.state(self.data)[3]
-        img = self._image(rgb, depth, pose, gyro)
-        pd = self.probe_data
-        pd.qpos[:] = self.data.qpos
-        yaw = self.yaw()
-        b = self.cfg.maneuver.probe_baseline
-        pd.qpos[self.quad.qadr : self.quad.qadr + 2] += b * np.array([math.cos(yaw), math.sin(yaw)])
-        mujoco.mj_kinematics(self.model, pd)
-        mujoco.mj_camlight(self.model, pd)
-        rgb2, depth2, pose2, _ = self._render(pd)
-        img2 = self._image(rgb2, depth2, pose2, gyro, ahead_s=b / self.cfg.flight.speed)
-        t0 = time.perf_counter()
-        g1 = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
-        g2 = cv2.cvtColor(img2, cv2.COLOR_RGB2GRAY)
-        est = self.perception.pair(g1, pose, g2, pose2, rng=self.rng)
-        perception_ms = (time.perf_counter() - t0) * 1e3
-        lab = F.label(est, depth2, self.cfg.failure)
-        return lab, Observation(img, depth, pose, est, lab, render_ms, perception_ms)
+        return P.probe(self.model, self.data, self.probe_data, self.quad, self.images,
+                       self.perception, self.rng, self.cfg.failure,
+                       self.cfg.maneuver.probe_baseline, self.cfg.flight.speed)
 
     def obstacle_points(self, obs: Observation) -> np.ndarray:
         """World points the planner treats as obstacles (estimated, or true in survey mode)."""
@@ -277,136 +210,72 @@ class ForestFlight:
 
     # -- safety ----------------------------------------------------------------------------
     def crashed(self) -> bool:
-        d = self.data
-        body = self.model.geom_bodyid
-        for i in range(d.ncon):
-            c = d.contact[i]
-            if body[c.geom1] == self.quad.body_id or body[c.geom2] == self.quad.body_id:
-                return True
-        return False
+        return S.crashed(self.model, self.data, self.quad.body_id)
 
     def trunk_clearance(self) -> float:
         """Horizontal distance from the body centre to the nearest trunk surface [m]."""
-        tr = self.forest.trunks
-        if len(tr) == 0:
-            return math.inf
-        p = self.pos()
-        return float(np.min(np.hypot(tr[:, 0] - p[0], tr[:, 1] - p[1]) - tr[:, 2]))
+        return S.trunk_clearance(self.forest.trunks, self.pos())
 
     def clear_spot(self, x: float, y_near: float, clearance: float = 1.0) -> np.ndarray:
         """A point at x (or a little farther) with ``clearance`` from every trunk, near y."""
-        tr = self.forest.trunks
-        half = self.cfg.forest.width / 2.0 - 2.0
-        for dx in np.arange(0.0, 10.0, 0.5):
-            ys = np.linspace(-half, half, 81)
-            ys = ys[np.argsort(np.abs(ys - y_near))]
-            for y in ys:
-                d = np.hypot(tr[:, 0] - (x + dx), tr[:, 1] - y) - tr[:, 2]
-                if len(tr) == 0 or d.min() > clearance:
-                    return np.array([x + dx, y, self.cfg.flight.altitude])
-        return np.array([x, 0.0, self.cfg.flight.altitude])
+        return S.clear_spot(self.forest.trunks, self.cfg.forest.width / 2.0 - 2.0,
+                            self.cfg.flight.altitude, x, y_near, clearance)
 
     # -- branching -------------------------------------------------------------------------
     def snapshot(self) -> Snapshot:
-        st = np.empty(self.state_size)
-        mujoco.mj_getState(self.model, self.data, st, STATE_SPEC)
-        py = dict(
-            ref=(self.ref_pos.copy(), self.ref_heading, self.ref_speed, self.kappa),
-            counters=(self.fail_streak, self.failed_in_row, self.since_resume, self.frame),
-            perception=self.perception.get_state(),
-            monitor=self.monitor.get_state(),
-            rng=copy.deepcopy(self.rng.bit_generator.state),
-            faults=None if self.frame_transform is None else self.frame_transform.get_state(),
-            memory=list(self.memory),
-        )
-        return Snapshot(st, py)
+        return B.snapshot(self)
 
     def restore(self, snap: Snapshot) -> None:
-        mujoco.mj_setState(self.model, self.data, snap.mj, STATE_SPEC)
-        mujoco.mj_forward(self.model, self.data)
-        p = snap.py
-        pos, self.ref_heading, self.ref_speed, self.kappa = p["ref"]
-        self.ref_pos = pos.copy()
-        self.fail_streak, self.failed_in_row, self.since_resume, self.frame = p["counters"]
-        self.perception.set_state(p["perception"])
-        self.monitor.set_state(p["monitor"])
-        self.rng.bit_generator.state = copy.deepcopy(p["rng"])
-        if self.frame_transform is not None and p["faults"] is not None:
-            self.frame_transform.set_state(p["faults"])
-        self.memory = list(p["memory"])
+        B.restore(self, snap)
 
     # -- maneuvers -------------------------------------------------------------------------
     def run_maneuver(
         self, name: str, stop_on_recovery: bool = False, record: bool = False
     ) -> ManeuverResult:
         """Fly maneuver ``name`` from the current state; judge recovery by probes during it."""
-        mc = self.cfg.maneuver
-        start = self.pos()
-        start_yaw = self.yaw()
-        n = int(round(M.total_duration(mc) / self.frame_dt))
-        first_judged = int(round(mc.hover_before / self.frame_dt))
-        labels: list[F.FailureLabel] = []
-        recovery = -1
-        crashed = False
-        for k in range(n):
-            if k >= first_judged and (k - first_judged) % mc.probe_every == 0:
-                lab, obs = self.probe()
-                labels.append(lab)
-                if recovery < 0 and not lab.failed:
-                    recovery = k
-                if record:
-                    self._record(obs, mode="maneuver", maneuver=name, failed=lab.failed)
-                if stop_on_recovery and recovery >= 0:
-                    return ManeuverResult(name, True, recovery, k + 1, crashed, tuple(labels))
-            for _ in range(self.steps_per_frame):
-                t = (k * self.steps_per_frame + _) * self.dt
-                ref = M.reference(name, t, start, start_yaw, mc)  # type: ignore[arg-type]
-                self.quad.step(self.data, ref)
-            self.frame += 1
-            if self.crashed():
-                crashed = True
-                break
-        return ManeuverResult(name, recovery >= 0, recovery, k + 1, crashed, tuple(labels))
+        return R.run_maneuver(self, name, stop_on_recovery=stop_on_recovery, record=record)
 
     def counterfactual(
         self, snap: Snapshot, names: tuple[str, ...] = C.MANEUVERS, stop_on_recovery: bool = True
     ) -> dict[str, ManeuverResult]:
         """Replay every maneuver from ``snap``; the state is restored to ``snap`` afterwards."""
-        out = {}
-        for name in names:
-            self.restore(snap)
-            out[name] = self.run_maneuver(name, stop_on_recovery=stop_on_recovery)
-        self.restore(snap)
-        return out
+        return R.counterfactual(self, snap, names, stop_on_recovery=stop_on_recovery)
 
     # -- flight ----------------------------------------------------------------------------
-    def _record(self, obs: Observation, **extra: Any) -> None:
+    def log_frame(
+        self,
+        obs: Observation,
+        *,
+        mode: Mode = "fly",
+        failed: bool | None = None,
+        primitive: int = -1,
+        p_collision: float | None = None,
+        maneuver: str = "",
+        event: str = "",
+    ) -> None:
+        """Append this frame's :class:`FrameRecord` to ``log`` and pass it to ``on_frame``
+        (``failed``: the flag acted on; None: the frame's own label)."""
         p = self.pos()
-        row: dict[str, Any] = dict(
+        rec = FrameRecord(
             frame=self.frame,
-            t=round(float(self.data.time), 4),
-            x=round(float(p[0]), 4),
-            y=round(float(p[1]), 4),
-            z=round(float(p[2]), 4),
-            yaw=round(self.yaw(), 4),
-            raw_failed=bool(obs.label.failed),
-            rel_error=round(obs.label.rel_error, 4) if obs.label.n_points else "",
-            coverage=round(obs.label.coverage, 4),
-            n_points=obs.label.n_points,
-            reason=obs.label.reason,
-            render_ms=round(obs.render_ms, 2),
-            perception_ms=round(obs.perception_ms, 2),
-            mode="fly",
-            failed=bool(obs.label.failed),
-            primitive=-1,
-            p_collision="",
-            maneuver="",
-            event="",
+            t=float(self.data.time),
+            x=float(p[0]),
+            y=float(p[1]),
+            z=float(p[2]),
+            yaw=self.yaw(),
+            label=obs.label,
+            render_ms=obs.render_ms,
+            perception_ms=obs.perception_ms,
+            mode=mode,
+            failed=bool(obs.label.failed) if failed is None else failed,
+            primitive=primitive,
+            p_collision=p_collision,
+            maneuver=maneuver,
+            event=event,
         )
-        row.update(extra)
-        self.log.append(row)
+        self.log.append(rec)
         if self.on_frame is not None:
-            self.on_frame(obs, row)
+            self.on_frame(obs, rec)
 
     def fly_frame(self, obs: Observation) -> tuple[int, float]:
         """Plan with this frame's observation and track the chosen primitive for one frame."""
@@ -458,7 +327,7 @@ class ForestFlight:
         if trigger:
             assert policy is not None
             if record:
-                self._record(obs, failed=failed, event="failure")
+                self.log_frame(obs, failed=failed, event="failure")
             while True:
                 name = policy(self, obs)
                 res = self.run_maneuver(name, record=record)
@@ -487,7 +356,7 @@ class ForestFlight:
         elif self.trunk_clearance() < fl.safety_distance:
             event = "too_close"
         if record:
-            self._record(obs, failed=failed, primitive=prim, p_collision=round(pc, 4), event=event)
+            self.log_frame(obs, failed=failed, primitive=prim, p_collision=pc, event=event)
         if event:
             self.intervene(event)
         return obs

@@ -1,0 +1,65 @@
+"""The camera's image pipeline: render RGB and true depth, then the illumination model, then
+the caller's camera fault at the stream time.
+
+:class:`ImagePipeline` turns a MuJoCo state into the frame the camera delivers. The
+illumination model (:mod:`sim.forest.illumination`) draws from the flight's generator, so a
+pipeline shares the flight's ``rng``; the fault is the flight's ``frame_transform``
+(:mod:`sim.forest.transform`; ``sim`` builds none).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from sim._mujoco import mujoco
+from sim.forest.camera import CameraPose, ForestCamera
+from sim.forest.config import IlluminationConfig
+from sim.forest.illumination import apply_illumination, sun_pixel, sun_visibility
+from sim.forest.transform import FrameTransform
+
+
+class ImagePipeline:
+    """Render, illuminate and fault one camera frame (see module docstring)."""
+
+    def __init__(
+        self,
+        camera: ForestCamera,
+        cfg: IlluminationConfig,
+        to_sun: np.ndarray,
+        far: float,
+        rng: np.random.Generator,
+        frame_transform: FrameTransform | None,
+    ) -> None:
+        """``to_sun``: (3,) unit vector towards the sun (world); ``far``: the far clip [m]."""
+        self.camera = camera
+        self.cfg = cfg
+        self.to_sun = to_sun
+        self.far = far
+        self.rng = rng
+        self.frame_transform = frame_transform
+
+    def render(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray, CameraPose, float]:
+        """(rgb (h, w, 3) uint8, true z-depth (h, w) [m], camera pose, render time [ms])."""
+        t0 = time.perf_counter()
+        rgb, depth = self.camera.render(data)
+        assert depth is not None
+        return rgb, depth, self.camera.pose(data), (time.perf_counter() - t0) * 1e3
+
+    def frame(
+        self, rgb: np.ndarray, depth: np.ndarray, pose: CameraPose, gyro: np.ndarray, t: float
+    ) -> np.ndarray:
+        """The camera's frame: illumination effects (sun glare where the sun is visible,
+        motion blur from the body rate ``gyro`` [rad/s]), then the fault at stream time
+        ``t`` [s]."""
+        il = self.cfg
+        K = self.camera.K
+        px = sun_pixel(pose, K, self.to_sun)
+        vis = sun_visibility(depth, px, self.far, radius=int(0.08 * depth.shape[1]))
+        f = K[0, 0]
+        motion = (f * gyro[2] * il.exposure_s, f * gyro[1] * il.exposure_s)
+        img = apply_illumination(rgb, il, self.rng, sun_px=px, sun_visible=vis, motion_px=motion)
+        if self.frame_transform is None:
+            return img
+        return np.asarray(self.frame_transform(img, t), np.uint8)

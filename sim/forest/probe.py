@@ -1,0 +1,64 @@
+"""The recovery probe: judge perception at a state as the flight would.
+
+Hovering gives no parallax (the vehicle's own motion cannot judge the view), so
+:func:`probe` pairs the current view with one rendered ``baseline`` meters ahead along the
+heading, in a second ``MjData``, estimates depth from the pair and labels it against the
+true depth of the view ahead. The view ahead gets the fault ``baseline / speed`` seconds
+later in the stream, so that it gets its own noise.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import cv2
+import numpy as np
+
+from sim._mujoco import mujoco
+from sim.forest import failure as F
+from sim.forest.config import FailureConfig
+from sim.forest.imaging import ImagePipeline
+from sim.forest.observation import Observation
+from sim.forest.perception import DepthFromMotion
+from sim.forest.quadrotor import Quadrotor, yaw_of
+
+
+def probe(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    probe_data: mujoco.MjData,
+    quad: Quadrotor,
+    images: ImagePipeline,
+    perception: DepthFromMotion,
+    rng: np.random.Generator,
+    cfg: FailureConfig,
+    baseline: float,
+    speed: float,
+) -> tuple[F.FailureLabel, Observation]:
+    """(label, observation of the current view) at ``data``; ``probe_data`` is scratch.
+
+    ``baseline`` [m]: how far ahead the second view is; ``speed`` [m/s]: the flight speed
+    that puts it ``baseline / speed`` later in the fault stream.
+    """
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_camlight(model, data)
+    rgb, depth, pose, render_ms = images.render(data)
+    state = quad.state(data)
+    gyro = state[3]
+    img = images.frame(rgb, depth, pose, gyro, float(data.time))
+    pd = probe_data
+    pd.qpos[:] = data.qpos
+    yaw = yaw_of(state[2])
+    pd.qpos[quad.qadr : quad.qadr + 2] += baseline * np.array([math.cos(yaw), math.sin(yaw)])
+    mujoco.mj_kinematics(model, pd)
+    mujoco.mj_camlight(model, pd)
+    rgb2, depth2, pose2, _ = images.render(pd)
+    img2 = images.frame(rgb2, depth2, pose2, gyro, float(data.time) + baseline / speed)
+    t0 = time.perf_counter()
+    g1 = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+    g2 = cv2.cvtColor(img2, cv2.COLOR_RGB2GRAY)
+    est = perception.pair(g1, pose, g2, pose2, rng=rng)
+    perception_ms = (time.perf_counter() - t0) * 1e3
+    lab = F.label(est, depth2, cfg)
+    return lab, Observation(img, depth, pose, est, lab, render_ms, perception_ms)

@@ -1,0 +1,79 @@
+"""Flying a recovery maneuver and judging it: :func:`run_maneuver` and
+:func:`counterfactual`.
+
+A maneuver (:mod:`sim.forest.maneuvers`: its reference, hovers included) is tracked frame by
+frame; from the end of the first hover, every ``probe_every`` frames a probe
+(:mod:`sim.forest.probe`) judges the view. The maneuver has *recovered* when perception
+succeeds at any probe during it; a contact on the vehicle ends it as crashed.
+:func:`counterfactual` replays every maneuver from one :class:`~sim.forest.snapshot.Snapshot`.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, NamedTuple
+
+from sim.forest import constants as C
+from sim.forest import failure as F
+from sim.forest import maneuvers as M
+from sim.forest.snapshot import Snapshot
+
+if TYPE_CHECKING:
+    from sim.forest.flight import ForestFlight
+
+
+class ManeuverResult(NamedTuple):
+    name: str
+    recovered: bool
+    recovery_frame: int  # frames into the maneuver of the first successful probe (-1: none)
+    frames: int  # frames flown
+    crashed: bool
+    labels: tuple[F.FailureLabel, ...]  # one per probe
+
+
+def run_maneuver(
+    fl: ForestFlight, name: str, stop_on_recovery: bool = False, record: bool = False
+) -> ManeuverResult:
+    """Fly maneuver ``name`` from the current state of ``fl``; judge recovery by probes
+    during it (``record``: log each probe frame, mode ``maneuver``)."""
+    mc = fl.cfg.maneuver
+    start = fl.pos()
+    start_yaw = fl.yaw()
+    n = int(round(M.total_duration(mc) / fl.frame_dt))
+    first_judged = int(round(mc.hover_before / fl.frame_dt))
+    labels: list[F.FailureLabel] = []
+    recovery = -1
+    crashed = False
+    for k in range(n):
+        if k >= first_judged and (k - first_judged) % mc.probe_every == 0:
+            lab, obs = fl.probe()
+            labels.append(lab)
+            if recovery < 0 and not lab.failed:
+                recovery = k
+            if record:
+                fl.log_frame(obs, mode="maneuver", maneuver=name, failed=lab.failed)
+            if stop_on_recovery and recovery >= 0:
+                return ManeuverResult(name, True, recovery, k + 1, crashed, tuple(labels))
+        for _ in range(fl.steps_per_frame):
+            t = (k * fl.steps_per_frame + _) * fl.dt
+            ref = M.reference(name, t, start, start_yaw, mc)  # type: ignore[arg-type]
+            fl.quad.step(fl.data, ref)
+        fl.frame += 1
+        if fl.crashed():
+            crashed = True
+            break
+    return ManeuverResult(name, recovery >= 0, recovery, k + 1, crashed, tuple(labels))
+
+
+def counterfactual(
+    fl: ForestFlight,
+    snap: Snapshot,
+    names: tuple[str, ...] = C.MANEUVERS,
+    stop_on_recovery: bool = True,
+) -> dict[str, ManeuverResult]:
+    """Replay every maneuver from ``snap``; ``fl`` is restored to ``snap`` afterwards."""
+    out = {}
+    for name in names:
+        fl.restore(snap)
+        out[name] = run_maneuver(fl, name, stop_on_recovery=stop_on_recovery)
+    fl.restore(snap)
+    return out
