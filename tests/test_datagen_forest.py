@@ -99,6 +99,24 @@ def test_failure_sample_row_matches_its_columns_and_reproduces() -> None:
             assert np.array_equal(np.asarray(row[c.name]), np.asarray(again[c.name])), c.name
 
 
+def test_frame_row_rounds_and_leaves_cells_empty_where_a_field_does_not_apply() -> None:
+    from datagen.forest import FRAME_COLUMNS, frame_row
+    from sim.forest.failure import FailureLabel
+    from sim.forest.record import FrameRecord
+
+    lab = FailureLabel(True, float("nan"), 0.123456, 0, "points")
+    rec = FrameRecord(7, 0.4375001, 1.234567, -2.0, 1.5, 0.333333, lab, 3.14159, 2.71828,
+                      "maneuver", False, maneuver="rotate_left")
+    row = frame_row(rec)
+    assert tuple(row) == FRAME_COLUMNS
+    assert row["t"] == 0.4375 and row["x"] == 1.2346 and row["render_ms"] == 3.14
+    assert row["rel_error"] == "" and row["p_collision"] == "" and row["primitive"] == -1
+    assert row["raw_failed"] is True and row["failed"] is False and row["reason"] == "points"
+    flown = frame_row(rec._replace(label=lab._replace(rel_error=0.061234, n_points=40),
+                                   mode="fly", p_collision=0.123456, primitive=3))
+    assert flown["rel_error"] == 0.0612 and flown["p_collision"] == 0.1235
+
+
 def test_recorded_flight_row_matches_its_columns() -> None:
     fc = FramesConfig(seconds=1.0)
     row = fly_frames(3, 0, fc, BASE)

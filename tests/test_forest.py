@@ -219,9 +219,10 @@ def test_fly_cli_writes_logs(tmp_path):
     assert fly.main(args) == 0
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["frames"] >= 1 and "interventions" in s
+    from datagen.forest import FRAME_COLUMNS
+
     head = (tmp_path / "frames.csv").read_text().splitlines()[0]
-    for col in ("x", "y", "yaw", "failed", "primitive", "maneuver"):
-        assert col in head
+    assert head.split(",") == list(FRAME_COLUMNS)
     assert (tmp_path / "flight.mp4").stat().st_size > 1000
 
 
