@@ -157,6 +157,10 @@ CASES: list[tuple[list[str], str] | tuple[list[str], str, bool]] = [
     (["bench", "table1", "{data}", "--plot", "{dir}/t.txt"], "expected a file ending in .png"),
     (["bench", "gallery", "--severity", "-1", "--out", "{dir}/g.png"], "invalid choice: -1"),
     (["bench", "episode", "--json", "{nodir}/e.json"], "does not exist; create it"),
+    (["bench", "paper2", "--scale", "huge", "--out", "{dir}/p2"], "invalid choice: 'huge'"),
+    (["bench", "paper2", "--workers", "0", "--out", "{dir}/p2"], "--workers must be >= 1"),
+    (["bench", "paper2", "--data-dir", "{file}", "--out", "{dir}/p2"], "is a file"),
+    (["bench", "paper2"], "the following arguments are required: --out"),
 ]
 
 

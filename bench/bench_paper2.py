@@ -1,0 +1,68 @@
+"""The second paper's Figs. 7-8 from one command: introspection, learned failure response,
+distance between interventions (issue 16).
+
+Examples::
+
+    f2f bench paper2 --scale small --out runs/paper2_small          # <= 15 min, 2 cores
+    nice -n 10 f2f bench paper2 --scale full --workers 2 --data-dir data/paper2 \\
+        --out runs/paper2_full                                       # hours; resumable
+    f2f bench paper2 --scale full --no-generate --data-dir data/paper2 --out runs/partial
+
+Records flights on training and held-out forests and trains the introspection network on
+the first; collects failures it triggers, each replayed with all four maneuvers, on
+training and held-out forests; fits the response policies (the paper's SVM pair with the
+Platt ratio, per-maneuver classifiers, contextual bandits; random, best constant and
+oracle baselines) on the training failures and evaluates them on the held-out ones
+(Fig. 7a); learns the reactive controller by DAgger; flies the reactive, deliberative,
+deliberative + introspection (hover and wait) and deliberative + learned response systems
+through the same held-out forests (Fig. 8, Fig. 7b). Writes ``OUT/report.md`` (the
+paper's numbers beside ours, 95 % CIs, paired differences, the issue's checks),
+``OUT/results.json``, ``fig7.png``, ``fig8.png``, ``regret.png``. Datasets and models go to
+``--data-dir`` (default OUT/data) and are reused by their job keys; a killed run resumes.
+``--no-generate`` uses only the failure files already complete there (a partial
+collection: the report gives the counts).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import shlex
+import sys
+from pathlib import Path
+
+from f2f.errors import InvalidParameterError
+
+log = logging.getLogger(__name__)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scale", default="small", choices=("small", "full"))
+    parser.add_argument("--out", type=Path, required=True, help="output directory")
+    parser.add_argument("--data-dir", type=Path, default=None,
+                        help="where datasets and models are made and reused (default OUT/data)")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="processes for data generation and flights")
+    parser.add_argument("--no-generate", action="store_true",
+                        help="generate no failures: use the complete files in --data-dir")
+    parser.add_argument("--no-progress", action="store_true")
+
+
+def main(args: argparse.Namespace) -> int:
+    from bench.paper2.pipeline import run
+    from bench.paper2.scales import get_scale
+
+    scale = get_scale(args.scale)
+    if args.workers < 1:
+        raise InvalidParameterError(f"--workers must be >= 1, got {args.workers}")
+    if args.data_dir is not None and args.data_dir.exists() and not args.data_dir.is_dir():
+        raise InvalidParameterError(f"--data-dir {args.data_dir} is a file; name a directory")
+    command = ("f2f bench paper2 " + " ".join(shlex.quote(a) for a in sys.argv[3:])
+               if len(sys.argv) > 2 and sys.argv[1:3] == ["bench", "paper2"] else
+               f"f2f bench paper2 --scale {args.scale} --out {args.out}")
+    doc = run(scale, args.out, data_dir=args.data_dir, workers=args.workers,
+              progress=not args.no_progress, command=command, generate=not args.no_generate)
+    h = doc["header"]
+    print(f"report: {args.out / 'report.md'} ({h['wall_s'] / 60:.1f} min wall, "
+          f"{h['cpu_s'] / 60:.1f} min CPU)")
+    return 0

@@ -1,0 +1,158 @@
+"""The benchmark's datasets and trained models, each made once and reused by its key.
+
+A dataset file is named by its job key (``datagen.forest_jobs.json_key``: preset, n, job
+seed, the whole resolved forest config, the introspection model's SHA-256), so a rerun
+reuses a file only for the same job, and ``f2f generate``'s resume
+(``datagen.jobs.run_job``) finishes one a killed run left half done. The introspection
+model is named by the key of its training (the frame files' names, both configs): the
+failure files it triggered name its SHA-256, so they are reused only with the same model.
+Failures are collected in chunks (one file per job seed) interleaved training / held-out,
+so a collection stopped early still has both, and :func:`available_failures` reads
+whatever chunks are complete.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import json
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from bench.paper2.scales import (
+    FAIL_TEST_SEED0,
+    FAIL_TRAIN_SEED0,
+    FRAMES_SEEDS,
+    Scale,
+)
+from datagen.forest_jobs import ForestJobSpec, file_sha256, json_key, make_forest_spec
+from datagen.jobs import run_job
+from learn.forest.introspection import IntrospectionConfig, TrainConfig
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class DataFile:
+    role: str  # frames_train, frames_test, failures_train, failures_test
+    preset: str
+    seed: int
+    n: int
+    path: Path
+    key_hash: str
+    reused: bool
+    seconds: float
+
+    def as_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["path"] = str(self.path)
+        return d
+
+
+def key_hash(spec: ForestJobSpec) -> str:
+    return hashlib.sha256(json_key(spec).encode()).hexdigest()[:12]
+
+
+def file_for(data_dir: Path, spec: ForestJobSpec) -> Path:
+    return data_dir / f"forest_{spec.preset}_n{spec.n}_s{spec.seed}_{key_hash(spec)}.h5"
+
+
+def ensure(role: str, spec: ForestJobSpec, data_dir: Path, workers: int, progress: bool,
+           generate: bool = True) -> DataFile | None:
+    """The file of ``spec`` in ``data_dir``: reused when complete, else generated (resumed)
+    unless ``generate`` is False (then None)."""
+    path = file_for(data_dir, spec)
+    reused = path.is_file()
+    t0 = time.perf_counter()
+    if not reused:
+        if not generate:
+            return None
+        data_dir.mkdir(parents=True, exist_ok=True)
+        log.info("%s: generating %d samples (seed %d) into %s", role, spec.n, spec.seed, path)
+        run_job(spec, path, workers=workers, progress=progress)  # type: ignore[arg-type]
+    return DataFile(role, spec.preset, spec.seed, spec.n, path, key_hash(spec), reused,
+                    time.perf_counter() - t0)
+
+
+def frames_specs(scale: Scale) -> dict[str, ForestJobSpec]:
+    over = (*scale.sim, f"frames.seconds={scale.frames_seconds}")
+    return {role: make_forest_spec(preset="introspection", n=n, seed=seed, overrides=over)
+            for role, n, seed in (("frames_train", scale.frames_train, FRAMES_SEEDS[0]),
+                                  ("frames_test", scale.frames_test, FRAMES_SEEDS[1]))}
+
+
+def intro_configs(scale: Scale) -> tuple[IntrospectionConfig, TrainConfig]:
+    from datagen.forest_layout import LABELS
+
+    return (IntrospectionConfig(channels=scale.intro_channels, fc6=scale.intro_fc6,
+                                feat=scale.intro_feat, labels=LABELS),
+            TrainConfig(epochs=scale.intro_epochs, seed=0))
+
+
+def ensure_introspector(scale: Scale, frames_train: DataFile, data_dir: Path
+                        ) -> tuple[Path, dict[str, Any], bool]:
+    """The introspection model trained on the training flights (its file, the fit's info,
+    reused?). The trigger label is the first of ``datagen.forest_layout.LABELS``."""
+    from datagen.forest_layout import LABELS
+    from learn.forest.introspection_fit import fit_introspector, read_frames
+
+    cfg, tc = intro_configs(scale)
+    key = json.dumps({"frames": frames_train.path.name, "net": dataclasses.asdict(cfg),
+                      "train": dataclasses.asdict(tc)}, sort_keys=True)
+    path = data_dir / f"introspection_{hashlib.sha256(key.encode()).hexdigest()[:12]}.pt"
+    info_path = path.with_suffix(".json")
+    if path.is_file() and info_path.is_file():
+        return path, json.loads(info_path.read_text()), True
+    frames = read_frames([frames_train.path])
+    intro, info = fit_introspector(frames, cfg, tc, trigger=LABELS[0])
+    intro.save(path)
+    info_path.write_text(json.dumps(info, default=float))
+    return path, info, False
+
+
+def failure_spec(scale: Scale, seed: int, model: Path) -> ForestJobSpec:
+    from learn.forest.introspection import load_detector
+
+    over = (*scale.sim, f"failures.max_seconds={scale.fail_max_seconds}")
+    return make_forest_spec(preset="failures", n=scale.chunk, seed=seed, overrides=over,
+                            introspection=str(model),
+                            detector=functools.partial(load_detector, str(model)))
+
+
+def chunk_order(scale: Scale) -> list[tuple[str, int]]:
+    """(role, job seed) of every failure chunk, training and held-out interleaved in the
+    ratio of their counts (a partial collection has both)."""
+    tr = [("failures_train", FAIL_TRAIN_SEED0 + j) for j in range(scale.train_chunks)]
+    te = [("failures_test", FAIL_TEST_SEED0 + j) for j in range(scale.test_chunks)]
+    out: list[tuple[str, int]] = []
+    i = j = 0
+    while i < len(tr) or j < len(te):
+        # take from the list that is behind its share
+        if j < len(te) and (i >= len(tr) or j * len(tr) <= i * len(te)):
+            out.append(te[j])
+            j += 1
+        else:
+            out.append(tr[i])
+            i += 1
+    return out
+
+
+def ensure_failures(scale: Scale, model: Path, data_dir: Path, workers: int, progress: bool,
+                    generate: bool = True) -> list[DataFile]:
+    """Every failure chunk of ``scale`` (generated in :func:`chunk_order`), or with
+    ``generate`` False only the complete ones found."""
+    out = []
+    for role, seed in chunk_order(scale):
+        f = ensure(role, failure_spec(scale, seed, model), data_dir, workers, progress,
+                   generate)
+        if f is not None:
+            out.append(f)
+    return out
+
+
+def sha_prefix(path: Path) -> str:
+    return file_sha256(path)[:16]

@@ -1,0 +1,386 @@
+"""``f2f bench paper2`` end to end: data, introspection, policies, flights, the report.
+
+    doc = run(get_scale("small"), Path("out/paper2"))
+
+Steps (each reused when its inputs are unchanged, so a killed run resumes):
+
+1. recorded flights on training and held-out forests (``f2f generate --scene forest
+   --preset introspection``); the introspection model trained on the first
+   (:mod:`learn.forest.introspection_fit`), evaluated once on the second;
+2. failures triggered by that model, each replayed with all four maneuvers (``--preset
+   failures``), on training and on held-out forests;
+3. the response policies fitted on the training failures and evaluated on the held-out
+   ones (:func:`learn.forest.response_eval.compare`, Fig. 7a's hand-flown analogue), the
+   bandits' regret;
+4. the reactive controller learned by DAgger on its own training forests;
+5. every system of Fig. 8 flown through the same held-out forests
+   (:mod:`learn.forest.systems`), and the in-flight recovery rates (Fig. 7b);
+6. ``OUT/results.json``, ``OUT/report.md`` and the figures.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import logging
+import os
+import pickle
+import resource
+import time
+from concurrent.futures import ProcessPoolExecutor
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bench.paper2 import data as D
+from bench.paper2.scales import DAGGER_SEED, FIG8_SEED, Scale
+from datagen.errors import DatasetError
+from datagen.provenance import git_commit
+from f2f.errors import InvalidParameterError
+
+log = logging.getLogger(__name__)
+
+
+def _cpu_seconds() -> float:
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def base_config(scale: Scale) -> Any:
+    from datagen.forest_jobs import ForestDataConfig
+    from sim.config import apply_overrides
+
+    return apply_overrides(ForestDataConfig(), scale.sim).sim
+
+
+def situations(job_seed: int, n: int, scale: Scale, mixture: str = "flight"
+               ) -> list[tuple[int, Any]]:
+    """(forest seed, situation) of ``n`` forests of a job seed (the datasets' seed rule)."""
+    from datagen.forest_conditions import draw
+    from datagen.sample import sample_seed
+
+    base = base_config(scale)
+    out = []
+    for i in range(n):
+        s = sample_seed(job_seed, i)
+        out.append((s, draw(mixture, np.random.default_rng([s, 5]), base)))
+    return out
+
+
+# -- step 1: introspection ------------------------------------------------------------------
+def introspection_step(scale: Scale, data_dir: Path, workers: int, progress: bool,
+                       generate: bool) -> tuple[dict[str, D.DataFile], Path, dict[str, Any]]:
+    from learn.forest.introspection import Introspector
+    from learn.forest.introspection_fit import evaluate, read_frames
+
+    files: dict[str, D.DataFile] = {}
+    for role, spec in D.frames_specs(scale).items():
+        f = D.ensure(role, spec, data_dir, workers, progress, generate)
+        if f is None:
+            raise DatasetError(f"{role}: {D.file_for(data_dir, spec)} is missing; run without "
+                               "--no-generate to generate it")
+        files[role] = f
+    model, fit_info, reused = D.ensure_introspector(scale, files["frames_train"], data_dir)
+    ev_path = model.with_name(model.stem + f"_eval_{files['frames_test'].key_hash}.json")
+    if ev_path.is_file():
+        ev = json.loads(ev_path.read_text())
+    else:
+        ev = evaluate(Introspector.load(model), read_frames([files["frames_test"].path]))
+        ev_path.write_text(json.dumps(ev, default=float))
+    return files, model, {"fit": fit_info, "eval": ev, "model": str(model),
+                          "model_sha256": D.sha_prefix(model), "reused": reused}
+
+
+# -- step 2-3: failures and policies ----------------------------------------------------------
+def failure_counts(paths: list[Path]) -> dict[str, int]:
+    import h5py
+
+    from datagen import forest_layout as FL
+    from datagen.layout import SAMPLES
+
+    n = k = kept = frames = 0
+    for p in paths:
+        with h5py.File(p, "r") as f:
+            g = f[SAMPLES]
+            has = g[FL.HAS_FAILURE][:]
+            n += len(has)
+            k += int(has.sum())
+            frames += int(g[FL.MANEUVER_VALID][:][has].sum())
+            kept += int(g[FL.MANEUVER_KEPT][:][has].sum())
+    return {"samples": n, "failures": k, "maneuver_frames": frames, "kept_frames": kept}
+
+
+def policy_step(scale: Scale, failures: list[D.DataFile], out: Path, seed: int = 0
+                ) -> tuple[dict[str, Any], Path]:
+    from learn.forest.response_eval import compare, read_failures
+
+    tr = [f.path for f in failures if f.role == "failures_train"]
+    te = [f.path for f in failures if f.role == "failures_test"]
+    if not tr or not te:
+        raise DatasetError(f"{len(tr)} training and {len(te)} held-out failure files: both are "
+                           "needed; run without --no-generate (or let the collection go on)")
+    train, train_frames = read_failures(tr)
+    test, _ = read_failures(te)
+    res, learned = compare(train, train_frames, test, seed=seed, bandit_reps=scale.bandit_reps,
+                           grid=scale.c_grid)
+    pol = out / "learned_policy.pkl"
+    pol.write_bytes(pickle.dumps(learned))
+    res["counts"] = {"train": failure_counts(tr), "test": failure_counts(te)}
+    res["random_regret_per_step"] = float(np.mean(
+        np.concatenate([train.recovered, test.recovered]).max(1)
+        - np.concatenate([train.recovered, test.recovered]).mean(1)))
+    res["forests"] = {"train": sorted(set(train.group.tolist())),
+                      "test": sorted(set(test.group.tolist()))}
+    return res, pol
+
+
+# -- step 4: the reactive controller ------------------------------------------------------------
+def reactive_config(scale: Scale) -> Any:
+    from learn.forest.introspection import IntrospectionConfig
+    from learn.forest.reactive import ReactiveConfig
+
+    net = IntrospectionConfig(channels=scale.intro_channels, fc6=scale.intro_fc6,
+                              feat=scale.intro_feat, labels=())
+    return ReactiveConfig(net=net, epochs=scale.reactive_epochs)
+
+
+def reactive_step(scale: Scale, data_dir: Path) -> tuple[Path, dict[str, Any]]:
+    import torch
+
+    from learn.forest.systems import dagger_reactive
+    from sim.config import to_dict
+
+    cfg = reactive_config(scale)
+    key = json.dumps({"reactive": to_dict(cfg), "sim": list(scale.sim),
+                      "forests": scale.dagger_forests, "seconds": scale.dagger_seconds,
+                      "iterations": scale.dagger_iterations, "seed": DAGGER_SEED},
+                     sort_keys=True)
+    path = data_dir / f"reactive_{hashlib.sha256(key.encode()).hexdigest()[:12]}.pt"
+    if path.is_file():
+        payload = torch.load(path, map_location="cpu", weights_only=False)
+        return path, payload["info"]
+    sits = situations(DAGGER_SEED, scale.dagger_forests, scale)
+    t0 = time.perf_counter()
+    res = dagger_reactive(sits, scale.dagger_seconds, scale.dagger_iterations, cfg)
+    info = {"history": res.history, "sizes": res.sizes, "seconds": time.perf_counter() - t0,
+            "forests": [s for s, _ in sits]}
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save({"state_dict": res.net.state_dict(), "info": info}, tmp)
+    os.replace(tmp, path)
+    return path, info
+
+
+def load_reactive(scale: Scale, path: Path) -> Any:
+    import torch
+
+    from learn.forest.reactive import ReactiveNet
+
+    net = ReactiveNet(reactive_config(scale))
+    net.load_state_dict(torch.load(path, map_location="cpu", weights_only=False)["state_dict"])
+    return net.eval()
+
+
+# -- step 5: flights ---------------------------------------------------------------------------
+_PARTS: dict[str, Any] = {}
+
+
+def _parts(scale: Scale, model: str, policy: str, reactive: str) -> Any:
+    key = f"{model}|{policy}|{reactive}"
+    if key not in _PARTS:
+        from learn.forest.introspection import load_detector
+        from learn.forest.policies import choose
+        from learn.forest.systems import Components
+
+        pol = pickle.loads(Path(policy).read_bytes())
+        _PARTS[key] = Components(detector=load_detector(model),
+                                 choose_learned=lambda x: choose(pol, x),
+                                 reactive=load_reactive(scale, Path(reactive)))
+    return _PARTS[key]
+
+
+def _fly_one(job: tuple[Scale, str, int, int, str, str, str, str]) -> dict[str, Any]:
+    import torch
+
+    from learn.forest.systems import fly_system
+
+    scale, system, index, seed, model, policy, reactive, out = job
+    torch.set_num_threads(1)
+    sit = dict(situations(FIG8_SEED, index + 1, scale))[seed]
+    res = fly_system(system, sit, seed, scale.route, scale.max_seconds,
+                     _parts(scale, model, policy, reactive)).as_dict()
+    Path(out).write_text(json.dumps(res))
+    return res
+
+
+def flights_step(scale: Scale, out: Path, model: Path, policy: Path, reactive: Path,
+                 workers: int, progress: bool) -> list[dict[str, Any]]:
+    """Every system through every Fig. 8 forest; one JSON per flight under OUT/flights/,
+    named by the models' hashes (reused on a rerun)."""
+    from tqdm import tqdm
+
+    tag = hashlib.sha256("|".join(D.sha_prefix(p) for p in (model, policy, reactive)).encode()
+                         + json.dumps(dataclasses.asdict(scale), sort_keys=True).encode()
+                         ).hexdigest()[:10]
+    d = out / "flights"
+    d.mkdir(parents=True, exist_ok=True)
+    seeds = [s for s, _ in situations(FIG8_SEED, scale.fig8_forests, scale)]
+    jobs, done = [], []
+    for system in scale.systems:
+        for i, s in enumerate(seeds):
+            f = d / f"{system}_{s}_{tag}.json"
+            if f.is_file():
+                done.append(json.loads(f.read_text()))
+            else:
+                jobs.append((scale, system, i, s, str(model), str(policy), str(reactive),
+                             str(f)))
+    # longest first: the responding systems fly maneuvers
+    jobs.sort(key=lambda j: j[1] == "deliberative")
+    if jobs:
+        if workers > 1:
+            import multiprocessing
+
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(workers, mp_context=ctx) as ex:
+                for r in tqdm(ex.map(_fly_one, jobs), total=len(jobs), desc="flights",
+                              disable=not progress):
+                    done.append(r)
+        else:
+            for j in tqdm(jobs, desc="flights", disable=not progress):
+                done.append(_fly_one(j))
+    order = {s: i for i, s in enumerate(scale.systems)}
+    return sorted(done, key=lambda r: (order[r["system"]], seeds.index(r["seed"])))
+
+
+def fig8_summary(flights: list[dict[str, Any]], scale: Scale, seed: int = 0) -> dict[str, Any]:
+    """Distance per intervention per system (censored-aware, bootstrap over forests), paired
+    ratios against the learned response on the same forests, in-flight recovery rates."""
+    from learn.forest.systems import distance_per_intervention
+
+    rng = np.random.default_rng(seed)
+    by: dict[str, list[dict[str, Any]]] = {}
+    for r in flights:
+        by.setdefault(r["system"], []).append(r)
+    out: dict[str, Any] = {"systems": {}, "paired": {}, "flight_recovery": {}}
+    seeds = sorted({r["seed"] for r in flights})
+    for name, rows in by.items():
+        rows = sorted(rows, key=lambda r: r["seed"])
+        d = np.array([r["distance"] for r in rows])
+        k = np.array([r["interventions"] for r in rows])
+        s = distance_per_intervention(d, k, rng, scale.n_resamples)
+        s.update({"completed": int(sum(r["completed"] for r in rows)),
+                  "crashes": int(sum(r["crashes"] for r in rows)),
+                  "too_close": int(sum(r["too_close"] for r in rows)),
+                  "failed_recoveries": int(sum(r["failed_recoveries"] for r in rows)),
+                  "alarms": int(sum(r["alarms"] for r in rows)),
+                  "maneuvers": int(sum(r["maneuvers"] for r in rows)),
+                  "recovered": int(sum(r["recovered"] for r in rows)),
+                  "sim_s": float(sum(r["sim_s"] for r in rows)),
+                  "failed_frame_rate": float(sum(r["failed_frames"] for r in rows)
+                                             / max(sum(r["frames"] for r in rows), 1)),
+                  "wall_s": float(sum(r["wall_s"] for r in rows))})
+        out["systems"][name] = s
+        if s["maneuvers"]:
+            m = np.array([r["maneuvers"] for r in rows], float)
+            ok = np.array([r["recovered"] for r in rows], float)
+            idx = rng.integers(0, len(rows), (scale.n_resamples, len(rows)))
+            with np.errstate(invalid="ignore", divide="ignore"):
+                boot = ok[idx].sum(1) / m[idx].sum(1)
+            boot = boot[np.isfinite(boot)]
+            out["flight_recovery"][name] = {
+                "mean": float(ok.sum() / m.sum()), "lo": float(np.quantile(boot, 0.025)),
+                "hi": float(np.quantile(boot, 0.975)), "n": int(m.sum())}
+    ref = by.get("learned_response")
+    if ref is not None:
+        a = {r["seed"]: r for r in ref}
+        for name, rows in by.items():
+            if name == "learned_response":
+                continue
+            b = {r["seed"]: r for r in rows}
+            common = [s for s in seeds if s in a and s in b]
+            if not common:
+                continue
+            da = np.array([a[s]["distance"] for s in common])
+            ka = np.array([a[s]["interventions"] for s in common], float)
+            db = np.array([b[s]["distance"] for s in common])
+            kb = np.array([b[s]["interventions"] for s in common], float)
+            idx = rng.integers(0, len(common), (scale.n_resamples, len(common)))
+            # ratio of the two systems' distance per intervention (+1 intervention each:
+            # finite when a resample has none; the point estimate uses the same rule)
+            ra = da[idx].sum(1) / (ka[idx].sum(1) + 1)
+            rb = db[idx].sum(1) / (kb[idx].sum(1) + 1)
+            r = ra / np.maximum(rb, 1e-9)
+            out["paired"][f"learned_response/{name}"] = {
+                "mean": float((da.sum() / (ka.sum() + 1)) / max(db.sum() / (kb.sum() + 1), 1e-9)),
+                "lo": float(np.quantile(r, 0.025)), "hi": float(np.quantile(r, 0.975)),
+                "n": len(common), "rule": "(total distance / (interventions + 1)) ratio"}
+    return out
+
+
+# -- the whole run -------------------------------------------------------------------------------
+def check_disjoint(doc: dict[str, Any], scale: Scale) -> dict[str, Any]:
+    tr = set(doc["fig7"]["forests"]["train"])
+    te = set(doc["fig7"]["forests"]["test"])
+    f8 = {s for s, _ in situations(FIG8_SEED, scale.fig8_forests, scale)}
+    dg = set(doc["dagger"]["forests"])
+    res = {"failures_train&test": len(tr & te), "fig8&failures_train": len(f8 & tr),
+           "fig8&dagger": len(f8 & dg), "test&dagger": len(te & dg)}
+    if any(res.values()):
+        raise DatasetError(f"training and held-out forests overlap: {res}")
+    return res
+
+
+def run(scale: Scale, out: Path, *, data_dir: Path | None = None, workers: int = 1,
+        progress: bool = True, command: str = "", generate: bool = True) -> dict[str, Any]:
+    """The benchmark (module doc); returns the ``results.json`` document."""
+    from bench.paper2 import figures, report
+
+    if workers < 1:
+        raise InvalidParameterError(f"--workers must be >= 1, got {workers}")
+    out.mkdir(parents=True, exist_ok=True)
+    data_dir = data_dir or out / "data"
+    t0, c0 = time.perf_counter(), _cpu_seconds()
+    load0 = os.getloadavg()
+    started = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M:%S")
+    steps: dict[str, float] = {}
+
+    def tick(name: str, t: float) -> float:
+        now = time.perf_counter()
+        steps[name] = now - t
+        log.info("%s: %.0f s", name, now - t)
+        return now
+
+    t = time.perf_counter()
+    frames, model, intro = introspection_step(scale, data_dir, workers, progress, generate)
+    t = tick("introspection", t)
+    failures = D.ensure_failures(scale, model, data_dir, workers, progress, generate)
+    t = tick("failures", t)
+    fig7, policy = policy_step(scale, failures, out)
+    t = tick("policies", t)
+    reactive, dagger = reactive_step(scale, data_dir)
+    t = tick("reactive", t)
+    flights = flights_step(scale, out, model, policy, reactive, workers, progress)
+    t = tick("flights", t)
+    doc: dict[str, Any] = {
+        "header": {
+            "scale": scale.name, "describe": scale.describe(), "scale_config":
+            dataclasses.asdict(scale), "command": command, "commit": git_commit(),
+            "started_utc": started, "data_dir": str(data_dir), "workers": workers,
+            "nice": os.nice(0), "load_average_start": [round(x, 2) for x in load0],
+            "cpu_count": os.cpu_count(),
+            "files": [f.as_dict() for f in (*frames.values(), *failures)],
+        },
+        "introspection": intro, "fig7": fig7, "dagger": dagger, "flights": flights,
+        "fig8": fig8_summary(flights, scale),
+    }
+    doc["disjoint"] = check_disjoint(doc, scale)
+    doc["header"].update({"wall_s": time.perf_counter() - t0, "cpu_s": _cpu_seconds() - c0,
+                          "steps_s": steps,
+                          "load_average_end": [round(x, 2) for x in os.getloadavg()]})
+    figures.all_figures(doc, out)
+    (out / "results.json").write_text(json.dumps(doc, indent=1, default=float))
+    (out / "report.md").write_text(report.render(doc))
+    return doc

@@ -1,0 +1,306 @@
+"""``report.md`` from the ``results.json`` document: introspection on held-out forests,
+Fig. 7 (recovery per policy, paired differences), Fig. 8 (distance between interventions),
+the bandits' regret, the reactive controller's DAgger, and the issue's checks, each with
+its uncertainty and the paper's numbers beside."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from bench.paper2.figures import FIGURES, fig7_rows
+from bench.paper2.paper import FIG7, FIG8_LEARNED_M, FIG8_RATIO, FIG8_TEXT, LABELS
+from bench.paper2.scales import (
+    DAGGER_SEED,
+    FAIL_TEST_SEED0,
+    FAIL_TRAIN_SEED0,
+    FIG8_SEED,
+    FRAMES_SEEDS,
+)
+
+
+def pct(x: float | None) -> str:
+    return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.1f}"
+
+
+def ci(m: dict[str, Any], scale: float = 100.0, digits: int = 1) -> str:
+    def f(v: float) -> str:
+        return "inf" if not math.isfinite(v) else f"{scale * v:.{digits}f}"
+
+    return f"{f(m['mean'])} [{f(m['lo'])}, {f(m['hi'])}]"
+
+
+def header(doc: dict[str, Any]) -> list[str]:
+    h = doc["header"]
+    lines = [f"# f2f bench paper2 — scale `{h['scale']}`", "",
+             "The second paper (learned failure response for a monocular quadrotor in a "
+             "forest): introspection, Fig. 7 and Fig. 8, reproduced in simulation.", "",
+             "| | |", "|---|---|",
+             f"| command | `{h['command']}` |",
+             f"| scale | {h['describe']} |",
+             f"| commit | `{h['commit']}` |",
+             f"| started (UTC) | {h['started_utc']} |",
+             f"| wall time | {h['wall_s'] / 60:.1f} min (CPU {h['cpu_s'] / 60:.1f} min); steps "
+             + ", ".join(f"{k} {v / 60:.1f}" for k, v in h["steps_s"].items()) + " min |",
+             f"| machine | {h['cpu_count']} cores, {h['workers']} workers, nice {h['nice']}; "
+             f"load average at the start {h['load_average_start']}, at the end "
+             f"{h['load_average_end']} (shared machine: wall time scales with the load) |",
+             f"| data | `{h['data_dir']}` |"]
+    for f in h["files"]:
+        lines.append(f"| {f['role']} | `{f['path'].rsplit('/', 1)[-1]}`: {f['n']} samples, job "
+                     f"seed {f['seed']}, {'reused' if f['reused'] else 'generated'} |")
+    return lines + [""]
+
+
+def introspection(doc: dict[str, Any]) -> list[str]:
+    intro = doc["introspection"]
+    fit, ev = intro["fit"], intro["eval"]
+    lines = ["## Introspection on held-out forests", "",
+             f"Two-stream ConvNet trained from scratch on {fit['train_frames']} frames of "
+             f"{fit['train_forests']} training forests, its fc7 features into a linear SVM, "
+             f"Platt-scaled and thresholded (best F1) on {fit['calibration_frames']} frames of "
+             f"{fit['calibration_forests']} calibration forests (model "
+             f"`{intro['model_sha256']}`); evaluated once on the held-out flights.", "",
+             "| label | frames | failure rate | precision | recall | ROC-AUC | PR-AUC | "
+             "threshold | onsets | detected | fired before onset | median lead [frames (s)] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for name, r in ev.items():
+        o, ld = r["overall"], r["lead"]
+        lines.append(
+            f"| {name} | {o['n']} | {pct(o['n_positive'] / max(o['n'], 1))} % | "
+            f"{pct(o['precision'])} | {pct(o['recall'])} | {o['roc_auc']:.3f} | "
+            f"{o['pr_auc']:.3f} | {o['threshold']:.3f} | {ld['onsets']} | {ld['detected']} | "
+            f"{ld['before_onset']} | {ld['median_frames']:.1f} ({ld['median_s']:.2f}) |")
+    lines += ["", "Per condition (held-out frames):", "",
+              "| label | condition | frames | failure rate | precision | recall | ROC-AUC |",
+              "|---|---|---|---|---|---|---|"]
+    for name, r in ev.items():
+        for c, m in r["per_condition"].items():
+            auc = m.get("roc_auc", float("nan"))
+            lines.append(f"| {name} | {c} | {m['n']} | {pct(m['failure_rate'])} % | "
+                         f"{pct(m['precision'])} | {pct(m['recall'])} | "
+                         f"{'-' if auc is None or math.isnan(auc) else f'{auc:.3f}'} |")
+    labels = list(ev)
+    lines += ["", f"Labels in the data: {labels}. The issue's trajectory-labelling label "
+              "comes with the forest-flight issue's perception rewrite; "
+              + ("it is evaluated above." if "trajectory" in labels else
+                 "until it lands only the depth-quality label exists, and the alarm is "
+                 "trained on it."), ""]
+    return lines
+
+
+def data_section(doc: dict[str, Any]) -> list[str]:
+    c = doc["fig7"]["counts"]
+    lines = ["## Counterfactual failures", "",
+             "Each failure is an introspection alarm in flight, replayed from the saved state "
+             "with all four maneuvers (bit-exact, tested); frames recorded during each maneuver "
+             "until recovery or its end, thinned greedily in L1 in the response-feature space "
+             "to 10 % per maneuver (Eq. 1).", "",
+             "| forests | samples | failures | maneuver frames | kept by L1 thinning |",
+             "|---|---|---|---|---|"]
+    for role in ("train", "test"):
+        r = c[role]
+        lines.append(f"| {'training' if role == 'train' else 'held-out'} | {r['samples']} | "
+                     f"{r['failures']} | {r['maneuver_frames']} | {r['kept_frames']} |")
+    tot = c["train"]["failures"] + c["test"]["failures"]
+    lines += ["", f"{tot} counterfactual failures in total (the issue asks for >= 1,000). "
+              "Training, held-out, DAgger and Fig. 8 forests are disjoint (checked: "
+              f"{doc['disjoint']}).", ""]
+    return lines
+
+
+def fig7(doc: dict[str, Any]) -> list[str]:
+    f7 = doc["fig7"]
+    lines = ["## Fig. 7(a): recovery on held-out counterfactual failures (hand-flown analogue)",
+             "",
+             f"Policies fitted on {f7['n_train']} training failures ({f7['train_frames']} kept "
+             f"maneuver frames), evaluated once on {f7['n_test']} held-out failures: the "
+             "recovery rate is the share of held-out failures the chosen maneuver recovers "
+             "(random: in expectation), 95 % bootstrap CIs over forests. The learned policy is "
+             f"`{f7['learned']}`, the candidate with the best forest-grouped cross-validated "
+             "recovery on the training failures (chosen before the held-out ones are read). "
+             f"Best constant maneuver (training): `{f7['best_constant']}`.", "",
+             "| policy | recovery [%] (95 % CI) | paper (hand-flown) |", "|---|---|---|"]
+    for n, m, lo, hi in fig7_rows(doc):
+        paper = FIG7["hand_flown"].get(n)
+        lines.append(f"| {LABELS.get(n, n)} | {100 * m:.1f} [{100 * lo:.1f}, {100 * hi:.1f}] | "
+                     f"{pct(paper) + ' %' if paper is not None else ''} |")
+    lines += ["", "Paired differences on the same held-out failures (percentage points, 95 % "
+              "bootstrap CI):", "", "| difference | mean [95 % CI] | verdict |", "|---|---|---|"]
+    for k, v in f7["paired"].items():
+        verdict = ("learned better" if v["lo"] > 0 else "learned worse" if v["hi"] < 0 else
+                   "not distinguishable")
+        lines.append(f"| {k} | {ci(v)} | {verdict} |")
+    gap = f7["paired"]["learned-oracle"]
+    lines += ["", f"Distance to the oracle: {100 * gap['mean']:.1f} points "
+              f"[{100 * gap['lo']:.1f}, {100 * gap['hi']:.1f}].", "",
+              "Candidates (forest-grouped CV on training failures):", "",
+              "| candidate | C | CV recovery [%] |", "|---|---|---|"]
+    for n, c in f7["cv"].items():
+        lines.append(f"| {LABELS.get(n, n)} | {c['C']:g} | {pct(c['cv_recovery'])} |"
+                     + (f" {c['error']}" if "error" in c else ""))
+    lines += ["", "Recovery by maneuver [%]: training "
+              + ", ".join(f"{k} {pct(v)}" for k, v in f7["train_recovery_by_maneuver"].items())
+              + "; held-out " + ", ".join(f"{k} {pct(v)}" for k, v in
+                                          f7["test_recovery_by_maneuver"].items()) + ".", "",
+              "Per condition (held-out, recovery [%]):", "",
+              "| condition | n | learned | random | best constant | oracle |",
+              "|---|---|---|---|---|---|"]
+    for c, r in f7["per_condition"].items():
+        lines.append(f"| {c} | {r['n']} | {pct(r['learned'])} | {pct(r['random'])} | "
+                     f"{pct(r['best_constant'])} | {pct(r['oracle'])} |")
+    fr = doc["fig8"]["flight_recovery"]
+    lines += ["", "## Fig. 7(b): recovery in flight", "",
+              "Responses flown in the Fig. 8 flights (a response that fails is followed by "
+              "another, as in the paper), 95 % bootstrap CI over forests.", "",
+              "| system | responses | recovered [%] (95 % CI) | paper (flight) |",
+              "|---|---|---|---|"]
+    for n, r in fr.items():
+        paper = {"learned_response": FIG7["flight"]["learned"],
+                 "random_response": FIG7["flight"]["random"]}.get(n)
+        lines.append(f"| {LABELS.get(n, n)} | {r['n']} | {ci(r)} | "
+                     f"{pct(paper) + ' %' if paper is not None else ''} |")
+    return lines + [""]
+
+
+def fig8(doc: dict[str, Any]) -> list[str]:
+    s = doc["fig8"]["systems"]
+    paper = {"learned_response": f"> {FIG8_LEARNED_M:.0f}",
+             "reactive": f"< {FIG8_LEARNED_M / FIG8_RATIO['reactive']:.0f} (1/6 of ours)",
+             "deliberative": f"< {FIG8_LEARNED_M / FIG8_RATIO['deliberative']:.0f} (1/2)"}
+    lines = ["## Fig. 8: distance between interventions", "",
+             "Every system flies the same held-out forests under the same drawn situation. "
+             "Censored-aware: total distance flown over total interventions (the distance "
+             "after a flight's last intervention counts, with no intervention), 95 % "
+             "percentile bootstrap over forests (inf: resamples without interventions). "
+             "Interventions: a crash, closer than the safety distance to a trunk, or 3 "
+             "successive failed responses.", "",
+             "| system | forests | reached the end | distance [m] | interventions (crash / too "
+             "close / failed responses) | alarms | distance per intervention [m] (95 % CI) | "
+             "paper [m] |", "|---|---|---|---|---|---|---|---|"]
+    for n, r in s.items():
+        est = ("≥ " if r["lower_bound"] else "") + ci(r, 1.0, 0)
+        lines.append(f"| {LABELS.get(n, n)} | {r['n']} | {r['completed']} | "
+                     f"{r['distance']:.0f} | {r['interventions']} ({r['crashes']} / "
+                     f"{r['too_close']} / {r['failed_recoveries']}) | {r['alarms']} | {est} | "
+                     f"{paper.get(n, '')} |")
+    lines += ["", f"The paper: {FIG8_TEXT}.", ""]
+    pr = doc["fig8"]["paired"]
+    if pr:
+        lines += ["Paired on the same forests: ratio of distance per intervention, learned "
+                  "response over each system (distance / (interventions + 1) per system, so "
+                  "that a resample without interventions stays finite), 95 % bootstrap CI "
+                  "over forests:", "", "| ratio | mean [95 % CI] |", "|---|---|"]
+        for k, v in pr.items():
+            lines.append(f"| {k} | {ci(v, 1.0, 2)} |")
+        lines.append("")
+    order = sorted(s, key=lambda n: -s[n]["mean"])
+    lines += ["Ordering by the estimate: " + " > ".join(LABELS.get(n, n) for n in order) + ".",
+              ""]
+    return lines
+
+
+def bandits(doc: dict[str, Any]) -> list[str]:
+    from learn.forest.bandit import regret_exponent
+
+    bd = doc["fig7"]["bandit"]
+    lines = ["## Contextual bandits: learning from one outcome per failure", "",
+             "LinUCB and linear Thompson sampling on the trigger frame's response features "
+             "(standardized, PCA 16, bias), over the training failures then the held-out ones "
+             "in random orders; only the pulled maneuver's outcome is observed. Regret counts "
+             "failures the oracle would have recovered and the bandit did not.", "",
+             "| bandit | stream | final regret vs oracle (5-95 %) | regret vs best constant | "
+             "log-log slope | held-out recovery [%] | uniform random's regret |",
+             "|---|---|---|---|---|---|---|"]
+    rr = doc["fig7"]["random_regret_per_step"]
+    for n, r in bd.items():
+        m = np.asarray(r["regret_oracle_mean"])
+        T = len(m)
+        slope = regret_exponent(m, start=min(20, T // 4))
+        lines.append(f"| {LABELS.get(n, n)} | {T} | {m[-1]:.1f} ({r['regret_oracle_lo'][-1]:.1f}"
+                     f"-{r['regret_oracle_hi'][-1]:.1f}) | {r['regret_constant_mean'][-1]:.1f} |"
+                     f" {slope:.2f} | {pct(r['heldout_recovery'])} | {rr * T:.1f} |")
+    return lines + ["", "A slope below 1 is sublinear regret; on the synthetic problem of the "
+                    "tests both bandits reach < 0.6.", ""]
+
+
+def dagger(doc: dict[str, Any]) -> list[str]:
+    d = doc["dagger"]
+    lines = ["## Reactive controller (DAgger)", "",
+             "Image (thumbnail + optical flow) in, heading change out (15 classes); the expert "
+             "is the primitive planner on rendered true depth. Iteration 0 is behaviour "
+             "cloning; later iterations fly the learner with probability 1 - 0.5^i per frame "
+             f"and the expert labels every frame ({d['seconds'] / 60:.1f} min).", "",
+             "| iteration | beta | frames so far | interventions while collecting | distance [m] |",
+             "|---|---|---|---|---|"]
+    for h in d["history"]:
+        lines.append(f"| {h['iteration']} | {h['beta']:.2f} | {h['frames']} | "
+                     f"{h['interventions']} | {h['distance']:.0f} |")
+    return lines + [""]
+
+
+def checks(doc: dict[str, Any]) -> list[str]:
+    f7 = doc["fig7"]
+    c = f7["counts"]
+    tot = c["train"]["failures"] + c["test"]["failures"]
+    p = f7["paired"]
+    beat = p["learned-random"]["lo"] > 0 and p["learned-best_constant"]["lo"] > 0
+    ev = doc["introspection"]["eval"]
+    traj = ev.get("trajectory")
+    s8 = doc["fig8"]["systems"]
+    four = all(n in s8 for n in ("reactive", "deliberative", "introspection_hover",
+                                 "learned_response"))
+    same = len({s8[n]["n"] for n in s8}) == 1 if s8 else False
+
+    def mark(ok: bool) -> str:
+        return "holds" if ok else "does not hold"
+
+    lines = ["## The issue's checks (measured in this run)", "",
+             f"- >= 1,000 counterfactual failures on disjoint training / held-out forests: "
+             f"{mark(tot >= 1000)} ({tot}; training {c['train']['failures']}, held-out "
+             f"{c['test']['failures']}; disjoint: checked).",
+             f"- Learned beats random and the best constant by more than the paired 95 % CI: "
+             f"{mark(beat)} (learned - random {ci(p['learned-random'])}, learned - best "
+             f"constant {ci(p['learned-best_constant'])}, learned - oracle "
+             f"{ci(p['learned-oracle'])} points).",
+             "- Introspection ROC-AUC >= 0.85 on held-out forests for the trajectory label: "
+             + ("not measurable: the data has no trajectory label yet (depth label ROC-AUC "
+                f"{ev[next(iter(ev))]['overall']['roc_auc']:.3f}, median lead "
+                f"{ev[next(iter(ev))]['lead']['median_frames']:.1f} frames)" if traj is None
+                else f"{mark(traj['overall']['roc_auc'] >= 0.85)} (ROC-AUC "
+                f"{traj['overall']['roc_auc']:.3f}, median lead "
+                f"{traj['lead']['median_frames']:.1f} frames)") + ".",
+             f"- Fig. 8 has all four systems on the same held-out forests with CIs: "
+             f"{mark(four and same)}.", ""]
+    return lines
+
+
+def commands(doc: dict[str, Any]) -> list[str]:
+    h = doc["header"]
+    sc = h["scale_config"]
+    return ["## Commands and seeds", "",
+            f"- This report: `{h['command']}`",
+            "- The datasets, alone (the names above carry each job's key): `f2f generate "
+            f"--scene forest --preset introspection --n {sc['frames_train']} --seed "
+            f"{FRAMES_SEEDS[0]} ...` (held out: --n {sc['frames_test']} --seed "
+            f"{FRAMES_SEEDS[1]}), `f2f generate --scene forest --preset failures "
+            f"--introspection MODEL --n {sc['chunk']} --seed S` for S = {FAIL_TRAIN_SEED0}.."
+            f"{FAIL_TRAIN_SEED0 + sc['train_chunks'] - 1} (training) and {FAIL_TEST_SEED0}.."
+            f"{FAIL_TEST_SEED0 + sc['test_chunks'] - 1} (held out), each with `--set` "
+            f"{' '.join(sc['sim'])} failures.max_seconds={sc['fail_max_seconds']}",
+            f"- DAgger forests: job seed {DAGGER_SEED}; Fig. 8 forests: job seed {FIG8_SEED} "
+            "(forest seed i = SeedSequence([job seed, i]), situation from the 'flight' "
+            "mixture); policy seeds 0.", ""]
+
+
+def render(doc: dict[str, Any]) -> str:
+    lines = header(doc)
+    lines += checks(doc)
+    lines += introspection(doc) + data_section(doc) + fig7(doc) + fig8(doc) + bandits(doc)
+    lines += dagger(doc)
+    lines += ["## Figures", ""] + [f"- `{k}`: {v}\n\n  ![{k}]({k})" for k, v in
+                                    FIGURES.items()] + [""]
+    lines += commands(doc)
+    return "\n".join(lines) + "\n"

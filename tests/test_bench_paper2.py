@@ -1,0 +1,220 @@
+"""f2f bench paper2: the Fig. 8 systems in the simulator (tiny forests), DAgger's data, the
+censored distance per intervention, the chunk plan, and the report and figures from a
+document built on synthetic failures and flights."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from bench.paper2 import data as D
+from bench.paper2.scales import FAIL_TEST_SEED0, SCALES, SHORT_MANEUVERS, get_scale
+from f2f.errors import InvalidNameError, InvalidParameterError
+from learn.forest.systems import (
+    FIG8,
+    SYSTEMS,
+    Components,
+    ReactivePlanner,
+    dagger_reactive,
+    distance_per_intervention,
+    fly_system,
+)
+
+TINY = dataclasses.replace(
+    get_scale("small"), name="tiny",
+    sim=(*SHORT_MANEUVERS, "sim.forest.length=30", "sim.forest.width=16"),
+    intro_channels=(8, 8, 8, 8), intro_fc6=16, intro_feat=8, reactive_epochs=1,
+    fig8_forests=2, route=3.0, max_seconds=6.0, n_resamples=200)
+
+
+class _AlwaysAlarm:
+    """A detector that alarms on every frame, with the IntrospectionDetector interface."""
+
+    def __init__(self, intro: Any) -> None:
+        self.intro = intro
+        self.feature_dim, self.response_dim = 2, 3
+
+    def reset(self) -> None:
+        pass
+
+    def push(self, image: np.ndarray) -> float:
+        return 1.0
+
+    def alarm(self, score: float) -> bool:
+        return True
+
+    def response_features(self, th: np.ndarray) -> np.ndarray:
+        return np.ones((len(th), 3), np.float32)
+
+
+@pytest.fixture(scope="module")
+def parts() -> Components:
+    import torch
+
+    from bench.paper2.pipeline import reactive_config
+    from learn.forest.introspection import IntrospectionConfig
+    from learn.forest.reactive import ReactiveNet
+
+    torch.manual_seed(0)
+    intro = type("I", (), {"cfg": IntrospectionConfig()})()
+    return Components(detector=_AlwaysAlarm(intro), choose_learned=lambda x: np.full(len(x), 2),
+                      reactive=ReactiveNet(reactive_config(TINY)).eval())
+
+
+@pytest.fixture(scope="module")
+def forest() -> tuple[int, Any]:
+    from bench.paper2.pipeline import situations
+
+    return situations(99, 1, TINY, mixture="good")[0]
+
+
+def test_every_system_flies_the_same_forest(parts: Components, forest: tuple[int, Any]) -> None:
+    seed, sit = forest
+    out = {s: fly_system(s, sit, seed, TINY.route, TINY.max_seconds, parts) for s in SYSTEMS}
+    for name, r in out.items():
+        assert r.system == name and r.seed == seed and r.family == sit.family
+        assert r.frames > 0 and r.sim_s <= TINY.max_seconds + 8.0
+        assert r.interventions == r.crashes + r.too_close + r.failed_recoveries
+    # The deliberative planner never responds; the responding systems do at every alarm.
+    assert out["deliberative"].maneuvers == 0 == out["reactive"].maneuvers
+    assert out["introspection_hover"].alarms >= 1
+    assert {m for m, _ in out["introspection_hover"].responses} == {"hover"}
+    assert {m for m, _ in out["learned_response"].responses} == {"rotate_right"}
+    assert out["learned_response"].maneuvers == len(out["learned_response"].responses)
+    again = fly_system("deliberative", sit, seed, TINY.route, TINY.max_seconds, parts)
+    assert again.distance == out["deliberative"].distance  # the same forest, bit for bit
+    with pytest.raises(InvalidNameError, match="unknown system"):
+        fly_system("nope", sit, seed, 1.0, 1.0, parts)
+    with pytest.raises(InvalidParameterError, match="detector"):
+        fly_system("learned_response", sit, seed, 1.0, 1.0, Components())
+
+
+def test_reactive_planner_flies_the_nearest_primitive() -> None:
+    from sim.forest.config import PlannerConfig
+    from sim.forest.planner import PrimitivePlanner
+
+    inner = PrimitivePlanner(PlannerConfig())
+    rp = ReactivePlanner(inner)
+    rp.command = math.radians(30.0)
+    p = rp.plan(np.zeros((0, 3)), np.zeros(3), 0.0, 0.0, 1.5)
+    assert abs(inner.prims.turn[p.choice] - rp.command) <= np.diff(inner.prims.turn).max()
+    rp.expert, rp.use_expert = True, True
+    e = rp.plan(np.zeros((0, 3)), np.zeros(3), 0.0, 0.0, 1.5)
+    assert abs(rp.expert_turn) < 0.05 and e.choice == inner.plan(
+        np.zeros((0, 3)), np.zeros(3), 0.0, 0.0, 1.5).choice  # free space: straight on
+
+
+def test_dagger_collects_expert_labels_and_refits(forest: tuple[int, Any]) -> None:
+    from bench.paper2.pipeline import reactive_config
+
+    res = dagger_reactive([forest], seconds=0.5, iterations=2, cfg=reactive_config(TINY))
+    assert res.sizes == [8, 16] and len(res.turn) == 16
+    assert np.abs(res.turn).max() <= math.pi / 2 + 1e-9
+    assert res.frames.images.shape == (16, 60, 80, 3)
+    assert [h["beta"] for h in res.history] == [1.0, 0.5]
+
+
+def test_distance_per_intervention_is_censored_aware() -> None:
+    rng = np.random.default_rng(0)
+    r = distance_per_intervention([100.0, 50.0, 30.0], [1, 0, 2], rng, reps=500)
+    assert r["mean"] == pytest.approx(60.0) and r["interventions"] == 3
+    assert r["lo"] <= 60.0 <= r["hi"] and not r["lower_bound"]
+    none = distance_per_intervention([10.0, 20.0], [0, 0], rng, reps=100)
+    assert none["lower_bound"] and none["mean"] == 30.0 and math.isinf(none["hi"])
+    with pytest.raises(InvalidParameterError):
+        distance_per_intervention([1.0], [1, 2], rng)
+
+
+def test_chunks_interleave_training_and_held_out() -> None:
+    full = SCALES["full"]
+    order = D.chunk_order(full)
+    assert len(order) == full.train_chunks + full.test_chunks
+    assert order[0] == ("failures_test", FAIL_TEST_SEED0)
+    first = [r for r, _ in order[:6]]
+    assert first.count("failures_test") == 2 and first.count("failures_train") == 4
+    assert len({s for _, s in order}) == len(order)
+    specs = D.frames_specs(full)
+    a, b = (D.file_for(Path("/d"), s) for s in specs.values())
+    assert a != b and "s1601" in a.name and "s1602" in b.name
+    with pytest.raises(InvalidNameError, match="unknown scale"):
+        get_scale("medium")
+
+
+def _synthetic_doc(tmp_path: Path) -> dict[str, Any]:
+    """A results document from the real analysis code on synthetic failures and flights."""
+    from bench.paper2.pipeline import fig8_summary
+    from learn.forest.data import FailureSet
+    from learn.forest.response_eval import compare
+    from tests.test_learn_forest import synthetic_failures
+
+    rng = np.random.default_rng(3)
+    train, frames, _ = synthetic_failures(120, rng, frames_per=2)
+    test, _, _ = synthetic_failures(80, rng, frames_per=1)
+    test = FailureSet(test.x, test.recovered, test.group + 1000, test.condition, test.executed)
+    f7, _ = compare(train, frames, test, seed=0, bandit_reps=2, grid=(0.1,))
+    f7["counts"] = {"train": {"samples": 130, "failures": 120, "maneuver_frames": 960,
+                              "kept_frames": 96},
+                    "test": {"samples": 85, "failures": 80, "maneuver_frames": 640,
+                             "kept_frames": 64}}
+    f7["random_regret_per_step"] = 0.3
+    f7["forests"] = {"train": [0], "test": [1000]}
+    flights = []
+    for i, s in enumerate((11, 12, 13)):
+        for k, name in enumerate(FIG8):
+            flights.append({
+                "system": name, "seed": s, "family": "good", "distance": 20.0 * (k + 1) + i,
+                "progress": 20.0, "interventions": 3 - k if k < 3 else i % 2,
+                "crashes": 3 - k if k < 3 else i % 2, "too_close": 0, "failed_recoveries": 0,
+                "alarms": 2 * (k >= 2), "maneuvers": 2 * (k >= 2), "recovered": k >= 3,
+                "sim_s": 20.0, "frames": 320, "failed_frames": 30, "completed": True,
+                "wall_s": 1.0, "responses": []})
+    intro_eval = {"depth": {
+        "overall": {"n": 100, "n_positive": 40, "precision": 0.8, "recall": 0.7,
+                    "roc_auc": 0.9, "pr_auc": 0.85, "threshold": 0.4},
+        "per_condition": {"good": {"n": 100, "failure_rate": 0.4, "precision": 0.8,
+                                   "recall": 0.7, "roc_auc": 0.9}},
+        "lead": {"onsets": 5, "detected": 4, "before_onset": 2, "median_frames": 1.0,
+                 "median_s": 1 / 16, "leads": [1, 2, 0, -1, -17]}}}
+    return {
+        "header": {"scale": "tiny", "describe": TINY.describe(),
+                   "scale_config": dataclasses.asdict(TINY), "command": "test",
+                   "commit": "x", "started_utc": "now", "data_dir": str(tmp_path),
+                   "workers": 1, "nice": 0, "load_average_start": [1, 1, 1], "cpu_count": 2,
+                   "files": [], "wall_s": 60.0, "cpu_s": 60.0, "steps_s": {"all": 60.0},
+                   "load_average_end": [1, 1, 1]},
+        "introspection": {"fit": {"train_frames": 80, "train_forests": 2,
+                                  "calibration_frames": 20, "calibration_forests": 1},
+                          "eval": intro_eval, "model_sha256": "abc"},
+        "fig7": f7, "dagger": {"history": [{"iteration": 0, "beta": 1.0, "frames": 8,
+                                            "interventions": 0, "distance": 3.0}],
+                               "seconds": 5.0, "forests": [7]},
+        "flights": flights, "fig8": fig8_summary(flights, TINY), "disjoint": {"x": 0},
+    }
+
+
+def test_report_and_figures_from_the_analysis(tmp_path: Path) -> None:
+    from bench.paper2 import figures, report
+
+    doc = _synthetic_doc(tmp_path)
+    s8 = doc["fig8"]["systems"]
+    assert s8["reactive"]["mean"] == pytest.approx((20 + 21 + 22) / 9)
+    assert s8["learned_response"]["interventions"] == 1
+    assert "learned_response/reactive" in doc["fig8"]["paired"]
+    assert doc["fig8"]["flight_recovery"]["learned_response"]["mean"] == pytest.approx(0.5)
+    figures.all_figures(doc, tmp_path)
+    for name in figures.FIGURES:
+        assert (tmp_path / name).stat().st_size > 10_000
+    text = report.render(doc)
+    for heading in ("Introspection on held-out forests", "Fig. 7(a)", "Fig. 7(b)", "Fig. 8",
+                    "Contextual bandits", "DAgger", "The issue's checks", "Commands and seeds"):
+        assert heading in text, heading
+    assert "learned-random" in text and "69.0 %" in text  # the paper's hand-flown rate
+    assert ">= 1,000 counterfactual failures on disjoint training / held-out forests: does " \
+           "not hold (200" in text
+    assert "no trajectory label yet" in text
+    assert "all four systems on the same held-out forests with CIs: holds" in text
