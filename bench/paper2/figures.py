@@ -103,30 +103,36 @@ def fig8(doc: dict[str, Any], path: Path) -> None:
     top = 1.0
     for i, n in enumerate(names):
         r = s[n]
-        hi = r["hi"] if math.isfinite(r["hi"]) else r["mean"] * 3
-        top = max(top, hi, r["mean"])
+        finite = math.isfinite(r["hi"])
+        top = max(top, r["hi"] if finite else r["mean"], r["mean"])
         ax.bar(i, r["mean"], 0.7, color="C3" if n == "learned_response" else f"C{i}",
                edgecolor="0.3", hatch="//" if r["lower_bound"] else None)
-        ax.errorbar(i, r["mean"], yerr=[[r["mean"] - r["lo"]], [max(hi - r["mean"], 0)]],
-                    color="k", capsize=3, lw=1)
-        if not math.isfinite(r["hi"]):
-            ax.annotate("upper: inf", (i, hi), ha="center", va="bottom", fontsize=7)
+        lo = r["lo"] if math.isfinite(r["lo"]) else r["mean"]
+        ax.errorbar(i, r["mean"], yerr=[[r["mean"] - lo], [r["hi"] - r["mean"] if finite
+                                                           else 0.0]], color="k", capsize=3,
+                    lw=1)
+        if not finite:  # resamples without interventions: the interval is open upwards
+            ax.annotate("", (i, r["mean"] * 2.5), (i, r["mean"]),
+                        arrowprops={"arrowstyle": "->", "lw": 1})
+            top = max(top, r["mean"] * 2.5)
         ax.annotate(f"{r['interventions']} int.\n{r['distance']:.0f} m", (i, 0),
-                    xytext=(0, 3), textcoords="offset points", ha="center", fontsize=7)
+                    xycoords=("data", "axes fraction"), xytext=(0, 3),
+                    textcoords="offset points", ha="center", fontsize=7)
     paper = {"learned_response": FIG8_LEARNED_M,
              "reactive": FIG8_LEARNED_M / FIG8_RATIO["reactive"],
              "deliberative": FIG8_LEARNED_M / FIG8_RATIO["deliberative"]}
     for i, n in enumerate(names):
-        if n in paper:
-            ax.plot(i, paper[n], "kd", ms=7)
+        if n in paper:  # filled: the paper's number; hollow: an upper bound from its ratios
+            ax.plot(i, paper[n], "kd", ms=7, mfc="k" if n == "learned_response" else "none")
     ax.set_yscale("log")
     ax.set_ylim(1, max(top, FIG8_LEARNED_M) * 2)
     ax.set_xticks(range(len(names)), [LABELS.get(n, n) for n in names], rotation=20,
                   ha="right", fontsize=8)
     ax.set_ylabel("distance per intervention [m] (log)")
     n_forests = s[names[0]]["n"] if names else 0
-    ax.set_title(f"Fig. 8: {n_forests} held-out forests, same for every system (paper: diamonds, "
-                 "real forest)", fontsize=10)
+    ax.set_title(f"Fig. 8: {n_forests} held-out forests, the same for every system; hatched: "
+                 "no intervention (a lower bound)\npaper (real forest): filled diamond, hollow "
+                 "= upper bound from its ratios", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

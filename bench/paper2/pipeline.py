@@ -320,6 +320,16 @@ def fig8_summary(flights: list[dict[str, Any]], scale: Scale, seed: int = 0) -> 
     return out
 
 
+def render(out: Path) -> dict[str, Any]:
+    """Figures and ``report.md`` again from ``OUT/results.json`` (no simulation)."""
+    from bench.paper2 import figures, report
+
+    doc = json.loads((out / "results.json").read_text())
+    figures.all_figures(doc, out)
+    (out / "report.md").write_text(report.render(doc))
+    return dict(doc)
+
+
 # -- the whole run -------------------------------------------------------------------------------
 def check_disjoint(doc: dict[str, Any], scale: Scale) -> dict[str, Any]:
     tr = set(doc["fig7"]["forests"]["train"])

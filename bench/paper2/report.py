@@ -137,10 +137,11 @@ def fig7(doc: dict[str, Any]) -> list[str]:
     lines += ["", f"Distance to the oracle: {100 * gap['mean']:.1f} points "
               f"[{100 * gap['lo']:.1f}, {100 * gap['hi']:.1f}].", "",
               "Candidates (forest-grouped CV on training failures):", "",
-              "| candidate | C | CV recovery [%] |", "|---|---|---|"]
+              "| candidate | C | CV recovery [%] | note |", "|---|---|---|---|"]
     for n, c in f7["cv"].items():
-        lines.append(f"| {LABELS.get(n, n)} | {c['C']:g} | {pct(c['cv_recovery'])} |"
-                     + (f" {c['error']}" if "error" in c else ""))
+        cv = "-" if c["cv_recovery"] < 0 else pct(c["cv_recovery"])
+        note = f"not fitted: {c['error']}" if "error" in c else ""
+        lines.append(f"| {LABELS.get(n, n)} | {c['C']:g} | {cv} | {note} |")
     lines += ["", "Recovery by maneuver [%]: training "
               + ", ".join(f"{k} {pct(v)}" for k, v in f7["train_recovery_by_maneuver"].items())
               + "; held-out " + ", ".join(f"{k} {pct(v)}" for k, v in
@@ -181,7 +182,7 @@ def fig8(doc: dict[str, Any]) -> list[str]:
              "close / failed responses) | alarms | distance per intervention [m] (95 % CI) | "
              "paper [m] |", "|---|---|---|---|---|---|---|---|"]
     for n, r in s.items():
-        est = ("≥ " if r["lower_bound"] else "") + ci(r, 1.0, 0)
+        est = (f"≥ {r['mean']:.0f} (no intervention)" if r["lower_bound"] else ci(r, 1.0, 0))
         lines.append(f"| {LABELS.get(n, n)} | {r['n']} | {r['completed']} | "
                      f"{r['distance']:.0f} | {r['interventions']} ({r['crashes']} / "
                      f"{r['too_close']} / {r['failed_recoveries']}) | {r['alarms']} | {est} | "
