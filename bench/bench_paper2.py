@@ -35,6 +35,8 @@ from f2f.errors import InvalidParameterError
 
 log = logging.getLogger(__name__)
 
+OUTPUT_DIRS = ("out",)  # a run directory: a rerun into it resumes
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scale", default="small", choices=("small", "full"))

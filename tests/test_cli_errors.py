@@ -161,6 +161,7 @@ CASES: list[tuple[list[str], str] | tuple[list[str], str, bool]] = [
     (["bench", "paper2", "--workers", "0", "--out", "{dir}/p2"], "--workers must be >= 1"),
     (["bench", "paper2", "--data-dir", "{file}", "--out", "{dir}/p2"], "is a file"),
     (["bench", "paper2"], "the following arguments are required: --out"),
+    (["bench", "paper2", "--out", "{file}"], "is an existing file; a run directory is needed"),
 ]
 
 

@@ -52,7 +52,7 @@ def main(args: argparse.Namespace) -> int:
                         formatter_class=argparse.RawDescriptionHelpFormatter)
     module.add_arguments(sub)
     bench_args = sub.parse_args(args.rest)
-    check_outputs(bench_args)
+    check_outputs(bench_args, dirs=getattr(module, "OUTPUT_DIRS", ()))
     return int(module.main(bench_args) or 0)
 
 
@@ -61,11 +61,15 @@ def main(args: argparse.Namespace) -> int:
 OUTPUTS = {"plot": ((".png",), True), "json": ((".json",), True), "out": ((), False)}
 
 
-def check_outputs(args: argparse.Namespace) -> None:
-    """Check every output file option a benchmark was given (see :data:`OUTPUTS`)."""
-    from f2f.paths import output_file
+def check_outputs(args: argparse.Namespace, dirs: tuple[str, ...] = ()) -> None:
+    """Check every output file option a benchmark was given (see :data:`OUTPUTS`); the
+    options a benchmark names in its ``OUTPUT_DIRS`` are run directories (an existing one
+    is written into: a rerun resumes)."""
+    from f2f.paths import output_dir, output_file
 
     for name, (suffixes, must_exist) in OUTPUTS.items():
         value = getattr(args, name, None)
-        if value:
+        if value and name in dirs:
+            output_dir(value, f"--{name}")
+        elif value:
             output_file(value, f"--{name}", suffixes=suffixes, parent_must_exist=must_exist)
