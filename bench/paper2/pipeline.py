@@ -244,7 +244,10 @@ def flights_step(scale: Scale, out: Path, model: Path, policy: Path, reactive: P
             import multiprocessing
 
             ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(workers, mp_context=ctx) as ex:
+            from f2f.workers import exit_with_parent
+
+            with ProcessPoolExecutor(workers, mp_context=ctx, initializer=exit_with_parent,
+                                     initargs=(os.getpid(),)) as ex:
                 for r in tqdm(ex.map(_fly_one, jobs), total=len(jobs), desc="flights",
                               disable=not progress):
                     done.append(r)
