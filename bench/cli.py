@@ -6,6 +6,7 @@ Examples::
     f2f view --scene panda --seed 0 --out panda.png
     f2f generate --scene panda --preset blur --n 200 --out blur.h5
     f2f validate blur.h5
+    f2f replay blur.h5 --index 17
     f2f bench table1 blur.h5 noise.h5
     f2f train --model mfp --data combination.h5 --out runs/mfp
     f2f fly --seed 0 --distance 200 --out runs/fly
@@ -31,6 +32,7 @@ COMMANDS: dict[str, str] = {
     "view": "render a scene and its episode to PNG or MP4",
     "generate": "generate a FAULT-to-FAILURE dataset to HDF5",
     "validate": "check a dataset file's schema, counts and readability",
+    "replay": "re-simulate dataset rows from their seed and config; do the bytes match?",
     "train": "train a failure predictor or anomaly detector",
     "evaluate": "evaluate a checkpoint on a dataset",
     "predict": "run AEAD then MFP on one sample: proceed or terminate",

@@ -138,15 +138,17 @@ class ForestMaker:
 
 def make_forest_spec(*, preset: str, n: int, seed: int, overrides: tuple[str, ...] = (),
                      compression: str = "lzf", introspection: str = "",
-                     detector: Callable[[], Detector] | None = None) -> ForestJobSpec:
-    """Validate a forest job's options (the fix named in every error)."""
+                     detector: Callable[[], Detector] | None = None,
+                     base: ForestDataConfig | None = None) -> ForestJobSpec:
+    """Validate a forest job's options (the fix named in every error); ``overrides`` apply
+    to ``base`` (default ``ForestDataConfig()``; ``f2f generate --config``)."""
     if preset not in PRESETS:
         raise InvalidNameError(f"unknown forest preset {preset!r}; available: {sorted(PRESETS)}")
     if n < 1:
         raise InvalidParameterError(f"--n must be at least 1, got {n}")
     if seed < 0:
         raise InvalidParameterError(f"--seed must be a non-negative integer, got {seed}")
-    cfg = apply_overrides(ForestDataConfig(), overrides)
+    cfg = apply_overrides(base if base is not None else ForestDataConfig(), overrides)
     cfg.sim.validate()
     sha, dims = "", (1, 1)
     if preset == "failures":

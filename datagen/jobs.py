@@ -180,7 +180,8 @@ def run_job(
                     "command to resume"
                 )
         produce_s = time.perf_counter() - t0
-        merge_s = merge(where, spec.n, out, cols, spec.compression, file_attrs(spec, key_json))
+        merge_s = merge(where, spec.n, out, cols, spec.compression, file_attrs(spec, key_json),
+                        finish=getattr(spec, "finish_file", None))
         if not keep_shards:  # with the lock held: no other job can have started in it
             clear(directory, keep_lock=False)
             directory.rmdir()

@@ -36,6 +36,18 @@ ATTR_CREATED = "created_utc"
 ATTR_NAMES = "names"  # on outcome columns and ik_targets
 ATTR_DETERMINISTIC = "deterministic"  # on every column: False for wall-clock timings
 
+# The split index sets (robomimic's ``mask/<split>``): ``/mask/train``, ``/mask/val`` and
+# ``/mask/test``, each a sorted int64 array of sample indices; together a partition of
+# 0..N-1. The rule that draws them is datagen.splits (the one ``f2f train`` uses); its
+# parameters are attributes of the group. A root group: ``/samples/mask`` is an image column.
+MASK_GROUP = "mask"
+SPLITS = ("train", "val", "test")
+ATTR_SPLIT_RULE = "rule"  # on /mask: the function and arguments that drew the sets
+ATTR_SPLIT_SEED = "split_seed"
+ATTR_SPLIT_TEST_FRAC = "test_frac"
+ATTR_SPLIT_VAL_FRAC = "val_frac"
+ATTR_SPLIT_LABEL = "stratified_by"  # the /samples column the sets are stratified by
+
 Kind = Literal["image", "array", "scalar", "str"]
 STR_DTYPE = h5py.string_dtype("utf-8")
 

@@ -13,8 +13,8 @@ from typing import Any
 import h5py
 
 from datagen import layout
+from datagen.job_config import config_document
 from datagen.sample import SEED_RULE, JobSpec
-from sim.config import to_dict
 from sim.gl import renderer_info
 
 
@@ -76,11 +76,10 @@ def scene_mjcf(spec: JobSpec) -> str:
 
 
 def file_attrs(spec: JobSpec, key_json: str) -> dict[str, Any]:
+    config = config_document(spec)  # what f2f generate --print-config prints
     if hasattr(spec, "config_json"):  # a scene's spec with its own config and MJCF (forest)
-        config, mjcf = spec.config_json(), getattr(spec, "mjcf")()  # noqa: B009
+        mjcf = getattr(spec, "mjcf")()  # noqa: B009
     else:
-        config = {"job": {k: v for k, v in spec.key().items() if k != "panda"},
-                  "panda": to_dict(spec.panda)}
         mjcf = scene_mjcf(spec)
     return {
         layout.ATTR_SCHEMA: layout.SCHEMA_VERSION,

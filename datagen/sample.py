@@ -73,6 +73,12 @@ class JobSpec:
             "counterfactual": self.counterfactual, "panda": to_dict(self.panda),
         }
 
+    def finish_file(self, f: Any) -> None:
+        """Complete the merged file (open for writing): the ``/mask`` split index sets."""
+        from datagen.splits import write_masks
+
+        write_masks(f)
+
     @property
     def height(self) -> int:
         return int(self.panda.camera.height)
@@ -85,9 +91,11 @@ class JobSpec:
 def make_spec(
     *, scene: str, preset: str, n: int, seed: int, overrides: tuple[str, ...] = (),
     wmax: int = 256, compression: str = "lzf", counterfactual: Counterfactual = "auto",
-    profile: str = "calibrated",
+    profile: str | None = "calibrated", base: PandaConfig | None = None,
 ) -> JobSpec:
-    """Validate the job's options and resolve its Panda config (profile, then ``--set``)."""
+    """Validate the job's options and resolve its Panda config: ``base`` (default
+    ``PandaConfig()``; ``f2f generate --config``), then the profile's overrides (none for
+    None), then ``overrides`` (``--set``)."""
     check_scene(scene, ("panda",))  # the forest's jobs: datagen.forest_jobs
     get_preset(preset)
     if not 1 <= n <= MAX_SAMPLES:
@@ -104,7 +112,8 @@ def make_spec(
         raise InvalidParameterError(
             f"--wmax must be in [1, {MAX_WMAX}] waypoint rows (episodes plan 70-170), got {wmax}"
         )
-    cfg = apply_overrides(PandaConfig(), profile_overrides(profile) + tuple(overrides))
+    steps = (profile_overrides(profile) if profile is not None else ()) + tuple(overrides)
+    cfg = apply_overrides(base if base is not None else PandaConfig(), steps)
     return JobSpec(scene, preset, n, seed, cfg, wmax, compression, counterfactual)
 
 

@@ -1,5 +1,5 @@
-"""Check a dataset file: schema, shapes, dtypes, counts, label consistency, readability
-(``f2f validate``: :mod:`bench.commands.validate`).
+"""Check a dataset file: schema, shapes, dtypes, counts, label consistency, the ``/mask``
+split sets, readability (``f2f validate``: :mod:`bench.commands.validate`).
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from datagen import layout
 from datagen.errors import DatasetError
 from datagen.layout import OUTCOME_NAMES
 from datagen.sample import sample_seed
+from datagen.splits import check_masks
 from f2f.errors import F2FError
 
 log = logging.getLogger(__name__)
@@ -157,6 +158,7 @@ def _check_open(f: h5py.File, problems: list[str], quick: bool) -> tuple[int, li
         _check_seeds(f, data, n, problems)
     else:
         _check_labels(f, data, n, wmax, problems)
+        problems.extend(check_masks(f, data.get(layout.FAILURE), n))
     return n, problems
 
 

@@ -550,8 +550,12 @@ def merge(
     compression: str,
     attrs: Mapping[str, Any],
     progress: Callable[[int], None] | None = None,
+    finish: Callable[[h5py.File], object] | None = None,
 ) -> float:
     """Write samples ``0..n-1`` from their shards into ``out`` atomically; return seconds.
+
+    ``finish`` gets the merged file, open for writing, before it is closed and renamed (the
+    Panda job writes its ``/mask`` split sets there).
 
     Raises:
         DatasetError: a sample index is missing from the shards, or writing ``out`` failed
@@ -574,6 +578,8 @@ def merge(
     try:
         fo = h5py.File(tmp, "w", **NO_CACHE)
         _write_merged(fo, where, n, cols, compression, attrs, files, progress)
+        if finish is not None:
+            finish(fo)
         fo.close()
         fo = None
         _fsync(tmp)

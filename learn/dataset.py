@@ -21,7 +21,7 @@ import json
 import logging
 import os
 from pathlib import Path
-from typing import Any, ClassVar, Literal, NamedTuple
+from typing import Any, ClassVar, Literal
 
 import cv2
 import h5py
@@ -30,6 +30,11 @@ import torch
 from torch.utils.data import Dataset
 
 from datagen.errors import DatasetError
+from datagen.splits import (  # the split rule, beside the /mask sets f2f generate writes
+    Split,
+    kfold_split,
+    split_indices,
+)
 from f2f.errors import InvalidParameterError
 from learn import constants as C
 from learn.waypoints2img import (
@@ -42,6 +47,11 @@ from learn.waypoints2img import (
 from sim.config import Checked, Range, at_least
 
 log = logging.getLogger(__name__)
+
+__all__ = [
+    "ConcatF2F", "DataConfig", "F2FDataset", "Split", "check_distinct", "collate",
+    "file_sha256", "kfold_split", "open_dataset", "resample_waypoints", "split_indices",
+]
 
 PointSource = Literal["fk", "xyz"]
 
@@ -62,69 +72,6 @@ class DataConfig(Checked):
     RANGES: ClassVar[dict[str, Range]] = {
         "height": at_least(16, "px"), "width": at_least(16, "px"), "n_waypoints": at_least(1),
     }
-
-
-class Split(NamedTuple):
-    """Sample indices of the three splits (sorted)."""
-
-    train: np.ndarray
-    val: np.ndarray
-    test: np.ndarray
-
-
-def split_indices(
-    labels: np.ndarray, seed: int, test_frac: float = 0.2, val_frac: float = 0.1
-) -> Split:
-    """Stratified split by sample: ``test_frac`` to test, then ``val_frac`` of the rest to val.
-
-    Deterministic for a given ``seed``; the same seed gives the same split for every model.
-    """
-    if not (0.0 < test_frac < 1.0 and 0.0 <= val_frac < 1.0):
-        raise InvalidParameterError(f"bad split fractions test={test_frac} val={val_frac}")
-    rng = np.random.default_rng(seed)
-    labels = np.asarray(labels).astype(bool)
-    parts: dict[str, list[np.ndarray]] = {"train": [], "val": [], "test": []}
-    for cls in (False, True):
-        idx = np.flatnonzero(labels == cls)
-        idx = idx[rng.permutation(len(idx))]
-        n_test = int(round(test_frac * len(idx)))
-        rest = idx[n_test:]
-        n_val = int(round(val_frac * len(rest)))
-        parts["test"].append(idx[:n_test])
-        parts["val"].append(rest[:n_val])
-        parts["train"].append(rest[n_val:])
-    return Split(*(np.sort(np.concatenate(parts[k])).astype(np.int64) for k in Split._fields))
-
-
-def kfold_split(
-    labels: np.ndarray, fold: int, n_folds: int = 5, seed: int = 0, val_frac: float = 0.1
-) -> Split:
-    """Fold ``fold`` of a stratified ``n_folds``-fold split: that fold is test, ``val_frac``
-    of the rest (stratified) is validation, the remainder train.
-
-    Every fold of one (labels, n_folds, seed) partitions the same permutation, so the test
-    sets of different folds are disjoint and together cover every sample once: predictions
-    of several folds pool into one test set of distinct items. Deterministic.
-    """
-    if n_folds < 2 or not 0 <= fold < n_folds:
-        raise InvalidParameterError(f"fold {fold} of {n_folds}: need n_folds >= 2 and "
-                                    f"0 <= fold < n_folds")
-    if not 0.0 <= val_frac < 1.0:
-        raise InvalidParameterError(f"bad validation fraction {val_frac}")
-    rng = np.random.default_rng(seed)
-    labels = np.asarray(labels).astype(bool)
-    parts: dict[str, list[np.ndarray]] = {"train": [], "val": [], "test": []}
-    for cls in (False, True):
-        idx = np.flatnonzero(labels == cls)
-        idx = idx[rng.permutation(len(idx))]
-        chunks = np.array_split(idx, n_folds)
-        rest = np.concatenate([c for k, c in enumerate(chunks) if k != fold])
-        rest = rest[np.random.default_rng([seed, fold, int(cls)]).permutation(len(rest))]
-        n_val = int(round(val_frac * len(rest)))
-        parts["test"].append(chunks[fold])
-        parts["val"].append(rest[:n_val])
-        parts["train"].append(rest[n_val:])
-    return Split(*(np.sort(np.concatenate(parts[k])).astype(np.int64) for k in Split._fields))
 
 
 _SHA_CACHE: dict[tuple[str, int, int], str] = {}

@@ -43,6 +43,7 @@ import torch
 from torch.utils.data import DataLoader, Subset
 from tqdm import tqdm
 
+from datagen import splits
 from f2f.errors import InvalidParameterError
 from learn import constants as C
 from learn.checkpoint import save_checkpoint
@@ -92,9 +93,11 @@ class TrainConfig(Checked):
     lr: float = 5e-5
     weight_decay: float = 1.5e-4
     seed: int = 0  # initialization and batch order
-    split_seed: int = 0  # train/val/test split (fixed across models and seeds)
-    test_frac: float = 0.2
-    val_frac: float = 0.1
+    # train/val/test split (fixed across models and seeds); the defaults are the split
+    # every generated file stores in /mask (datagen.splits, one definition)
+    split_seed: int = splits.DEFAULT_SEED
+    test_frac: float = splits.DEFAULT_TEST_FRAC
+    val_frac: float = splits.DEFAULT_VAL_FRAC
     max_samples: int = 0  # 0: all; else a stratified subset drawn with split_seed
     fold: int = -1  # -1: the 80/20 split; k >= 0: fold k of an n_folds split (split_seed)
     n_folds: int = 5

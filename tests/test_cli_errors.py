@@ -44,9 +44,22 @@ def run(argv: list[str], capfd: pytest.CaptureFixture[str]) -> tuple[int, str]:
 
 
 @pytest.fixture(scope="module")
-def env(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
-    """A synthetic dataset, a damaged copy, an MFP and an AEAD run, a plain file."""
+def env(tmp_path_factory: pytest.TempPathFactory, panda40: Path) -> dict[str, str]:
+    """A synthetic dataset, a damaged copy, an MFP and an AEAD run, a plain file; a real
+    Panda dataset, a copy with a damaged image chunk and a truncated copy; bad configs."""
     d = tmp_path_factory.mktemp("cli_errors")
+    panda_bad = d / "panda_bad.h5"
+    shutil.copy(panda40, panda_bad)
+    with h5py.File(panda_bad, "r") as f:
+        info = f["samples"]["faulty_rgb"].id.get_chunk_info(0)
+    with open(panda_bad, "r+b") as fh:
+        fh.seek(info.byte_offset + info.size // 2)
+        fh.write(b"\xde\xad\xbe\xef")
+    (d / "truncated.h5").write_bytes(Path(panda40).read_bytes()[:4096])
+    (d / "badkey.json").write_text('{"job": {"preset": "blur"}, "pandas": {}}')
+    (d / "badjob.toml").write_text('[job]\npresett = "blur"\n')
+    (d / "badfield.json").write_text('{"panda": {"camera": {"hieght": 3}}}')
+    (d / "badvalue.json").write_text('{"job": {"n": 0}}')
     data = d / "tiny.h5"
     write_synthetic_dataset(data, n=40, seed=2, height=96, width=128)
     corrupt = d / "corrupt.h5"  # the same rows, faulty_rgb with checksums, every chunk damaged
@@ -68,7 +81,9 @@ def env(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
     (d / "file.txt").write_text("not a directory")
     return {"data": str(data), "corrupt": str(corrupt), "mfp": str(d / "mfp"),
             "aead": str(d / "aead"), "dir": str(d), "file": str(d / "file.txt"),
-            "missing": str(d / "missing.h5"), "nodir": str(d / "no" / "such" / "dir")}
+            "missing": str(d / "missing.h5"), "nodir": str(d / "no" / "such" / "dir"),
+            "panda": str(panda40), "panda_bad": str(panda_bad),
+            "truncated": str(d / "truncated.h5")}
 
 
 TRAIN = ["train", "--model", "mfp", "--data", "{data}", "--out", "{dir}/t", *SMALL]
@@ -101,6 +116,35 @@ CASES: list[tuple[list[str], str] | tuple[list[str], str, bool]] = [
     # generate (the full table is in test_generate_robust.py)
     ([*GEN, "--n", "0"], "--n must be in [1, 10000000]"),
     ([*GEN[:-1], ""], "--out is empty"),
+    # generate --config / --print-config
+    ([*GEN, "--config", "{missing}"], "--config {missing} does not exist"),
+    (["generate", "--config", "{dir}/badkey.json", "--print-config"],
+     "unknown config key(s) ['pandas']"),
+    (["generate", "--config", "{dir}/badjob.toml", "--print-config"],
+     "unknown config key(s) job.['presett']"),
+    (["generate", "--config", "{dir}/badfield.json", "--print-config"],
+     "unknown field(s) ['hieght']"),
+    (["generate", "--config", "{dir}/badvalue.json", "--print-config"], "--n must be in"),
+    (["generate", "--config", "{file}", "--print-config"], "not valid JSON"),
+    (["generate", "--config", "{data}", "--print-config"], "has no 'config' attribute"),
+    (["generate", "--config", "{truncated}", "--print-config"], "cannot be opened as HDF5"),
+    (["generate", "--config", "{dir}", "--print-config"], "is a directory"),
+    (["generate", "--scene", "forest", "--config", "{panda}", "--print-config"],
+     "is a panda configuration"),
+    (["generate", "--preset", "nope", "--print-config"], "unknown preset 'nope'"),
+    # replay
+    (["replay", "{missing}", "--index", "0"], "missing.h5 does not exist"),
+    (["replay", "{dir}", "--index", "0"], "is a directory"),
+    (["replay", "{panda}", "--index", "40"],
+     "--index 40 is out of range: {panda} has 40 samples (0..39)"),
+    (["replay", "{panda}", "--index", "-1"], "--index -1 is out of range"),
+    (["replay", "{panda}", "--index", "1", "1"], "lists a row twice"),
+    (["replay", "{panda}"], "the following arguments are required: --index"),
+    (["replay", "{panda}", "--index", "x"], "invalid int value: 'x'"),
+    (["replay", "{file}", "--index", "0"], "not an HDF5 file"),
+    (["replay", "{truncated}", "--index", "0"], "cannot be opened as HDF5"),
+    (["replay", "{data}", "--index", "0"], "has no 'config' attribute"),
+    (["replay", "{panda_bad}", "--index", "0"], "row 0 of faulty_rgb is unreadable"),
     # validate
     (["validate", "{missing}"], "missing.h5"),
     (["validate", "{dir}"], "is a directory"),
