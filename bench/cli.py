@@ -33,6 +33,7 @@ COMMANDS: dict[str, str] = {
     "generate": "generate a FAULT-to-FAILURE dataset to HDF5",
     "validate": "check a dataset file's schema, counts and readability",
     "replay": "re-simulate dataset rows from their seed and config; do the bytes match?",
+    "export": "export a dataset to Hugging Face datasets parquet or LeRobot v3",
     "train": "train a failure predictor or anomaly detector",
     "evaluate": "evaluate a checkpoint on a dataset",
     "predict": "run AEAD then MFP on one sample: proceed or terminate",
