@@ -111,6 +111,10 @@ SEED = "seed"
 SAMPLE_INDEX = "sample_index"
 TIMINGS = "timings"
 TIME_SAMPLE = "time_sample"
+# Ground truth and plan geometry for the reference rules (bench/reference_rules.py).
+TRUE_POSES = "true_poses"
+GRASP_YAW = "grasp_yaw"
+TARGET_BLOBS = "target_blobs"
 
 NO_FAULT = "none"  # fault_type of a clean sample
 SUCCESS_CODE = OUTCOME_NAMES.index(Outcome.SUCCESS.value)  # outcome code of a success
@@ -176,6 +180,13 @@ def columns(height: int, width: int, wmax: int) -> tuple[Column, ...]:
         Column(ON_CYLINDER, (), "bool", "scalar", "cube bottom on the cylinder top, in contact"),
         Column(MAX_CONTACT_FORCE, (), f32, "scalar", "largest unexpected contact force [N]"),
         Column(CONTACT_PAIRS, (), "str", "str", "unexpected contacts 'geomA|geomB' (JSON list)"),
+        Column(TRUE_POSES, (), "str", "str",
+               "true layout at the look pose (JSON): per color cube [x, y, yaw] and cylinder "
+               "axis [x, y] [m, rad]; never a predictor input"),
+        Column(GRASP_YAW, (), f32, "scalar",
+               "planned finger-closing axis yaw in world [rad]; NaN without a plan"),
+        Column(TARGET_BLOBS, (), "int32", "scalar",
+               "connected blobs (>= perception.min_blob_px) in the target color's HSV mask"),
         Column(SEED, (), "int64", "scalar", "the sample's own seed: regenerates the sample"),
         Column(SAMPLE_INDEX, (), "int64", "scalar", "index i of the sample in its job"),
         Column(TIMINGS, (), "str", "str", "wall seconds per phase (JSON)", deterministic=False),

@@ -228,6 +228,9 @@ CASES: list[tuple[list[str], str] | tuple[list[str], str, bool]] = [
     (["bench", "paper2", "--data-dir", "{file}", "--out", "{dir}/p2"], "is a file"),
     (["bench", "paper2"], "the following arguments are required: --out"),
     (["bench", "paper2", "--out", "{file}"], "is an existing file; a run directory is needed"),
+    (["bench", "rules", "{missing}"], "missing.h5"),
+    (["bench", "rules", "{data}", "--resamples", "0"], "--resamples must be >= 1"),
+    (["bench", "rules", "{data}", "--json", "{nodir}/r.json"], "does not exist; create it"),
 ]
 
 

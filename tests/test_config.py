@@ -140,7 +140,8 @@ def test_ranges_name_real_fields():
      "with low < high [m]"),
     ("camera=3", "camera is a section (CameraConfig), not a value; set one of its fields, e.g. "
      "camera.height=...; its fields: ['height', 'width', 'fovy', 'look_xy', 'look_height', "
-     "'overview_height', 'overview_width']"),
+     "'overview_height', 'overview_width', 'exposure', 'white_balance', 'read_noise', "
+     "'shot_noise']"),
     ('camera={"fovy": -3}', "camera.fovy=-3.0 is out of range; valid: (0, 180) deg"),
 ])
 def test_panda_values_out_of_range_name_field_and_range(override, message):

@@ -23,7 +23,7 @@ def test_profile_and_config_errors_name_the_fix() -> None:
     assert profile_overrides("calibrated") == ()
     assert "perception.method=blob_centroid" in PROFILES["naive_rgb"]
     with pytest.raises(InvalidNameError, match="available profiles"):
-        profile_overrides("paper")
+        profile_overrides("nope")
     with pytest.raises(InvalidNameError, match="blob_centroid"):
         PerceptionConfig(method="yolo")
     with pytest.raises(InvalidParameterError, match="4 or 8"):

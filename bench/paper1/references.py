@@ -12,7 +12,7 @@ rows, so a rule is evaluated on the same items, with the same statistics, as the
   wiped cube whose cylinder's blob stands in for it; missing points count as closest).
 
 Rules another module provides are added by :func:`rule_scores` when present
-(``bench.reference_rules``, the Panda failure-mode work: blob count, geometric oracle).
+(``bench.reference_rules``: target blob count, missing detection, geometric oracle).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ log = logging.getLogger(__name__)
 SEVERITY_PARAM = {"blur": "k", "gaussian_noise": "sigma"}  # fault -> its severity parameter
 LABELS = {"severity": "severity only", "empty_plan": "empty plan",
           "pick_place_px": "pick-place distance", "blob_count": "target blob count",
-          "oracle": "geometric oracle"}
+          "missing": "missing detection / empty plan", "oracle": "geometric oracle"}
 
 
 class Columns:

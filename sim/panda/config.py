@@ -30,6 +30,9 @@ IMAGE_PX = between(64, 4096, "px")
 HueRange = tuple[int, int]
 
 
+TABLE_TEXTURES = ("", "grain")
+
+
 @dataclass(frozen=True)
 class SceneConfig(Checked):
     table_height: float = 0.4  # [m] world z of the table top (the arm base stands on it)
@@ -52,7 +55,20 @@ class SceneConfig(Checked):
         ("yellow", (0.90, 0.80, 0.08)),
     )
 
+    # Appearance (sim/panda/appearance.py), drawn per seed from stream [seed, 4]; the
+    # defaults leave the scene as it always rendered. table_texture: "" (plain grey) or
+    # "grain" (a procedural laminate texture of the table top, fixed); table_tint: each RGB
+    # channel of the table's color scaled by U(1 - t, 1 + t) per seed [-].
+    table_texture: str = ""
+    table_tint: float = 0.0
+    # The top light's diffuse intensity per seed: U(lo, hi) [-] (0.55 is the fixed default);
+    # its direction tilted from vertical by U(0, light_tilt_deg) at a uniform azimuth [deg].
+    light_diffuse: tuple[float, float] = (0.55, 0.55)
+    light_tilt_deg: float = 0.0
+
     RANGES: ClassVar[dict[str, Range]] = {
+        "table_tint": between(0.0, 0.5), "light_diffuse": between(0.0, 2.0),
+        "light_tilt_deg": between(0.0, 80.0, "deg"),
         "table_height": between(0.0, 2.0, "m"), "cube_size": between(0.0, 0.08, "m",
                                                                       low_open=True),
         "cube_density": positive("kg/m^3"), "cylinder_radius": positive("m"),
@@ -65,6 +81,12 @@ class SceneConfig(Checked):
             raise ConfigValueError("cylinder_height", self.cylinder_height,
                                    f"!= scene.cube_size ({self.cube_size}): depth tells a cube "
                                    "from a cylinder by height", owner="SceneConfig")
+        if self.table_texture not in TABLE_TEXTURES:
+            raise InvalidNameError(f"unknown scene.table_texture {self.table_texture!r}; use "
+                                   f"one of {TABLE_TEXTURES}")
+        if self.light_diffuse[0] > self.light_diffuse[1]:
+            raise ConfigValueError("light_diffuse", self.light_diffuse,
+                                   "(low, high) with low <= high", owner="SceneConfig")
         for name, (lo, hi) in (("area_x", self.area_x), ("area_y", self.area_y)):
             if not lo < hi:
                 raise ConfigValueError(name, (lo, hi), "(low, high) with low < high [m]",
@@ -83,8 +105,19 @@ class CameraConfig(Checked):
     look_height: float = 0.58
     overview_height: int = 480  # [px] overview camera image rows
     overview_width: int = 640  # [px]
+    # The wrist RGB sensor (sim/panda/appearance.py), per seed from stream [seed, 4], applied
+    # to the rendered frame before any fault (it is the clean image): exposure gain
+    # log-uniform in [1/e, e] for exposure = e; white balance: each channel's gain U(1 - w,
+    # 1 + w); noise: Gaussian with variance read_noise^2 + shot_noise * level [levels^2].
+    # The defaults are the ideal sensor the scene always had.
+    exposure: float = 1.0
+    white_balance: float = 0.0
+    read_noise: float = 0.0  # [uint8 levels]
+    shot_noise: float = 0.0  # [uint8 levels per level]
 
     RANGES: ClassVar[dict[str, Range]] = {
+        "exposure": between(1.0, 4.0), "white_balance": between(0.0, 0.5),
+        "read_noise": between(0.0, 64.0, "levels"), "shot_noise": between(0.0, 16.0),
         "height": IMAGE_PX, "width": IMAGE_PX, "overview_height": IMAGE_PX,
         "overview_width": IMAGE_PX, "fovy": between(0, 180, "deg", low_open=True,
                                                     high_open=True),
@@ -92,7 +125,7 @@ class CameraConfig(Checked):
     }
 
 
-PERCEPTION_METHODS = ("depth_band", "blob_centroid")
+PERCEPTION_METHODS = ("depth_band", "blob_centroid", "contours")
 
 
 @dataclass(frozen=True)
@@ -103,6 +136,13 @@ class PerceptionConfig(Checked):
     # "blob_centroid": the paper's naive RGB pipeline: connected blobs of the color mask,
     #   each named cube or cylinder by the clean depth at its centroid, the largest of each
     #   kind kept (a fault moves detections: merged, eroded or spurious blobs).
+    # "contours": the paper's detector (the "paper" profile): external contours of the
+    #   color mask, image point = contour centroid, extent = the longest side of its
+    #   min-area rectangle in meters at the centroid's depth; the cube is the contour whose
+    #   extent is nearest the cube's size, the cylinder the one nearest its diameter (a
+    #   color's two roles go to two different contours; one contour takes the role it fits
+    #   better and the other is missed); 3D = the depth at the centroid pixel; yaw = the
+    #   cube contour's min-area rectangle (yaw_from_depth=False).
     method: str = "depth_band"
     # Hue interval per color [OpenCV hue units, 0..179]; lo > hi wraps (red).
     hue: tuple[tuple[str, HueRange], ...] = (
@@ -249,6 +289,25 @@ PROFILES: dict[str, tuple[str, ...]] = {
         "planner.approach_ignores_objects=true",
         "scene.cylinder_radius=0.04",
         "perception.s_min=125",
+    ),
+    # The paper's pipeline end to end (docs/dataset.md, "Profile paper"): the camera image
+    # of a real room (grain and tint on the table, a light that varies per seed, the
+    # sensor's exposure, white balance and noise), the paper's contour detector on the
+    # unfiltered HSV mask with the yaw from the faulty mask, 3D from the depth at the
+    # contour centroid, and the planning scene built from the detections.
+    "paper": (
+        "scene.table_texture=grain",
+        "scene.table_tint=0.06",
+        "scene.light_diffuse=[0.45,0.7]",
+        "scene.light_tilt_deg=25",
+        "camera.exposure=1.12",
+        "camera.white_balance=0.04",
+        "camera.read_noise=1.5",
+        "camera.shot_noise=0.2",
+        "perception.method=contours",
+        "perception.median_px=0",
+        "perception.yaw_from_depth=false",
+        "perception.s_min=90",
     ),
 }
 

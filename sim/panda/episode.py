@@ -30,11 +30,18 @@ import numpy as np
 from sim._mujoco import mujoco
 from sim.errors import InvalidParameterError
 from sim.panda import constants as C
+from sim.panda.appearance import Appearance, Draw
 from sim.panda.camera import Cameras, project
 from sim.panda.config import PandaConfig
 from sim.panda.executor import ExecutionRun, Executor
 from sim.panda.labels import label, measure
-from sim.panda.perception import cube_found, cylinder_found, detect, masked_image
+from sim.panda.perception import (
+    count_blobs,
+    cube_found,
+    cylinder_found,
+    detect,
+    masked_image,
+)
 from sim.panda.planning import (
     IK_NAMES,
     MotionPlanner,
@@ -82,6 +89,15 @@ def offset_detection(
     )
 
 
+def true_poses(lay: Layout) -> dict[str, dict[str, list[float]]]:
+    """The layout as the dataset's ``true_poses`` column stores it (ground truth)."""
+    return {
+        c: {"cube": [float(lay.cube_xy[i, 0]), float(lay.cube_xy[i, 1]), float(lay.cube_yaw[i])],
+            "cylinder": [float(lay.cylinder_xy[i, 0]), float(lay.cylinder_xy[i, 1])]}
+        for i, c in enumerate(lay.colors)
+    }
+
+
 class PandaSim:
     """The simulator, built once per process (renderer creation is slow): call :meth:`run`."""
 
@@ -93,6 +109,8 @@ class PandaSim:
         self.planner = MotionPlanner(self.robot_model, self.config)
         self.executor = Executor(self.model, self.config)
         self.cameras = Cameras(self.model, self.config.camera)
+        self.appearance = Appearance(self.model, self.config)
+        self._look: Draw | None = None
         self.colors = tuple(name for name, _ in self.config.scene.rgb)
         self.arm_qadr = np.array([int(self.model.joint(j).qposadr[0]) for j in C.ARM_JOINTS])
         self.finger_qadr = np.array([int(self.model.joint(j).qposadr[0]) for j in C.FINGER_JOINTS])
@@ -117,6 +135,8 @@ class PandaSim:
         d.qpos[self.arm_qadr] = self.planner.look_q
         d.qpos[self.finger_qadr] = self.config.executor.gripper_open
         self.executor.hold(d, self.planner.look_q, self.config.executor.gripper_open)
+        # The seed's table tint and light (before mj_forward: it computes the lights' poses).
+        self._look = self.appearance.apply(seed)
         mujoco.mj_forward(m, d)
         return lay, target
 
@@ -155,7 +175,8 @@ class PandaSim:
         lay, target = self.reset(seed)
         m, d = self.model, self.data
         t0 = time.perf_counter()
-        clean = self.cameras.wrist_rgb(d)
+        look = self._look
+        clean = self.appearance.sensor(self.cameras.wrist_rgb(d), look)
         depth = self.cameras.wrist_depth(d)
         K = self.cameras.K
         T = self.cameras.wrist_pose(d)
@@ -179,6 +200,8 @@ class PandaSim:
             "miss_reasons": dict(perc.reasons),
             "layout_seed_stream": [seed, 0],
         }
+        if look is not None:
+            info["appearance"] = look.as_dict()
         det = dets.get(target)
         nan2, nan3 = np.full(2, np.nan), np.full(3, np.nan)
         pick_xyz, place_xyz = nan3.copy(), nan3.copy()
@@ -192,6 +215,7 @@ class PandaSim:
         measurements = None
         t0 = time.perf_counter()
         plan = None
+        grasp_yaw = float("nan")
         outcome = Outcome.PLAN_FAILURE
         if not cube_found(det):
             outcome = Outcome.GRASP_FAILURE
@@ -206,7 +230,9 @@ class PandaSim:
             ik_targets = plan.ik_targets
             info["plan_stats"] = plan.solve_stats
             info["grasp_yaw"] = plan.grasp_yaw
-            if not plan.ok:
+            if plan.ok:
+                grasp_yaw = float(plan.grasp_yaw)
+            else:
                 info["reason"] = plan.reason
         timings["plan"] = time.perf_counter() - t0
         run = None
@@ -239,6 +265,9 @@ class PandaSim:
             waypoints=waypoints,
             waypoint_times=wtimes,
             gripper_commands=grip,
+            true_poses=true_poses(lay),
+            grasp_yaw=grasp_yaw,
+            target_blobs=count_blobs(tgt_mask, cfg.perception),
             timings=timings,
             info=info,
         )

@@ -210,6 +210,72 @@ def _detect_blob_centroid(
     )
 
 
+def _detect_contours(
+    on: np.ndarray,
+    depth: np.ndarray,
+    K: np.ndarray,
+    world_T_cam: np.ndarray,
+    cfg: PerceptionConfig,
+    scene: SceneConfig,
+    faces: Callable[[], np.ndarray],
+    color: str,
+    reasons: dict[str, str],
+) -> Detection | None:
+    """The paper's detector for one color mask (``method="contours"``, see the config)."""
+    found, _ = cv2.findContours(on.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    h_img, w_img = on.shape
+    f = float(K[0, 0])
+    cands: list[tuple[np.ndarray, np.ndarray, np.ndarray, float, int]] = []
+    for c in found:
+        area = cv2.contourArea(c)
+        m = cv2.moments(c)
+        if area < cfg.min_blob_px or m["m00"] <= 0:
+            continue
+        uv = np.array([m["m10"] / m["m00"], m["m01"] / m["m00"]])
+        px = np.rint(uv).astype(np.int64)
+        px[0], px[1] = np.clip(px[0], 0, w_img - 1), np.clip(px[1], 0, h_img - 1)
+        xyz = backproject_pixels(K, world_T_cam, depth, px[None])[0]
+        (_, _), (rw, rh), _ = cv2.minAreaRect(c)
+        extent = max(rw, rh) * float(depth[px[1], px[0]]) / f  # [m]
+        cands.append((c, uv, xyz, extent, int(round(area))))
+    if not cands:
+        why = f"no contour of >= {cfg.min_blob_px} px in the color mask"
+        reasons[f"{color}_cube"] = reasons[f"{color}_cylinder"] = why
+        return None
+    ext = np.array([x[3] for x in cands])
+    fit_cube = np.abs(np.log(np.maximum(ext, 1e-4) / scene.cube_size))
+    fit_cyl = np.abs(np.log(np.maximum(ext, 1e-4) / (2 * scene.cylinder_radius)))
+    i_cube = i_cyl = -1
+    if len(cands) == 1:
+        if fit_cube[0] <= fit_cyl[0]:
+            i_cube = 0
+            reasons[f"{color}_cylinder"] = "one contour, cube-sized: no cylinder"
+        else:
+            i_cyl = 0
+            reasons[f"{color}_cube"] = "one contour, cylinder-sized: no cube"
+    else:
+        cost = fit_cube[:, None] + fit_cyl[None, :]
+        np.fill_diagonal(cost, np.inf)
+        i_cube, i_cyl = (int(v) for v in np.unravel_index(int(np.argmin(cost)), cost.shape))
+    cube_px, cube_xyz, cube_yaw, cube_area = _NAN2.copy(), _NAN3.copy(), float("nan"), 0
+    cyl_px, cyl_xyz, cyl_area = _NAN2.copy(), _NAN3.copy(), 0
+    if i_cube >= 0:
+        c, cube_px, cube_xyz, _, cube_area = cands[i_cube]
+        blob_mask = np.zeros(on.shape, np.uint8)
+        cv2.drawContours(blob_mask, [c], -1, 1, thickness=-1)
+        vs, us = np.nonzero(blob_mask & on.astype(np.uint8))
+        blob = np.stack([us, vs], axis=1)
+        pts = backproject_pixels(K, world_T_cam, depth, blob)
+        cube_yaw = _cube_yaw(blob, pts, faces, K, world_T_cam, depth, cfg)
+    if i_cyl >= 0:
+        _, cyl_px, cyl_xyz, _, cyl_area = cands[i_cyl]
+    return Detection(
+        color=color, cube_px=np.asarray(cube_px, dtype=np.float64), cube_xyz=cube_xyz,
+        cube_yaw=cube_yaw, cylinder_px=np.asarray(cyl_px, dtype=np.float64),
+        cylinder_xyz=cyl_xyz, cube_area_px=cube_area, cylinder_area_px=cyl_area,
+    )
+
+
 def detect(
     rgb: np.ndarray,
     depth: np.ndarray,
@@ -239,6 +305,11 @@ def detect(
         if cfg.method == "blob_centroid":
             dets[color] = _detect_blob_centroid(
                 on, depth, height, K, world_T_cam, cfg, scene, faces, color, reasons
+            )
+            continue
+        if cfg.method == "contours":
+            dets[color] = _detect_contours(
+                on, depth, K, world_T_cam, cfg, scene, faces, color, reasons
             )
             continue
         cube_pts, why_cube = _best_blob(
@@ -277,6 +348,14 @@ def detect(
             cylinder_area_px=cyl_area,
         )
     return PerceptionResult(color_masks=masks, detections=dets, reasons=reasons)
+
+
+def count_blobs(mask: np.ndarray, cfg: PerceptionConfig) -> int:
+    """Connected blobs (``blob_connectivity``) of at least ``min_blob_px`` pixels in a mask."""
+    _, _, stats, _ = cv2.connectedComponentsWithStats(
+        np.asarray(mask, dtype=np.uint8), connectivity=cfg.blob_connectivity
+    )
+    return int(np.sum(stats[1:, cv2.CC_STAT_AREA] >= cfg.min_blob_px))
 
 
 def masked_image(rgb: np.ndarray, mask: np.ndarray) -> np.ndarray:

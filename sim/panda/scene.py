@@ -102,6 +102,9 @@ def _load_spec(cfg: PandaConfig) -> mujoco.MjSpec:
     body = spec.geom(C.TABLE_BODY_GEOM)
     body.size = [body.size[0], body.size[1], th / 2 - 0.0005]
     body.pos = [0.0, 0.0, th / 2 - 0.0005]
+    from sim.panda.appearance import texture_spec
+
+    texture_spec(spec, cfg.scene)
     return spec
 
 

@@ -87,6 +87,10 @@ class EpisodeResult:
     waypoints: np.ndarray  # (n, 7) planned arm joint waypoints, whole round [rad]
     waypoint_times: np.ndarray  # (n,) time of each waypoint from motion start [s]
     gripper_commands: np.ndarray  # (n,) 0 open / 1 closed at each waypoint
+    # Ground truth of the layout: color -> {"cube": [x, y, yaw], "cylinder": [x, y]} [m, rad]
+    true_poses: dict[str, dict[str, list[float]]] = field(default_factory=dict)
+    grasp_yaw: float = float("nan")  # [rad] planned finger-closing axis yaw; NaN without plan
+    target_blobs: int = 0  # connected blobs (>= perception.min_blob_px) in the target mask
     timings: dict[str, float] = field(default_factory=dict)  # phase -> wall seconds
     info: dict[str, Any] = field(default_factory=dict)  # extra diagnostics (JSON-able)
 

@@ -1,0 +1,158 @@
+"""Reference rules of Panda datasets: F1 of each trivial cue's best threshold, per fault.
+
+Examples::
+
+    f2f bench rules blur.h5 noise.h5
+    f2f bench rules combination.h5 --json rules.json --resamples 2000
+
+For every fault type in the files (and all rows together), the F1 of the best threshold
+(``learn.metrics.best_f1_threshold``, fitted on those same rows: an in-sample upper bound of
+what the cue explains) of (a) fault severity, (b) target-mask blob count, (c) pick-place
+pixel distance, (d) missing detection / empty plan, and the geometric oracle (true poses
+and planned grasp / place points). The 95 % CI is a percentile bootstrap over rows at the
+fitted threshold (``learn.stats``). Rules are defined in ``bench.reference_rules``; the
+oracle's per-margin shares of its flagged failures are printed below the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+RULE_ORDER = ("severity", "blob_count", "pick_place_px", "missing", "empty_plan", "oracle")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("files", nargs="+", type=Path, help="generated Panda dataset files")
+    parser.add_argument("--resamples", type=int, default=2000, help="bootstrap replicates")
+    parser.add_argument("--json", default="", help="also write the results to this JSON file")
+
+
+def evaluate(files: list[Path], resamples: int = 2000, seed: int = 0) -> dict[str, dict]:
+    """fault -> {"n", "failures", rule -> {"f1", "lo", "hi", "threshold"}} (fault "all":
+    every row, severity thresholded per fault type)."""
+    from bench.paper1.references import RULES, Columns
+    from bench.reference_rules import EXTRA_RULES, load
+    from learn.metrics import best_f1_threshold
+    from learn.stats import bootstrap, percentile_ci
+
+    base, extra = Columns(files), load(files)
+    y = extra.failure
+    scores: dict[str, np.ndarray] = {}
+    for name, fn in RULES.items():
+        s = fn(base)
+        if s is not None:
+            scores[name] = np.asarray(s, dtype=np.float64)
+    for name, fn2 in EXTRA_RULES.items():
+        s = fn2(extra)
+        if s is not None:
+            scores[name] = np.asarray(s, dtype=np.float64)
+    faults = sorted(set(extra.fault_type.tolist()))
+    out: dict[str, dict] = {}
+    for fault in [*faults, "all"] if len(faults) > 1 else faults:
+        rows = np.ones(len(y), bool) if fault == "all" else extra.fault_type == fault
+        yr = y[rows]
+        res: dict = {"n": int(rows.sum()), "failures": int(yr.sum())}
+        preds: dict[str, np.ndarray] = {}
+        for name in RULE_ORDER:
+            if name not in scores:
+                continue
+            s = scores[name][rows]
+            if fault == "all" and name == "severity":
+                pred = np.zeros(len(s), bool)
+                for ft in faults:
+                    sub = extra.fault_type[rows] == ft
+                    thr = best_f1_threshold(yr[sub], s[sub])
+                    pred[sub] = s[sub] >= thr
+                res[name] = {"threshold": None}
+            else:
+                thr = best_f1_threshold(yr, s)
+                pred = s >= thr
+                res[name] = {"threshold": float(thr)}
+            preds[name] = pred
+        if preds and len(yr):
+            reps = bootstrap(yr, preds, n_resamples=resamples, rng=np.random.default_rng(seed))
+            for name, pred in preds.items():
+                tp = float(np.sum(pred & yr))
+                f1 = 2 * tp / (2 * tp + np.sum(pred & ~yr) + np.sum(~pred & yr)) \
+                    if yr.any() or pred.any() else 0.0
+                lo, hi = percentile_ci(reps[name]["f1"])
+                res[name].update(f1=float(f1), lo=lo, hi=hi)
+        if "oracle" in scores:
+            from bench.reference_rules import MARGINS, oracle_margins
+
+            m = oracle_margins(extra)
+            assert m is not None
+            thr = res["oracle"]["threshold"]
+            flagged = rows & (scores["oracle"] >= thr) & y
+            arg = np.argmax(np.stack([m[k] for k in MARGINS]), axis=0)
+            res["oracle_margin_share"] = {k: int(np.sum(flagged & (arg == j)))
+                                          for j, k in enumerate(MARGINS)}
+        from bench.reference_rules import mechanisms
+
+        mech = mechanisms(extra)
+        if mech is not None:
+            fails = rows & y
+            res["mechanisms"] = {k: int(np.sum(mech[fails] == k)) for k in dict.fromkeys(
+                mech[fails].tolist())}
+        res["outcomes"] = outcome_counts(files, rows)
+        out[fault] = res
+    return out
+
+
+def outcome_counts(files: list[Path], rows: np.ndarray) -> dict[str, int]:
+    """Outcome name -> count over ``rows`` of the files' rows concatenated."""
+    import h5py
+
+    from datagen import layout as L
+
+    names: list[str] = []
+    for path in files:
+        with h5py.File(path, "r") as f:
+            ds = f[L.SAMPLES][L.OUTCOME]
+            lut = [str(x) for x in ds.attrs[L.ATTR_NAMES]]
+            names.extend(lut[int(v)] for v in ds[:])
+    arr = np.asarray(names, dtype=object)[rows]
+    return {k: int(np.sum(arr == k)) for k in sorted(set(arr.tolist()))}
+
+
+def format_results(res: dict[str, dict]) -> str:
+    from bench.paper1.references import LABELS
+
+    head = f"{'fault':<16} {'n':>5} {'fail':>5}  " + "  ".join(
+        f"{n:>17}" for n in RULE_ORDER)
+    lines = [head, "-" * len(head)]
+    for fault, r in res.items():
+        cells = []
+        for name in RULE_ORDER:
+            v = r.get(name)
+            cells.append(f"{'-':>17}" if v is None or "f1" not in v else
+                         f"{v['f1']:.2f} [{v['lo']:.2f},{v['hi']:.2f}]".rjust(17))
+        lines.append(f"{fault:<16} {r['n']:>5} {r['failures']:>5}  " + "  ".join(cells))
+    lines.append("")
+    lines.append("rules: " + "; ".join(f"{n} = {LABELS.get(n, n)}" for n in RULE_ORDER))
+    for fault, r in res.items():
+        if "oracle_margin_share" in r:
+            lines.append(f"oracle, {fault}: flagged failures by largest margin "
+                         f"{r['oracle_margin_share']}")
+    for fault, r in res.items():
+        lines.append(f"outcomes, {fault}: {r['outcomes']}")
+        if "mechanisms" in r:
+            lines.append(f"mechanisms of failures, {fault}: {r['mechanisms']}")
+    return "\n".join(lines)
+
+
+def main(args: argparse.Namespace) -> int:
+    from f2f.errors import InvalidParameterError
+
+    if args.resamples < 1:
+        raise InvalidParameterError(f"--resamples must be >= 1, got {args.resamples}")
+    res = evaluate(list(args.files), args.resamples)
+    print(format_results(res))
+    if args.json:
+        Path(args.json).write_text(json.dumps(res, indent=2, sort_keys=True))
+        print(f"json: {args.json}")
+    return 0
