@@ -89,8 +89,11 @@ def evaluate(files: list[Path], resamples: int = 2000, seed: int = 0) -> dict[st
             thr = res["oracle"]["threshold"]
             flagged = rows & (scores["oracle"] >= thr) & y
             arg = np.argmax(np.stack([m[k] for k in MARGINS]), axis=0)
-            res["oracle_margin_share"] = {k: int(np.sum(flagged & (arg == j)))
-                                          for j, k in enumerate(MARGINS)}
+            no_plan = extra.waypoints_len == 0
+            share = {"no_plan": int(np.sum(flagged & no_plan))}
+            share |= {k: int(np.sum(flagged & ~no_plan & (arg == j)))
+                      for j, k in enumerate(MARGINS)}
+            res["oracle_margin_share"] = share
         from bench.reference_rules import mechanisms
 
         mech = mechanisms(extra)

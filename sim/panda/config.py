@@ -244,10 +244,15 @@ class ExecutorConfig(Checked):
     final_settle_time: float = 0.3  # [s] after the retreat, before labeling
     gripper_open: float = 0.04  # [m] finger joint target when open (per finger)
     gripper_closed: float = 0.0  # [m] finger joint target when closed
+    # [N] force limit of each finger's position servo (the grasp force; the asset's 30 N by
+    # default). A lower force lets a cube gripped off-centre turn between the pads under its
+    # own weight and the arm's accelerations (friction x force, not a script).
+    grip_force: float = 30.0
 
     # The Panda hand's finger joints travel 0..0.04 m each.
     RANGES: ClassVar[dict[str, Range]] = {
         "control_dt": positive("s"), "gripper_open": between(0.0, 0.04, "m"),
+        "grip_force": between(0.0, 200.0, "N", low_open=True),
         "gripper_closed": between(0.0, 0.04, "m"),
     }
 
@@ -294,7 +299,8 @@ PROFILES: dict[str, tuple[str, ...]] = {
     # of a real room (grain and tint on the table, a light that varies per seed, the
     # sensor's exposure, white balance and noise), the paper's contour detector on the
     # unfiltered HSV mask with the yaw from the faulty mask, 3D from the depth at the
-    # contour centroid, and the planning scene built from the detections.
+    # contour centroid, and the planning scene built from the detections (the straight
+    # approach and lift trust the grasp point, as naive_rgb: the paper's robot collided).
     "paper": (
         "scene.table_texture=grain",
         "scene.table_tint=0.06",
@@ -308,6 +314,7 @@ PROFILES: dict[str, tuple[str, ...]] = {
         "perception.median_px=0",
         "perception.yaw_from_depth=false",
         "perception.s_min=90",
+        "planner.approach_ignores_objects=true",
     ),
 }
 

@@ -60,6 +60,8 @@ class Executor:
         self.cfg = cfg
         self.arm_act = np.array([int(model.actuator(a).id) for a in C.ARM_ACTUATORS])
         self.finger_act = np.array([int(model.actuator(a).id) for a in C.FINGER_ACTUATORS])
+        f = float(cfg.executor.grip_force)
+        model.actuator_forcerange[self.finger_act] = [-f, f]
         gain = model.actuator_gainprm[self.arm_act, 0]
         self.ff = -model.actuator_biasprm[self.arm_act, 2] / gain  # kv / kp [s]
         robot_bodies = set()

@@ -1,0 +1,76 @@
+"""The paper profile: per-seed appearance (deterministic, the clean image of a seed is one
+image), the contour detector, and the grip force knob."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim.config import apply_overrides
+from sim.panda.appearance import active
+from sim.panda.config import PandaConfig, profile_overrides
+from sim.panda.episode import PandaSim
+from sim.panda.perception import detect
+
+
+@pytest.fixture(scope="module")
+def paper() -> PandaSim:
+    return PandaSim(apply_overrides(PandaConfig(), profile_overrides("paper")))
+
+
+def _clean(sim: PandaSim, seed: int) -> np.ndarray:
+    return sim.begin(seed).partial.clean_rgb
+
+
+def test_appearance_is_per_seed_and_deterministic(paper: PandaSim) -> None:
+    assert active(paper.config) and not active(PandaConfig())
+    a = _clean(paper, 3)
+    b = _clean(paper, 4)
+    again = _clean(paper, 3)  # after another seed changed the light and the tint
+    assert np.array_equal(a, again)
+    assert not np.array_equal(a, b)
+    info = paper.begin(3).partial.info["appearance"]
+    sc, cc = paper.config.scene, paper.config.camera
+    assert sc.light_diffuse[0] <= info["light"] <= sc.light_diffuse[1]
+    assert 1 / cc.exposure <= info["exposure"] <= cc.exposure
+    assert np.degrees(np.arccos(-info["light_dir"][2])) <= sc.light_tilt_deg + 1e-9
+
+
+def test_sensor_noise_is_there_and_small(paper: PandaSim) -> None:
+    paper.reset(5)
+    raw = paper.cameras.wrist_rgb(paper.data)
+    img = _clean(paper, 5)
+    diff = img.astype(np.float64) - raw
+    d = paper.begin(5).partial.info["appearance"]
+    # Remove the gains: what is left is the sensor noise (and rounding).
+    resid = img.astype(np.float64) - np.clip(raw * d["exposure"]
+                                             * np.asarray(d["white_balance"]), 0, 255)
+    assert np.abs(diff).mean() > 0.5
+    assert 0.8 < resid[raw.max(axis=2) < 200].std() < 6.0
+
+
+def test_contours_find_every_object_on_clean_images(paper: PandaSim) -> None:
+    cfg = paper.config
+    cube_err, cyl_err, yaw_err = [], [], []
+    for seed in range(8):
+        lay, _ = paper.reset(seed)
+        d = paper.data
+        img = paper.appearance.sensor(paper.cameras.wrist_rgb(d), paper._look)
+        res = detect(img, paper.cameras.wrist_depth(d), paper.cameras.K,
+                     paper.cameras.wrist_pose(d), cfg.perception, cfg.scene)
+        for j, color in enumerate(lay.colors):
+            det = res.detections[color]
+            assert det is not None and np.all(np.isfinite(det.cube_xyz)), (seed, color)
+            assert np.all(np.isfinite(det.cylinder_xyz)), (seed, color, res.reasons)
+            cube_err.append(np.linalg.norm(det.cube_xyz[:2] - lay.cube_xy[j]))
+            cyl_err.append(np.linalg.norm(det.cylinder_xyz[:2] - lay.cylinder_xy[j]))
+            e = (det.cube_yaw - lay.cube_yaw[j] + np.pi / 4) % (np.pi / 2) - np.pi / 4
+            yaw_err.append(abs(np.degrees(e)))
+    assert np.median(cube_err) < 0.008 and np.max(cube_err) < 0.015, np.max(cube_err)
+    assert np.median(cyl_err) < 0.008, np.median(cyl_err)
+    assert np.median(yaw_err) < 5.0, np.median(yaw_err)
+
+
+def test_grip_force_sets_the_finger_servos() -> None:
+    sim = PandaSim(apply_overrides(PandaConfig(), ("executor.grip_force=7.5",)))
+    assert np.allclose(sim.model.actuator_forcerange[sim.executor.finger_act], [-7.5, 7.5])
