@@ -71,8 +71,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--profile", default=None, choices=sorted(PROFILES),
                         help="scene profile (sim/panda/config.py PROFILES): calibrated = the "
                              "paper's Table I; naive_rgb = blob-centroid detection, faults "
-                             "move the grasp (the predictor benchmark's datasets); default: "
-                             "calibrated, or none on top of --config")
+                             "move the grasp (the predictor benchmark's datasets); paper = "
+                             "the paper's pipeline with a real camera's image (issue 12, not "
+                             "calibrated yet); default: calibrated, or none on top of --config")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE",
                         help="PandaConfig override, e.g. camera.look_height=0.6 (repeatable)")

@@ -31,7 +31,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--noise", type=float, default=0.0,
                         help="the paper's uint8_wrap Gaussian noise on the detection image, sigma")
     parser.add_argument("--profile", default="calibrated",
-                        help="scene profile (calibrated, naive_rgb; see f2f generate --help)")
+                        help="scene profile (calibrated, naive_rgb, paper; see f2f generate "
+                             "--help)")
     parser.add_argument("--fps", type=int, default=30, help="MP4 frame rate")
 
 
