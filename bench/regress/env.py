@@ -131,9 +131,35 @@ def _version(dist: str) -> str:
         return "absent"
 
 
+# CPU features that select a different SIMD code path in NumPy, MuJoCo, OpenCV or daqp, and
+# with it different last bits of a float: a plan or a contact force, hence a label hash.
+SIMD_FLAGS = ("sse4_2", "avx", "avx2", "fma", "f16c", "avx512f", "avx512dq", "avx512bw",
+              "avx512vl", "avx512_vnni", "avx512_bf16", "avx512_fp16", "amx_tile", "asimd",
+              "sve", "sve2")
+
+
+def cpu() -> dict[str, Any]:
+    """This machine's CPU model and its SIMD features (Linux: /proc/cpuinfo)."""
+    model: str = platform.processor() or ""
+    flags: set[str] = set()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                name, _, value = line.partition(":")
+                name = name.strip()
+                if name == "model name" and not model:
+                    model = value.strip()
+                elif name in ("flags", "Features") and not flags:
+                    flags = set(value.split())
+    except OSError:
+        pass
+    return {"model": model, "simd": sorted(flags.intersection(SIMD_FLAGS))}
+
+
 @functools.lru_cache(maxsize=1)
 def environment() -> dict[str, Any]:
-    """The renderer, package versions, Python and CPU architecture of this process."""
+    """The renderer, package versions, Python, CPU architecture and SIMD features of this
+    process."""
     from sim.gl import renderer_info
 
     info = renderer_info()  # GL_RENDERER / GL_VERSION / GL_VENDOR of a real context
@@ -144,13 +170,18 @@ def environment() -> dict[str, Any]:
         "packages": {d: _version(d) for d in REPORT_PACKAGES},
         "python": platform.python_version(),
         "machine": platform.machine(),
+        "cpu": cpu(),
         "platform": sys.platform,
     }
 
 
 def env_key(env: dict[str, Any]) -> str:
-    """Hash of what byte-identical images need: renderer, versions in HASH_PACKAGES, CPU."""
+    """Hash of what byte-identical images and labels need: renderer, versions in
+    HASH_PACKAGES, CPU architecture and SIMD features (measured: the same code, versions and
+    renderer on two x86_64 machines gave identical images and a different label hash on
+    every Panda seed; a baseline without a ``cpu`` record never matches exactly)."""
     key = {"gl": env["gl"], "machine": env["machine"], "platform": env["platform"],
+           "simd": env.get("cpu", {}).get("simd"),
            "packages": {d: env["packages"].get(d, "absent") for d in HASH_PACKAGES}}
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
 
@@ -173,4 +204,7 @@ def describe_difference(a: dict[str, Any], b: dict[str, Any]) -> list[str]:
     for k in ("machine", "platform"):
         if a[k] != b[k]:
             out.append(f"{k}: {b[k]} -> {a[k]}")
+    sa, sb = a.get("cpu", {}).get("simd"), b.get("cpu", {}).get("simd")
+    if sa != sb:
+        out.append(f"CPU SIMD features: {sb if sb is not None else 'not recorded'} -> {sa}")
     return out
