@@ -100,6 +100,32 @@ def make_flight(cfg: SimConfig, seed: int, distance: float = 100.0) -> ForestFli
                         frame_transform=fault_stream(cfg, seed))
 
 
+def make_policy(spec: str) -> Any:
+    """The recovery policy named ``spec``: ``random`` (the paper's baseline), ``none`` (no
+    maneuvers), a maneuver name (always that one), or ``learned:<model.pkl>``.
+
+    Raises:
+        InvalidNameError: ``spec`` names none of these.
+    """
+    from sim.errors import InvalidNameError
+    from sim.forest import constants as C
+    from sim.forest.flight import fixed_policy, random_policy
+
+    if spec == "none":
+        return None
+    if spec == "random":
+        return random_policy
+    if spec in C.MANEUVERS:
+        return fixed_policy(spec)
+    if spec.startswith("learned:"):
+        from learn.forest_response import load_policy
+
+        return load_policy(Path(spec.removeprefix("learned:")))
+    raise InvalidNameError(
+        f"unknown policy {spec!r}; use random, none, one of {list(C.MANEUVERS)} or learned:<pkl>"
+    )
+
+
 def overlay(image: np.ndarray, obs: Any, row: dict[str, Any]) -> np.ndarray:
     """The camera frame with estimated points (green good, red bad) and a status line
     (``row``: the frame's :func:`frame_row`)."""
@@ -151,6 +177,7 @@ def fly(
     max_frames: int = 0,
     condition: str = "",
     policy_name: str = "",
+    progress: bool = True,
 ) -> dict[str, Any]:
     """Fly ``distance`` meters of forest ``seed`` with ``policy`` (None: no maneuvers),
     at most ``max_frames`` frames (0: no limit); write the logs to ``out``.
@@ -173,7 +200,7 @@ def fly(
 
         flight.on_frame = on_frame
     t0 = time.perf_counter()
-    bar = tqdm(total=int(distance), unit="m", desc="fly", leave=False)
+    bar = tqdm(total=int(distance), unit="m", desc="fly", leave=False, disable=not progress)
     last = 0
     try:
         while flight.progress() < distance:

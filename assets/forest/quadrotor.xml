@@ -48,6 +48,9 @@ The forest (floor, trees, sun) is added procedurally by sim/forest/forest.py wit
       <site name="rotor_4" pos="-0.12 -0.12 0.02" size="0.01"/>
       <site name="imu" pos="0 0 0" size="0.01"/>
       <camera name="fpv" pos="0.09 0 0.02" xyaxes="0 -1 0 0 0 1" fovy="60"/>
+      <!-- The right camera of the stereo variant (planner.depth_source="stereo"): 12 cm to
+           the right of fpv (its +x), same orientation, so the pair is rectified. -->
+      <camera name="fpv_right" pos="0.09 -0.12 0.02" xyaxes="0 -1 0 0 0 1" fovy="60"/>
     </body>
   </worldbody>
   <actuator>

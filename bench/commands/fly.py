@@ -19,10 +19,9 @@ rate), a maneuver name (always that one), or ``learned:<path.pkl>`` (learn.fores
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
-from f2f.errors import InvalidNameError, InvalidParameterError
+from f2f.errors import InvalidParameterError
 from f2f.paths import output_dir
 from sim.forest import constants as C
 
@@ -38,6 +37,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="good",
         help=f"one of {list(C.CONDITIONS)} or fault:<family>[@severity]",
     )
+    parser.add_argument(
+        "--seeds", type=int, nargs="+", default=None,
+        help="fly these forests (out/seed_<s>/ each, out/summary.json with the distance "
+        "between interventions and its CIs); overrides --seed",
+    )
+    parser.add_argument(
+        "--depth", default=None, choices=("semidense", "stereo", "true", "sparse"),
+        help="the planner's depth (= --set planner.depth_source=...; default semidense)",
+    )
+    parser.add_argument("--workers", type=int, default=1,
+                        help="processes flying forests in parallel (local backend)")
+    parser.add_argument("--backend", default="local", choices=("local", "ray"))
+    parser.add_argument("--ray-address", default=None, help="Ray cluster address (ray backend)")
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--no-video", action="store_true", help="skip flight.mp4")
     parser.add_argument("--max-frames", type=int, default=0, help="stop after this many frames")
@@ -51,21 +63,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def make_policy(spec: str) -> Any:
-    from sim.forest.flight import fixed_policy, random_policy
+    from datagen.forest import make_policy as mk
 
-    if spec == "none":
-        return None
-    if spec == "random":
-        return random_policy
-    if spec in C.MANEUVERS:
-        return fixed_policy(spec)
-    if spec.startswith("learned:"):
-        from learn.forest_response import load_policy
-
-        return load_policy(Path(spec.removeprefix("learned:")))
-    raise InvalidNameError(
-        f"unknown policy {spec!r}; use random, none, one of {list(C.MANEUVERS)} or learned:<pkl>"
-    )
+    return mk(spec)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -82,10 +82,30 @@ def main(args: argparse.Namespace) -> int:
     if args.max_frames < 0:
         raise InvalidParameterError(f"--max-frames must be >= 0 (0: no limit), got "
                                     f"{args.max_frames}")
-    # The named condition first, then --set (the rule of every command): a --set wins.
-    cfg = apply_overrides(condition(args.condition, SimConfig()), args.set)
+    if args.workers < 1:
+        raise InvalidParameterError(f"--workers must be >= 1, got {args.workers}")
+    seeds = args.seeds
+    if seeds is not None and (min(seeds) < 0 or len(set(seeds)) != len(seeds)):
+        raise InvalidParameterError(f"--seeds must be distinct non-negative integers, got "
+                                    f"{seeds}")
+    # The named condition first, then --depth, then --set (the rule of every command: a
+    # --set wins).
+    sets = ([f"planner.depth_source={args.depth}"] if args.depth else []) + list(args.set)
+    cfg = apply_overrides(condition(args.condition, SimConfig()), sets)
     policy = make_policy(args.policy)
     args.out = out
+    if seeds is not None:
+        from datagen.forest_fly import fly_many
+
+        tot = fly_many(cfg, seeds, args.distance, args.policy, out, workers=args.workers,
+                       backend=args.backend, video=not args.no_video,
+                       max_frames=args.max_frames, condition=args.condition,
+                       ray_address=args.ray_address)
+        lo, hi = tot["ci95_bootstrap_over_forests"]
+        print(f"{len(seeds)} forests, {tot['distance']:.0f} m, {tot['interventions']} "
+              f"interventions: {tot['distance_between_interventions']:.0f} m between "
+              f"interventions (95% bootstrap CI over forests {lo:.0f}-{hi:.0f} m)")
+        return 0
     fly(cfg, args.seed, args.distance, policy, args.out, video=not args.no_video,
         max_frames=args.max_frames, condition=args.condition, policy_name=args.policy)
     return 0

@@ -56,25 +56,40 @@ class ForestCamera:
         self.option.geomgroup[C.GROUP_CULLED] = 0
         self.option.geomgroup[C.GROUP_QUAD] = 0  # the camera does not see its own rotors
         self.K = intrinsics(cfg)
+        self.right_id = self.model.camera(C.CAMERA_RIGHT).id
+        self.model.cam_fovy[self.right_id] = cfg.fovy
 
     def pose(self, data: mujoco.MjData) -> CameraPose:
         return camera_pose(data, self.cam_id)
 
     def render(
-        self, data: mujoco.MjData, depth: bool = True
-    ) -> tuple[np.ndarray, np.ndarray | None]:
-        """RGB (h, w, 3) uint8 and true z-depth (h, w) float32 [m] (None when not asked)."""
+        self, data: mujoco.MjData, depth: bool = True, rgb: bool = True
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """RGB (h, w, 3) uint8 and true z-depth (h, w) float32 [m] (None when not asked:
+        render only what is needed)."""
         cull(self.forest, self.model, data.cam_xpos[self.cam_id])
         r = self.renderer
-        r.update_scene(data, camera=self.cam_id, scene_option=self.option)
-        rgb = r.render().copy()
+        col = None
+        if rgb:
+            r.update_scene(data, camera=self.cam_id, scene_option=self.option)
+            col = r.render().copy()
         z = None
         if depth:
             r.enable_depth_rendering()
             r.update_scene(data, camera=self.cam_id, scene_option=self.option)
             z = r.render().astype(np.float32)
             r.disable_depth_rendering()
-        return rgb, z
+        return col, z
+
+    def render_right(self, data: mujoco.MjData) -> np.ndarray:
+        """RGB (h, w, 3) uint8 of the stereo variant's right camera (``fpv_right``); the
+        culling of the last :meth:`render` is reused (the cameras are 12 cm apart)."""
+        r = self.renderer
+        r.update_scene(data, camera=self.right_id, scene_option=self.option)
+        return r.render().copy()
+
+    def right_pose(self, data: mujoco.MjData) -> CameraPose:
+        return camera_pose(data, self.right_id)
 
     def close(self) -> None:
         self.renderer.close()

@@ -125,6 +125,47 @@ class PerceptionConfig(Checked):
 
 
 @dataclass(frozen=True)
+class SemiDenseConfig(Checked):
+    """Semi-dense inverse-depth filter (the paper's [14]; ``sim/forest/semidense.py``)."""
+
+    min_gradient: float = 6.0  # Sobel gradient magnitude (grey levels / px) of an observed pixel
+    min_baseline: float = 0.3  # reference frame at least this far back [m]
+    max_lookback: int = 8  # frames kept for choosing a reference
+    dis_preset: Literal["fast", "medium"] = "medium"  # cv2.DISOpticalFlow preset
+    fb_max_px: float = 1.0  # forward-backward flow consistency [px] (0: no check)
+    flow_px: float = 0.7  # std of a DIS flow match along the epipolar line [px]
+    max_epipolar_px: float = 1.5  # flow matches farther from the epipolar line are outliers
+    predict_var: float = 1e-4  # inverse-depth variance added per propagation [1/m^2]
+    outlier_sigma: float = 2.5  # prior and observation disagreeing by more are not fused
+    max_rel_std: float = 0.12  # report a pixel when std(rho)/rho is below this
+    forget_var: float = 0.5  # drop a pixel whose inverse-depth variance exceeds this
+    max_depth: float = 20.0  # [m]
+
+    RANGES: ClassVar[dict[str, Range]] = {
+        "min_gradient": at_least(0), "min_baseline": positive("m"),
+        "max_lookback": at_least(1), "flow_px": positive("px"),
+        "max_epipolar_px": positive("px"), "outlier_sigma": positive(),
+        "max_rel_std": positive(), "forget_var": positive(), "max_depth": positive("m"),
+    }
+
+
+@dataclass(frozen=True)
+class StereoConfig(Checked):
+    """A second, right camera (``fpv_right`` in the MJCF) and OpenCV semi-global matching."""
+
+    baseline: float = 0.12  # must match the MJCF camera offset [m]
+    num_disparities: int = 48  # multiple of 16 (48 px: depth down to ~0.5 m)
+    block_size: int = 5
+    uniqueness: int = 10
+    max_depth: float = 20.0  # [m]
+
+    RANGES: ClassVar[dict[str, Range]] = {
+        "baseline": positive("m"), "num_disparities": at_least(16),
+        "block_size": at_least(1), "max_depth": positive("m"),
+    }
+
+
+@dataclass(frozen=True)
 class FailureConfig(Checked):
     """Ground-truth perception failure per frame, against rendered true depth."""
 
@@ -158,14 +199,52 @@ class PlannerConfig(Checked):
     min_hits: int = 3  # points in a 3x3-cell neighbourhood that make a cell occupied
     robot_radius: float = 0.6  # inflation [m]
     sigma: float = 0.1  # softness of the collision probability [m]
-    memory_frames: int = 16  # fuse estimated points of this many frames
-    depth_source: Literal["estimate", "true"] = "estimate"  # "true": oracle depth (survey)
+    memory_frames: int = 16  # sparse source: fuse estimated points of this many frames
+    # Where the planner's depth comes from (docs/forest.md, "Depth variants"): "semidense"
+    # (monocular inverse-depth filter, the paper's), "stereo" (a second camera, SGBM: the
+    # labelled upper bound), "true" (rendered depth: the oracle; the failure label then
+    # judges the sparse estimate, as the failure table always has), "sparse" (GFTT+LK
+    # two-view triangulation, the first version).
+    depth_source: Literal["semidense", "stereo", "true", "sparse"] = "semidense"
+    # Collision term: "discounted" weighs each sample's collision probability by
+    # exp(-t / tau) with t its time along the arc at the flight speed (near obstacles and
+    # short times-to-collision dominate), "max" is the first version's plain max over the arc.
+    collision: Literal["discounted", "max"] = "discounted"
+    tau: float = 1.5  # time-to-collision scale of the discount [s]
+    speed: float = 1.5  # speed at which the discount's times are reckoned [m/s]
+    brake_p: float = 0.5  # slow down when the chosen primitive's P(collision) exceeds this
 
     RANGES: ClassVar[dict[str, Range]] = {
         "n_primitives": at_least(2), "length": positive("m"),
         "max_turn_deg": between(0, 180, "deg"), "samples": at_least(2),
         "resolution": positive("m"), "extent": positive("m"), "robot_radius": positive("m"),
-        "sigma": positive("m"), "memory_frames": at_least(1),
+        "sigma": positive("m"), "memory_frames": at_least(1), "tau": positive("s"),
+        "brake_p": FRACTION,
+    }
+
+
+@dataclass(frozen=True)
+class MapConfig(Checked):
+    """The planner's persistent world-frame obstacle map (``sim/forest/obstacle_map.py``)."""
+
+    resolution: float = 0.1  # cell [m]
+    stride: int = 3  # back-project every this many pixels of the depth map
+    hit: float = 0.6  # log-odds added by an obstacle point in a cell (once per frame)
+    free: float = 0.3  # log-odds removed by a ray passing through a cell (once per frame)
+    clamp: float = 3.0  # log-odds bound
+    occupied: float = 1.0  # occupied above this log-odds
+    known: float = 0.25  # known free below minus this (one free observation)
+    free_margin: float = 0.3  # rays carve free space up to this short of their point [m]
+    max_free_range: float = 8.0  # and at most this far [m]
+    cone_deg: float = 8.0  # unobserved cone ahead: half-angle [deg] (0 range: off)
+    cone_range: float = 3.5  # and range [m]
+    window: float = 10.0  # half size of the planner's window [m]
+
+    RANGES: ClassVar[dict[str, Range]] = {
+        "resolution": positive("m"), "stride": at_least(1), "hit": positive(),
+        "free": positive(), "clamp": positive(), "max_free_range": positive("m"),
+        "cone_deg": between(0, 60, "deg"), "cone_range": at_least(0, "m"),
+        "window": positive("m"),
     }
 
 
@@ -233,8 +312,11 @@ class SimConfig(Checked):
     camera: CameraConfig = field(default_factory=CameraConfig)
     illumination: IlluminationConfig = field(default_factory=IlluminationConfig)
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    semidense: SemiDenseConfig = field(default_factory=SemiDenseConfig)
+    stereo: StereoConfig = field(default_factory=StereoConfig)
     failure: FailureConfig = field(default_factory=FailureConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
+    map: MapConfig = field(default_factory=MapConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     maneuver: ManeuverConfig = field(default_factory=ManeuverConfig)
     flight: FlightConfig = field(default_factory=FlightConfig)

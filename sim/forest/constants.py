@@ -12,6 +12,7 @@ QUAD_XML: Final = ("forest", "quadrotor.xml")  # assets.path(*QUAD_XML)
 QUAD_BODY: Final = "quad"
 QUAD_JOINT: Final = "quad_root"
 CAMERA: Final = "fpv"
+CAMERA_RIGHT: Final = "fpv_right"  # the stereo variant's right camera
 IMU_SITE: Final = "imu"
 ROTOR_SITES: Final = ("rotor_1", "rotor_2", "rotor_3", "rotor_4")
 MOTORS: Final = ("motor_1", "motor_2", "motor_3", "motor_4")

@@ -13,8 +13,16 @@ weighted sum:
     cost = w_collision * P(collision) + w_heading * |heading change| / pi
            + w_goal * |end heading - goal heading| / pi
 
-where P(collision) is the largest, over the primitive's samples, of a logistic function of
-the clearance ``(distance - robot_radius) / sigma``.
+where P(collision) is, with ``collision="max"`` (the first version), the largest over the
+primitive's samples of a logistic function of the clearance ``(distance - robot_radius) /
+sigma``. With ``collision="discounted"`` (the default) each sample's probability is first
+weighted by ``exp(-t / tau)``, ``t`` the time the vehicle needs to reach it at the flight
+speed: a trunk 0.5 m ahead weighs ~0.8, one at the arc's end (4 s) ~0.07, so in a forest
+where nearly every 6 m arc touches something the planner still tells the arc that hits a
+trunk in a second from the one that might in four (and re-plans 16 times a second).
+:meth:`PrimitivePlanner.plan_field` scores the primitives on a clearance field in the world
+frame (the persistent :class:`~sim.forest.obstacle_map.ObstacleMap`); :meth:`plan` builds
+the field from points in the heading frame, as the first version did.
 """
 
 from __future__ import annotations
@@ -74,6 +82,8 @@ class PrimitivePlanner:
                 np.linspace(cfg.length / cfg.samples, cfg.length, cfg.samples), cfg.robot_radius
             )
         )
+        arc = np.linspace(cfg.length / cfg.samples, cfg.length, cfg.samples)
+        self.discount = np.exp(-arc / (cfg.speed * cfg.tau))  # t = arc / speed
         self.shape = (
             int(round(2 * half / cfg.resolution)),
             int(round((fwd + self.back) / cfg.resolution)),
@@ -122,8 +132,41 @@ class PrimitivePlanner:
             field[np.clip(row, 0, self.shape[0] - 1), np.clip(col, 0, self.shape[1] - 1)],
             1e3,
         )
+        return self.score(dist, heading, goal_heading)
+
+    def plan_field(
+        self,
+        field: np.ndarray,
+        x0: float,
+        y0: float,
+        res: float,
+        pos: np.ndarray,
+        heading: float,
+        goal_heading: float,
+    ) -> Plan:
+        """Choose a primitive on a world-frame clearance field [m] (rows = y, cols = x) of
+        ``res`` cells whose cell (0, 0) has its lower-left corner at (x0, y0)."""
+        c, s = math.cos(heading), math.sin(heading)
+        sx, sy = self.prims.samples[..., 0], self.prims.samples[..., 1]
+        wx = pos[0] + c * sx - s * sy
+        wy = pos[1] + s * sx + c * sy
+        col = np.floor((wx - x0) / res).astype(int)
+        row = np.floor((wy - y0) / res).astype(int)
+        inside = (row >= 0) & (row < field.shape[0]) & (col >= 0) & (col < field.shape[1])
+        dist = np.where(
+            inside,
+            field[np.clip(row, 0, field.shape[0] - 1), np.clip(col, 0, field.shape[1] - 1)],
+            0.0,  # beyond the window: unknown, not free
+        )
+        return self.score(dist, heading, goal_heading)
+
+    def score(self, dist: np.ndarray, heading: float, goal_heading: float) -> Plan:
+        """The paper's weighted cost from each primitive's sample clearances (n, s) [m]."""
+        cfg = self.cfg
         clearance = (dist - cfg.robot_radius) / cfg.sigma
         p = 1.0 / (1.0 + np.exp(np.clip(clearance, -50, 50)))
+        if cfg.collision == "discounted":
+            p = p * self.discount[None, :]
         p = p[:, self.skip :].max(axis=1)  # the first samples lie where the vehicle already is
         turn = self.prims.turn
         goal_err = np.abs(wrap(heading + turn - goal_heading))

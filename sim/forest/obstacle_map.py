@@ -1,0 +1,181 @@
+"""A persistent world-frame 2-D obstacle map fused across frames (log-odds occupancy).
+
+The planner's obstacles live in a horizontal slab: ``min_height`` .. ``altitude +
+altitude_band``. Each frame, the depth map (whatever its source) is back-projected on a
+pixel grid (every ``stride`` pixels); every point gives
+
+* a **hit** in its cell when it lies in the slab (log-odds ``+hit``), and
+* **free space** along its ray: the ray's samples that lie in the slab, from the camera up
+  to ``free_margin`` short of the point and at most ``max_free_range`` far, lower their
+  cells' log-odds by ``free``.
+
+Log-odds are clamped to ``[-clamp, clamp]`` so the map changes its mind when evidence
+does. A cell is *occupied* with log-odds above ``occupied``, *known free* below
+``-known``, else *unknown*.
+
+**The unobserved cone** (the monocular blind spot at the focus of expansion): a forward
+wedge of half-angle ``cone_deg`` and range ``cone_range`` in front of the camera. Its
+unknown cells are treated as occupied by :meth:`ObstacleMap.occupied_near` (the map keeps
+them unknown): "occupied until observed". True depth and stereo observe the cone and see
+through it; semi-dense monocular depth does not until the vehicle turns (parallax), so the
+planner weaves, which is what creates parallax.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+
+from sim.forest.camera import CameraPose
+from sim.forest.config import MapConfig
+
+
+class LocalGrid(NamedTuple):
+    occupied: np.ndarray  # (rows=y, cols=x) bool
+    x0: float  # world x of column 0's left edge [m]
+    y0: float  # world y of row 0's lower edge [m]
+    resolution: float
+
+
+class ObstacleMap:
+    def __init__(
+        self,
+        cfg: MapConfig,
+        K: np.ndarray,
+        x_range: tuple[float, float],
+        y_range: tuple[float, float],
+        band: tuple[float, float],
+    ) -> None:
+        self.cfg = cfg
+        self.K = np.asarray(K, float)
+        self.Kinv = np.linalg.inv(self.K)
+        self.res = cfg.resolution
+        self.x0, self.y0 = float(x_range[0]), float(y_range[0])
+        self.shape = (
+            int(math.ceil((y_range[1] - y_range[0]) / self.res)),
+            int(math.ceil((x_range[1] - x_range[0]) / self.res)),
+        )
+        self.lo, self.hi = band
+        self.L = np.zeros(self.shape, np.float32)
+        self._rays: dict[tuple[int, int], np.ndarray] = {}
+
+    # -- state for branching -------------------------------------------------------------
+    def get_state(self) -> np.ndarray:
+        return self.L.copy()
+
+    def set_state(self, L: np.ndarray) -> None:
+        self.L = L.copy()
+
+    def reset(self) -> None:
+        self.L[:] = 0.0
+
+    # -- update --------------------------------------------------------------------------
+    def _cells(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        c = np.floor((x - self.x0) / self.res).astype(np.int64)
+        r = np.floor((y - self.y0) / self.res).astype(np.int64)
+        ok = (r >= 0) & (r < self.shape[0]) & (c >= 0) & (c < self.shape[1])
+        return (r * self.shape[1] + c)[ok], ok
+
+    def _pixel_rays(self, shape: tuple[int, int]) -> np.ndarray:
+        s = self.cfg.stride
+        if shape not in self._rays:
+            v, u = np.mgrid[s // 2 : shape[0] : s, s // 2 : shape[1] : s]
+            uv1 = np.stack([u.ravel(), v.ravel(), np.ones(u.size)], axis=1).astype(float)
+            self._rays[shape] = uv1
+        return self._rays[shape]
+
+    def integrate(self, depth: np.ndarray, pose: CameraPose) -> None:
+        """Fuse one z-depth map (h, w) [m], NaN where unknown, seen from ``pose``."""
+        cfg = self.cfg
+        s = cfg.stride
+        uv1 = self._pixel_rays(depth.shape)
+        z = depth[s // 2 :: s, s // 2 :: s].ravel()
+        ok = np.isfinite(z) & (z > 0.05)
+        if not ok.any():
+            return
+        rays = uv1[ok] @ self.Kinv.T  # z = 1 in the camera
+        z = z[ok].astype(float)
+        self.integrate_points((rays @ pose.R.T) * z[:, None] + pose.t, pose.t)
+
+    def integrate_points(self, P: np.ndarray, origin: np.ndarray) -> None:
+        """Fuse world points (m, 3) [m] seen from ``origin``: hits, and free space along
+        each ray (see module docstring)."""
+        cfg = self.cfg
+        P = np.asarray(P, float).reshape(-1, 3)
+        if len(P) == 0:
+            return
+        origin = np.asarray(origin, float)
+        dirs = P - origin
+        n = self.shape[0] * self.shape[1]
+        # hits
+        inb = (P[:, 2] > self.lo) & (P[:, 2] < self.hi)
+        hit_idx, _ = self._cells(P[inb, 0], P[inb, 1])
+        hits = np.bincount(hit_idx, minlength=n) > 0
+        # free space along each ray, in the slab, short of the point
+        rng = np.linalg.norm(dirs, axis=1)
+        unit = dirs / np.maximum(rng, 1e-9)[:, None]
+        stop = np.minimum(rng - cfg.free_margin, cfg.max_free_range)
+        steps = np.arange(0.0, cfg.max_free_range, 0.5 * self.res)
+        use = stop > 0
+        S = steps[None, :]
+        Q = origin[None, None, :] + unit[use, None, :] * S[..., None]  # (m, k, 3)
+        m = (S < stop[use, None]) & (Q[..., 2] > self.lo) & (Q[..., 2] < self.hi)
+        free_idx, _ = self._cells(Q[..., 0][m], Q[..., 1][m])
+        free = np.bincount(free_idx, minlength=n) > 0
+        free &= ~hits
+        L = self.L.ravel()
+        L[free] -= cfg.free
+        L[hits] += cfg.hit
+        np.clip(L, -cfg.clamp, cfg.clamp, out=L)
+        self.L = L.reshape(self.shape)
+
+    # -- queries -------------------------------------------------------------------------
+    def local(self, center: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """Log-odds and the window's origin: a (2 half)^2 m window around ``center``."""
+        k = int(round(half / self.res))
+        c = int(math.floor((center[0] - self.x0) / self.res))
+        r = int(math.floor((center[1] - self.y0) / self.res))
+        win = np.zeros((2 * k, 2 * k), np.float32)
+        r0, r1 = max(r - k, 0), min(r + k, self.shape[0])
+        c0, c1 = max(c - k, 0), min(c + k, self.shape[1])
+        if r1 > r0 and c1 > c0:
+            win[r0 - (r - k) : r1 - (r - k), c0 - (c - k) : c1 - (c - k)] = self.L[r0:r1, c0:c1]
+        outside = np.ones_like(win, bool)
+        if r1 > r0 and c1 > c0:
+            outside[r0 - (r - k) : r1 - (r - k), c0 - (c - k) : c1 - (c - k)] = False
+        x0 = self.x0 + (c - k) * self.res
+        y0 = self.y0 + (r - k) * self.res
+        return win, outside, x0, y0
+
+    def occupied_near(
+        self, center: np.ndarray, half: float, cam_pos: np.ndarray | None = None,
+        cam_heading: float = 0.0,
+    ) -> LocalGrid:
+        """Occupied cells in a window around ``center``; with ``cam_pos``, the unknown cells
+        of the unobserved cone in front of the camera count as occupied (see module)."""
+        cfg = self.cfg
+        win, outside, x0, y0 = self.local(center, half)
+        occ = (win > cfg.occupied) | outside
+        if cam_pos is not None and cfg.cone_range > 0:
+            rows, cols = win.shape
+            yy = y0 + (np.arange(rows) + 0.5)[:, None] * self.res - cam_pos[1]
+            xx = x0 + (np.arange(cols) + 0.5)[None, :] * self.res - cam_pos[0]
+            c, s = math.cos(cam_heading), math.sin(cam_heading)
+            fwd = c * xx + s * yy
+            lat = -s * xx + c * yy
+            cone = (fwd > 0) & (fwd < cfg.cone_range) & (
+                np.abs(lat) < fwd * math.tan(math.radians(cfg.cone_deg))
+            )
+            occ |= cone & (win > -cfg.known)
+        return LocalGrid(occ, x0, y0, self.res)
+
+
+def clearance_field(grid: LocalGrid) -> np.ndarray:
+    """Distance [m] from each cell of the window to the nearest occupied cell."""
+    free = np.where(grid.occupied, 0, 255).astype(np.uint8)
+    if free.all():
+        return np.full(free.shape, 1e3, np.float32)
+    return cv2.distanceTransform(free, cv2.DIST_L2, 5) * grid.resolution

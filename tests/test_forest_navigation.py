@@ -1,0 +1,142 @@
+"""Forest navigation: depth variants, the persistent obstacle map, the discounted collision
+cost, the paper's trajectory-labelling failure, distance between interventions."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from sim.forest.camera import CameraPose, intrinsics
+from sim.forest.config import CameraConfig, MapConfig, PlannerConfig, SimConfig
+from sim.forest.metrics import distance_between_interventions
+from sim.forest.navigation import camera_heading, trajectory_label
+from sim.forest.obstacle_map import ObstacleMap, clearance_field
+from sim.forest.planner import Plan, PrimitivePlanner
+
+K = intrinsics(CameraConfig())
+# camera at 1.5 m looking along +x (OpenCV axes: x right = -y world, y down = -z world)
+R_FWD = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+POSE = CameraPose(R_FWD, np.array([0.0, 0.0, 1.5]))
+
+
+def _wall_depth(x_wall: float, y_lo: float, y_hi: float) -> np.ndarray:
+    """z-depth of a vertical wall at x = x_wall spanning y in [y_lo, y_hi] (NaN elsewhere)."""
+    h, w = 240, 320
+    v, u = np.mgrid[0:h, 0:w]
+    rays = np.stack([u, v, np.ones_like(u)], -1).astype(float) @ np.linalg.inv(K).T
+    d = rays @ R_FWD.T  # world direction for camera z = 1 (its x-component is 1)
+    y = d[..., 1] * x_wall
+    return np.where((y >= y_lo) & (y <= y_hi), x_wall, np.nan).astype(np.float32)
+
+
+def _map(cfg: MapConfig | None = None) -> ObstacleMap:
+    return ObstacleMap(cfg or MapConfig(), K, (-5.0, 30.0), (-10.0, 10.0), (0.8, 2.5))
+
+
+def test_obstacle_map_fuses_hits_and_carves_free_space():
+    m = _map()
+    depth = _wall_depth(5.0, -1.0, 1.0)
+    for _ in range(3):
+        m.integrate(depth, POSE)
+    g = m.occupied_near(np.array([0.0, 0.0]), 10.0)
+    res = g.resolution
+
+    def occ(x: float, y: float) -> bool:
+        return bool(g.occupied[int((y - g.y0) / res), int((x - g.x0) / res)])
+
+    assert occ(5.05, 0.0) and occ(5.05, 0.8)  # the wall
+    L = m.L
+    cell = (int((0.0 - m.y0) / res), int((3.0 - m.x0) / res))
+    assert L[cell] < -MapConfig().known  # seen free in front of it
+    assert not occ(3.0, 0.0) and not occ(5.05, 3.0)  # not beyond its ends
+    # persistent: still there after turning away (no new evidence)
+    assert occ(5.05, 0.0)
+
+
+def test_unobserved_cone_is_occupied_until_observed():
+    m = _map()
+    g = m.occupied_near(np.array([0.0, 0.0]), 10.0, cam_pos=np.array([0.0, 0.0, 1.5]),
+                        cam_heading=0.0)
+    res = g.resolution
+    r0, c2 = int((0.0 - g.y0) / res), int((2.0 - g.x0) / res)
+    assert g.occupied[r0, c2]  # 2 m ahead, unknown: occupied
+    assert not g.occupied[int((2.0 - g.y0) / res), c2]  # outside the cone: not
+    m.integrate(_wall_depth(6.0, -3.0, 3.0), POSE)  # rays through the cone to a wall at 6 m
+    g = m.occupied_near(np.array([0.0, 0.0]), 10.0, cam_pos=np.array([0.0, 0.0, 1.5]),
+                        cam_heading=0.0)
+    assert not g.occupied[r0, c2]  # observed free now
+    assert math.isclose(camera_heading(POSE), 0.0, abs_tol=1e-12)
+
+
+def _field_with_disc(x: float, y: float, r: float) -> tuple[np.ndarray, float, float, float]:
+    m = _map()
+    rows, cols = m.shape
+    yy = m.y0 + (np.arange(rows) + 0.5)[:, None] * m.res
+    xx = m.x0 + (np.arange(cols) + 0.5)[None, :] * m.res
+    occ = np.hypot(xx - x, yy - y) < r
+    from sim.forest.obstacle_map import LocalGrid
+
+    g = LocalGrid(occ, m.x0, m.y0, m.res)
+    return clearance_field(g), m.x0, m.y0, m.res
+
+
+def test_discounted_cost_prefers_late_over_early_collision():
+    cfg = PlannerConfig()
+    pl = PrimitivePlanner(cfg)
+    f_near, *o = _field_with_disc(1.8, 0.0, 0.2)  # a trunk 1.8 m ahead
+    f_far, *_ = _field_with_disc(5.5, 0.0, 0.2)  # a trunk 5.5 m ahead
+    f_mid, *_ = _field_with_disc(3.5, 0.0, 0.2)  # a trunk 3.5 m ahead: avoidable
+    pos = np.array([0.0, 0.0])
+    near = pl.plan_field(f_near, *o, pos, 0.0, 0.0)
+    far = pl.plan_field(f_far, *o, pos, 0.0, 0.0)
+    straight = int(np.argmin(np.abs(pl.prims.turn)))
+    assert near.p_collision[straight] > 0.5 > 0.2 > far.p_collision[straight]
+    mid = pl.plan_field(f_mid, *o, pos, 0.0, 0.0)
+    assert mid.p_collision[mid.choice] < 0.1 < mid.p_collision[straight]  # it swerves
+    # the first version's max-over-the-arc cost cannot tell them apart
+    mx = PrimitivePlanner(dataclasses.replace(cfg, collision="max"))
+    a = mx.plan_field(f_near, *o, pos, 0.0, 0.0).p_collision[straight]
+    b = mx.plan_field(f_far, *o, pos, 0.0, 0.0).p_collision[straight]
+    assert a > 0.99 and b > 0.99
+
+
+def _plan(p: list[float], choice: int) -> Plan:
+    a = np.array(p)
+    return Plan(choice, 0.0, a, a)
+
+
+def test_trajectory_label_flags_wrongly_labelled_trajectories():
+    ok = trajectory_label(_plan([0.1, 0.9], 0), _plan([0.2, 0.9], 0))
+    assert not ok.failed
+    chosen = trajectory_label(_plan([0.1, 0.2], 0), _plan([0.9, 0.1], 1))
+    assert chosen.failed and chosen.reason == "chosen"  # chose 0: free on the estimate only
+    best = trajectory_label(_plan([0.3, 0.8], 0), _plan([0.3, 0.1], 1))
+    assert best.failed and best.reason == "best"  # truly best 1 looked blocked
+
+
+def test_distance_between_interventions_counts_censored_runs():
+    est = distance_between_interventions([100.0, 200.0, 300.0], [1, 0, 2])
+    assert est.mean == pytest.approx(200.0)  # 600 m / 3, the clean run's 200 m counted
+    assert est.censored_runs == 1 and est.interventions == 3
+    lo, hi = est.ci_poisson
+    assert lo < 200.0 < hi
+    blo, bhi = est.ci_bootstrap
+    assert blo <= 200.0 <= bhi
+    clean = distance_between_interventions([500.0, 700.0], [0, 0])
+    assert math.isinf(clean.mean)
+    assert clean.ci_poisson[0] == pytest.approx(2400 / 7.3778, 1e-3)  # 2D / chi2(0.975; 2)
+    with pytest.raises(ValueError):
+        distance_between_interventions([], [])
+
+
+def test_depth_source_is_selected_by_name():
+    from sim.config import apply_overrides
+
+    for name in ("semidense", "stereo", "true", "sparse"):
+        cfg = apply_overrides(SimConfig(), [f"planner.depth_source={name}"])
+        assert cfg.planner.depth_source == name
+    with pytest.raises(Exception, match="not one of"):
+        apply_overrides(SimConfig(), ["planner.depth_source=mono"])
