@@ -8,8 +8,8 @@ the configured fault's stream (``faults.camera_schedule``) and hands it to
 ``frames.csv`` (one row per frame: pose, failure flags and reasons, chosen primitive,
 maneuver, events; the layout is this module's, :data:`FRAME_COLUMNS` and
 :func:`frame_row`, from the flight's :class:`~sim.forest.record.FrameRecord` log),
-``summary.json`` (distance, interventions by kind, maneuvers and recoveries, failure rate,
-timings), ``config.json`` (the whole SimConfig) and, with
+``summary.json`` (distance, interventions by kind and each with its cause, maneuvers and
+recoveries, failure rates, timings), ``config.json`` (the whole SimConfig) and, with
 ``video``, ``flight.mp4`` from the camera with overlays (estimated points coloured by depth
 error, failure flag, mode, primitive).
 """
@@ -41,7 +41,7 @@ log = logging.getLogger(__name__)
 FRAME_COLUMNS = (
     "frame", "t", "x", "y", "z", "yaw", "raw_failed", "rel_error", "coverage", "n_points",
     "reason", "render_ms", "perception_ms", "mode", "failed", "primitive", "p_collision",
-    "maneuver", "event",
+    "maneuver", "event", "traj_failed", "traj_reason", "band_coverage", "band_rel_error",
 )
 
 
@@ -54,6 +54,7 @@ def frame_row(rec: FrameRecord) -> dict[str, Any]:
     the flight acted on (with ``failure.hold_frames``; in a maneuver, the probe's label).
     """
     lab = rec.label
+    q = rec.quality
     return dict(
         frame=rec.frame,
         t=round(rec.t, 4),
@@ -74,7 +75,16 @@ def frame_row(rec: FrameRecord) -> dict[str, Any]:
         p_collision="" if rec.p_collision is None else round(rec.p_collision, 4),
         maneuver=rec.maneuver,
         event=rec.event,
+        traj_failed="" if rec.traj is None else bool(rec.traj.failed),
+        traj_reason="" if rec.traj is None else rec.traj.reason,
+        band_coverage=_r4(None if q is None else q.coverage),
+        band_rel_error=_r4(None if q is None else q.rel_error),
     )
+
+
+def _r4(x: float | None) -> float | str:
+    """4 decimals; empty for None or nan."""
+    return "" if x is None or x != x else round(x, 4)
 
 
 def fault_stream(cfg: SimConfig, seed: int) -> FrameTransform | None:
@@ -216,8 +226,8 @@ def fly(
             writer.close()
     flight.stats.wall_s = time.perf_counter() - t0
     n = max(flight.stats.flight_frames, 1)
-    flight.stats.render_ms /= n
-    flight.stats.perception_ms /= n
+    for k in ("render_ms", "perception_ms", "observe_ms", "plan_ms", "physics_ms"):
+        setattr(flight.stats, k, getattr(flight.stats, k) / n)
     rows = [frame_row(r) for r in flight.log]
     if rows:
         with open(out / "frames.csv", "w", newline="") as fh:
@@ -229,7 +239,10 @@ def fly(
         condition=condition,
         policy=policy_name,
         route=distance,
+        depth_source=cfg.planner.depth_source,
         **flight.stats.as_dict(),
+        intervention_log=flight.intervention_log,
+        safety_distance_from_centre=flight.safety_distance,
     )
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     log.info(

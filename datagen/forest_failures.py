@@ -170,7 +170,7 @@ def collect_failure(seed: int, index: int, fc: FailuresConfig, base: SimConfig,
                 break
             fl.fly_frame(obs)
             event = ("crash" if fl.crashed() else
-                     "too_close" if fl.trunk_clearance() < cfg.flight.safety_distance else "")
+                     "too_close" if fl.too_close() else "")
             if event:
                 fl.intervene(event)
                 det.reset()

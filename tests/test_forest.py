@@ -157,7 +157,11 @@ def test_planner_avoids_a_wall_and_seeks_the_goal():
     wall = np.array([[5.0, y, 1.5] for y in np.linspace(-0.6, 0.6, 30)])
     p = pl.plan(wall, np.zeros(3), 0.0, 0.0, 1.5)
     assert p.p_collision[p.choice] < 0.1 and abs(pl.prims.turn[p.choice]) > 0.3
-    assert p.p_collision[np.argmin(np.abs(pl.prims.turn))] > 0.9
+    straight = np.argmin(np.abs(pl.prims.turn))
+    # discounted by exp(-t / tau): the inflated wall is ~4.75 m ahead
+    assert p.p_collision[straight] > 0.8 * math.exp(-4.75 / (cfg.speed * cfg.tau))
+    mx = PrimitivePlanner(dataclasses.replace(cfg, collision="max"))  # the first version
+    assert mx.plan(wall, np.zeros(3), 0.0, 0.0, 1.5).p_collision[straight] > 0.9
 
 
 def test_conditions_are_named():

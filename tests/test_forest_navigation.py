@@ -140,3 +140,45 @@ def test_depth_source_is_selected_by_name():
         assert cfg.planner.depth_source == name
     with pytest.raises(Exception, match="not one of"):
         apply_overrides(SimConfig(), ["planner.depth_source=mono"])
+
+
+def _logs(d):
+    """Per-forest files with the wall-clock columns and fields left out."""
+    import csv
+    import json
+
+    from datagen.forest_fly import TIMING_COLUMNS
+
+    out = {}
+    for sd in sorted(d.glob("seed_*")):
+        rows = list(csv.DictReader(open(sd / "frames.csv")))
+        for r in rows:
+            for c in TIMING_COLUMNS:
+                r.pop(c)
+        summ = json.loads((sd / "summary.json").read_text())
+        summ = {k: v for k, v in summ.items() if not k.endswith("_ms") and k != "wall_s"}
+        out[sd.name] = (rows, summ)
+    return out
+
+
+def test_fly_many_same_logs_serial_pool_and_ray(tmp_path):
+    from datagen.forest_fly import fly_many
+    from sim.forest.config import ForestConfig
+
+    cfg = SimConfig(forest=ForestConfig(length=20.0, width=12.0),
+                    planner=PlannerConfig(depth_source="stereo"))
+    kw = dict(max_frames=5, condition="good")
+    a = fly_many(cfg, [4, 5], 10.0, "none", tmp_path / "serial", workers=1, **kw)
+    b = fly_many(cfg, [4, 5], 10.0, "none", tmp_path / "pool", workers=2, **kw)
+    assert a["distance"] == b["distance"] and a["seeds"] == [4, 5]
+    la, lb = _logs(tmp_path / "serial"), _logs(tmp_path / "pool")
+    assert set(la) == {"seed_4", "seed_5"} and la == lb
+    cov = {k: [r["band_coverage"] for r in v[0]] for k, v in la.items()}
+    assert cov["seed_4"] != cov["seed_5"]  # two different forests
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+    try:
+        fly_many(cfg, [4, 5], 10.0, "none", tmp_path / "ray", backend="ray", **kw)
+    finally:
+        ray.shutdown()
+    assert _logs(tmp_path / "ray") == la

@@ -125,7 +125,7 @@ class FlightCore:
             self.frames += 1
             if fl.crashed():
                 self.crashed = True
-            elif fl.trunk_clearance() < self.cfg.flight.safety_distance:
+            elif fl.too_close():
                 fl.intervene("too_close")
                 reward += INTERVENTION_REWARD
                 extra["intervention"] = "too_close"

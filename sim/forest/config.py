@@ -132,7 +132,7 @@ class SemiDenseConfig(Checked):
     min_baseline: float = 0.3  # reference frame at least this far back [m]
     max_lookback: int = 8  # frames kept for choosing a reference
     dis_preset: Literal["fast", "medium"] = "medium"  # cv2.DISOpticalFlow preset
-    fb_max_px: float = 1.0  # forward-backward flow consistency [px] (0: no check)
+    fb_max_px: float = 0.0  # forward-backward flow check [px] (0: none; 1 px did not help)
     flow_px: float = 0.7  # std of a DIS flow match along the epipolar line [px]
     max_epipolar_px: float = 1.5  # flow matches farther from the epipolar line are outliers
     predict_var: float = 1e-4  # inverse-depth variance added per propagation [1/m^2]
@@ -175,6 +175,8 @@ class FailureConfig(Checked):
     grid: tuple[int, int] = (6, 8)  # coverage cells (rows, cols)
     structure_depth: float = 20.0  # a cell has structure when its median true depth is below
     hold_frames: int = 0  # keep the flag raised this many frames after it clears
+    band_quality: bool = True  # measure the planner's depth in its band each frame
+    trajectory_label: bool = True  # the paper's label: plan on rendered depth too, compare
 
     RANGES: ClassVar[dict[str, Range]] = {
         "min_coverage": FRACTION, "grid": at_least(1), "structure_depth": positive("m"),
@@ -236,6 +238,7 @@ class MapConfig(Checked):
     known: float = 0.25  # known free below minus this (one free observation)
     free_margin: float = 0.3  # rays carve free space up to this short of their point [m]
     max_free_range: float = 8.0  # and at most this far [m]
+    max_free_rays: int = 1500  # rays carving free space per frame (an even subset)
     cone_deg: float = 8.0  # unobserved cone ahead: half-angle [deg] (0 range: off)
     cone_range: float = 3.5  # and range [m]
     window: float = 10.0  # half size of the planner's window [m]
@@ -283,7 +286,11 @@ class ManeuverConfig(Checked):
 class FlightConfig(Checked):
     speed: float = 1.5  # [m/s] (the paper)
     altitude: float = 1.5  # [m]
-    safety_distance: float = 0.25  # intervention when the body is closer to a trunk [m]
+    # "Dangerously close": a rotor tip closer than this to a trunk surface (the tips are
+    # 0.23 m from the centre, so the body centre within 0.33 m) [m]. The first version
+    # used 0.25 m from the body centre: 2 cm from the tips.
+    tip_clearance: float = 0.10
+    stall_s: float = 20.0  # intervention "stuck": no 1 m of progress in this long [s]
     max_failed_recoveries: int = 3  # intervention after this many successive failures
     trigger_frames: int = 3  # successive failed frames that trigger a recovery maneuver
     yaw_weave_deg: float = 0.0  # camera yaw weave amplitude (fast_yaw condition) [deg]

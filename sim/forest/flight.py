@@ -9,9 +9,13 @@ true depth, and (in flight) picks one of the 78 primitives and tracks it for one
 a maneuver has *recovered* when perception succeeds at any probe during it. A probe judges
 the view as the flight would: the current frame against one rendered ``probe_baseline``
 ahead (hovering gives no parallax, so the vehicle's own motion cannot). Interventions, as
-the paper counts them: ``max_failed_recoveries`` successive failed recoveries, the body
-closer than ``safety_distance`` to a trunk, or a crash (a MuJoCo contact on the vehicle);
-after one the vehicle is put back on a clear spot ahead and flies on.
+the paper counts them: ``max_failed_recoveries`` successive failed recoveries, a rotor tip
+closer than ``tip_clearance`` to a trunk ("too_close"), a crash (a MuJoCo contact on the
+vehicle), or no progress for ``stall_s`` ("stuck"); each is logged with its cause
+(``intervention_log``); after one the vehicle is put back on a clear spot ahead and flies
+on. Planning goes through the :class:`~sim.forest.navigation.Navigator` (depth source,
+persistent obstacle map, primitives); the reference slows down when the chosen primitive's
+collision probability exceeds ``planner.brake_p`` (:mod:`~sim.forest.reference`).
 
 Branching: :meth:`ForestFlight.snapshot` saves the physics with ``mj_getState`` (
 ``mjSTATE_INTEGRATION``) and the Python-side state (reference, perception buffer, RNG state,
@@ -32,6 +36,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -48,6 +53,7 @@ from sim.forest.camera import ForestCamera
 from sim.forest.config import SimConfig
 from sim.forest.forest import Forest, build_forest, sun_direction
 from sim.forest.imaging import ImagePipeline
+from sim.forest.navigation import Navigator, TrajectoryLabel
 from sim.forest.observation import Observation, observe
 from sim.forest.perception import DepthFromMotion
 from sim.forest.planner import PrimitivePlanner
@@ -127,6 +133,14 @@ class ForestFlight:
         self.log: list[FrameRecord] = []
         self.on_frame: Callable[[Observation, FrameRecord], None] | None = None
         self.reference = ReferencePath(np.zeros(3), 0.0)
+        half = fcfg.width / 2.0 + 2.0
+        self.nav = Navigator(cfg, self.camera.K, (cfg.camera.height, cfg.camera.width),
+                             (-5.0, fcfg.length + 10.0), (-half, half),
+                             truth_map=cfg.failure.trajectory_label)
+        self.tip_radius = S.rotor_tip_radius(self.model)
+        self.safety_distance = self.tip_radius + cfg.flight.tip_clearance  # body centre [m]
+        self.last_traj: TrajectoryLabel | None = None
+        self.intervention_log: list[dict[str, float | str | int]] = []
         self.place(np.array([0.0, 0.0, cfg.flight.altitude]), 0.0)
 
     # -- placement and reference ---------------------------------------------------------
@@ -138,7 +152,10 @@ class ForestFlight:
         self.failed_in_row = 0
         self.since_resume = 0
         self.perception.reset()
+        self.nav.reset_perception()
         self.memory = []
+        self.best_x = float(pos[0])  # progress since the last placement, for "stuck"
+        self.best_x_frame = self.frame if hasattr(self, "frame") else 0
 
     # The reference path's state, as attributes of the flight (callers set them on resume).
     @property
@@ -186,7 +203,7 @@ class ForestFlight:
     def observe(self) -> Observation:
         """Render, post-process, estimate depth and label failure at the current state."""
         return observe(self.model, self.data, self.quad, self.images, self.perception,
-                       self.rng, self.cfg.failure)
+                       self.rng, self.cfg.failure, self.nav)
 
     def probe(self) -> tuple[F.FailureLabel, Observation]:
         """Judge perception here: current view vs. one ``probe_baseline`` ahead (see module)."""
@@ -215,6 +232,17 @@ class ForestFlight:
     def trunk_clearance(self) -> float:
         """Horizontal distance from the body centre to the nearest trunk surface [m]."""
         return S.trunk_clearance(self.forest.trunks, self.pos())
+
+    def too_close(self) -> bool:
+        """A rotor tip closer than ``flight.tip_clearance`` to a trunk surface."""
+        return self.trunk_clearance() < self.safety_distance
+
+    def stuck(self) -> bool:
+        """No progress along the route (1 m) for ``flight.stall_s``."""
+        x = float(self.pos()[0])
+        if x > self.best_x + 1.0:
+            self.best_x, self.best_x_frame = x, self.frame
+        return (self.frame - self.best_x_frame) * self.frame_dt > self.cfg.flight.stall_s
 
     def clear_spot(self, x: float, y_near: float, clearance: float = 1.0) -> np.ndarray:
         """A point at x (or a little farther) with ``clearance`` from every trunk, near y."""
@@ -252,6 +280,7 @@ class ForestFlight:
         p_collision: float | None = None,
         maneuver: str = "",
         event: str = "",
+        traj: TrajectoryLabel | None = None,
     ) -> None:
         """Append this frame's :class:`FrameRecord` to ``log`` and pass it to ``on_frame``
         (``failed``: the flag acted on; None: the frame's own label)."""
@@ -272,6 +301,8 @@ class ForestFlight:
             p_collision=p_collision,
             maneuver=maneuver,
             event=event,
+            traj=traj,
+            quality=obs.quality,
         )
         self.log.append(rec)
         if self.on_frame is not None:
@@ -280,16 +311,25 @@ class ForestFlight:
     def fly_frame(self, obs: Observation) -> tuple[int, float]:
         """Plan with this frame's observation and track the chosen primitive for one frame."""
         fl = self.cfg.flight
-        pts = self.obstacle_points(obs)
+        pc = self.cfg.planner
         p = self.pos()
         if np.linalg.norm(self.ref_pos[:2] - p[:2]) > 1.0:  # knocked off: re-anchor
             self.ref_pos = p.copy()
         goal = np.array([self.route + 50.0, 0.0])
         goal_heading = math.atan2(goal[1] - self.ref_pos[1], goal[0] - self.ref_pos[0])
-        plan = self.planner.plan(pts, self.ref_pos, self.ref_heading, goal_heading, fl.altitude)
+        t0 = time.perf_counter()
+        plan, self.last_traj = self.nav.plan(self.ref_pos, self.ref_heading, goal_heading,
+                                             obs.pose)
+        t1 = time.perf_counter()
+        self.stats.plan_ms += (t1 - t0) * 1e3
         self.kappa = plan.curvature
+        pcol = float(plan.p_collision[plan.choice])
+        # brake: full speed up to brake_p, down to a stop (turning at the arc's rate) at 1
+        slow = max(0.0, (1.0 - pcol) / (1.0 - pc.brake_p)) if pcol > pc.brake_p else 1.0
+        self.reference.target = fl.speed * min(slow, 1.0)
         for _ in range(self.steps_per_frame):
             self.quad.step(self.data, self._fly_reference())
+        self.stats.physics_ms += (time.perf_counter() - t1) * 1e3
         self.stats.distance += float(np.linalg.norm(self.pos()[:2] - p[:2]))
         self.frame += 1
         return plan.choice, float(plan.p_collision[plan.choice])
@@ -300,16 +340,25 @@ class ForestFlight:
             self.stats.crashes += 1
         elif why == "too_close":
             self.stats.too_close += 1
+        elif why == "stuck":
+            self.stats.stuck += 1
         else:
             self.stats.failed_recoveries += 1
         p = self.pos()
+        self.intervention_log.append(dict(
+            frame=self.frame, x=round(float(p[0]), 3), y=round(float(p[1]), 3), cause=why,
+            distance=round(self.stats.distance, 3),
+            tip_clearance=round(self.trunk_clearance() - self.tip_radius, 3),
+        ))
         log.debug("intervention (%s) at x=%.1f", why, p[0])
         self.place(self.clear_spot(p[0] + 1.0, p[1]), 0.0)
 
     def step(self, policy: Policy | None, record: bool = True) -> Observation:
         """One frame of flight (a maneuver, when triggered, runs to its end inside)."""
         fl = self.cfg.flight
+        t0 = time.perf_counter()
         obs = self.observe()
+        self.stats.observe_ms += (time.perf_counter() - t0) * 1e3
         failed = self.monitor(obs.label)
         self.stats.frames += 1
         self.stats.flight_frames += 1
@@ -351,12 +400,19 @@ class ForestFlight:
             self.ref_speed = 0.0
             return obs
         prim, pc = self.fly_frame(obs)
+        tl = self.last_traj
+        if tl is not None:
+            self.stats.traj_frames += 1
+            self.stats.traj_failed_frames += int(tl.failed)
         if self.crashed():
             event = "crash"
-        elif self.trunk_clearance() < fl.safety_distance:
+        elif self.too_close():
             event = "too_close"
+        elif self.stuck():
+            event = "stuck"
         if record:
-            self.log_frame(obs, failed=failed, primitive=prim, p_collision=pc, event=event)
+            self.log_frame(obs, failed=failed, primitive=prim, p_collision=pc, event=event,
+                           traj=tl)
         if event:
             self.intervene(event)
         return obs

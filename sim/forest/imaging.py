@@ -44,15 +44,23 @@ class ImagePipeline:
         """(rgb (h, w, 3) uint8, true z-depth (h, w) [m], camera pose, render time [ms])."""
         t0 = time.perf_counter()
         rgb, depth = self.camera.render(data)
-        assert depth is not None
+        assert rgb is not None and depth is not None
         return rgb, depth, self.camera.pose(data), (time.perf_counter() - t0) * 1e3
 
+    def render_right(self, data: mujoco.MjData) -> tuple[np.ndarray, float]:
+        """The stereo right camera's RGB (after :meth:`render`) and its render time [ms]."""
+        t0 = time.perf_counter()
+        rgb = self.camera.render_right(data)
+        return rgb, (time.perf_counter() - t0) * 1e3
+
     def frame(
-        self, rgb: np.ndarray, depth: np.ndarray, pose: CameraPose, gyro: np.ndarray, t: float
+        self, rgb: np.ndarray, depth: np.ndarray, pose: CameraPose, gyro: np.ndarray, t: float,
+        fault: bool = True,
     ) -> np.ndarray:
         """The camera's frame: illumination effects (sun glare where the sun is visible,
         motion blur from the body rate ``gyro`` [rad/s]), then the fault at stream time
-        ``t`` [s]."""
+        ``t`` [s] (``fault=False``: none; the stereo right camera has no fault: the faults
+        are the fpv camera's)."""
         il = self.cfg
         K = self.camera.K
         px = sun_pixel(pose, K, self.to_sun)
@@ -60,6 +68,6 @@ class ImagePipeline:
         f = K[0, 0]
         motion = (f * gyro[2] * il.exposure_s, f * gyro[1] * il.exposure_s)
         img = apply_illumination(rgb, il, self.rng, sun_px=px, sun_visible=vis, motion_px=motion)
-        if self.frame_transform is None:
+        if self.frame_transform is None or not fault:
             return img
         return np.asarray(self.frame_transform(img, t), np.uint8)

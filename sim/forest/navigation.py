@@ -34,6 +34,7 @@ import numpy as np
 
 from sim.forest.camera import CameraPose
 from sim.forest.config import SimConfig
+from sim.forest.depth_quality import band_mask
 from sim.forest.obstacle_map import ObstacleMap, clearance_field
 from sim.forest.perception import DepthEstimate
 from sim.forest.planner import Plan, PrimitivePlanner
@@ -92,6 +93,12 @@ class Navigator:
         )
         self.planner = PrimitivePlanner(pc)
         self.cone = self.source in MONOCULAR
+
+    def band_mask(self, true_depth: np.ndarray, pose: CameraPose) -> np.ndarray:
+        """The pixels of the planner's band (:func:`sim.forest.depth_quality.band_mask`)."""
+        lo, hi = self.map.lo, self.map.hi
+        return band_mask(true_depth, pose, self.K, min_height=lo, max_height=hi,
+                         max_range=self.cfg.planner.length)
 
     @property
     def needs_right(self) -> bool:

@@ -118,8 +118,12 @@ class ObstacleMap:
         rng = np.linalg.norm(dirs, axis=1)
         unit = dirs / np.maximum(rng, 1e-9)[:, None]
         stop = np.minimum(rng - cfg.free_margin, cfg.max_free_range)
-        steps = np.arange(0.0, cfg.max_free_range, 0.5 * self.res)
+        steps = np.arange(0.0, cfg.max_free_range, self.res)
         use = stop > 0
+        idx = np.flatnonzero(use)
+        if len(idx) > cfg.max_free_rays:  # carving is the map's cost: an even subset
+            use[:] = False
+            use[idx[:: int(math.ceil(len(idx) / cfg.max_free_rays))]] = True
         S = steps[None, :]
         Q = origin[None, None, :] + unit[use, None, :] * S[..., None]  # (m, k, 3)
         m = (S < stop[use, None]) & (Q[..., 2] > self.lo) & (Q[..., 2] < self.hi)

@@ -12,7 +12,9 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
+from sim.forest.depth_quality import DepthQuality
 from sim.forest.failure import FailureLabel
+from sim.forest.navigation import TrajectoryLabel
 
 Mode = Literal["fly", "maneuver"]
 
@@ -32,7 +34,9 @@ class FrameRecord(NamedTuple):
     primitive: int = -1  # the planner's choice (-1: none)
     p_collision: float | None = None  # the chosen primitive's collision probability
     maneuver: str = ""  # the maneuver flown (mode "maneuver")
-    event: str = ""  # "", "failure", "crash", "too_close"
+    event: str = ""  # "", "failure", "crash", "too_close", "stuck"
+    traj: TrajectoryLabel | None = None  # the paper's label (flight frames)
+    quality: DepthQuality | None = None  # the planner's depth in its band
 
 
 @dataclass
@@ -47,13 +51,26 @@ class FlightStats:
     crashes: int = 0
     too_close: int = 0
     failed_recoveries: int = 0  # interventions from successive failed recoveries
+    stuck: int = 0  # interventions for no progress (flight.stall_s)
+    traj_frames: int = 0  # flight frames with the paper's trajectory label
+    traj_failed_frames: int = 0  # ... where perception mislabelled the trajectories
     wall_s: float = 0.0
     render_ms: float = 0.0  # mean
-    perception_ms: float = 0.0  # mean
+    perception_ms: float = 0.0  # mean: the depth source (and the sparse estimator)
+    # means per flight frame after datagen.forest.fly / bench forest normalise them:
+    observe_ms: float = 0.0  # render + image + perception + map fusion + labels
+    plan_ms: float = 0.0  # obstacle window, clearance field, 78 primitives (x2 with the
+    # trajectory label)
+    physics_ms: float = 0.0  # 25 physics steps with the controller
 
     def as_dict(self) -> dict[str, float]:
         d = dataclasses.asdict(self)
-        d["distance_per_intervention"] = self.distance / max(self.interventions, 1)
+        # this run alone: distance / interventions, inf without one (a censored run; pool
+        # runs with sim.forest.metrics.distance_between_interventions)
+        d["distance_between_interventions"] = (
+            self.distance / self.interventions if self.interventions else float("inf")
+        )
+        d["trajectory_failure_rate"] = self.traj_failed_frames / max(self.traj_frames, 1)
         d["failure_rate"] = self.failed_frames / max(self.frames, 1)
         d["recovery_rate"] = self.recovered / max(self.maneuvers, 1)
         return d

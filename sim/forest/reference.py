@@ -17,6 +17,7 @@ from sim.forest.config import FlightConfig
 from sim.forest.quadrotor import Reference
 
 ACCEL = 1.5  # speed ramp after a hover [m/s^2]
+DECEL = 3.0  # braking [m/s^2]
 
 
 class ReferencePath:
@@ -31,21 +32,25 @@ class ReferencePath:
         self.heading = float(heading)  # [rad]
         self.speed = 0.0  # [m/s]
         self.kappa = 0.0  # curvature of the chosen primitive [1/m]
+        self.target: float | None = None  # speed to approach (None: the flight speed) [m/s]
 
     def advance(self, fl: FlightConfig, dt: float, t: float) -> Reference:
         """Move the reference by one physics step ``dt`` [s]; ``t`` [s]: the physics time."""
         v_prev = self.speed
-        v = min(fl.speed, v_prev + ACCEL * dt)
+        target = fl.speed if self.target is None else self.target
+        v = min(target, v_prev + ACCEL * dt) if target >= v_prev else max(
+            target, v_prev - DECEL * dt)
         self.speed = v
-        self.heading += self.kappa * v * dt
+        # the heading follows the arc at its rate at the flight speed, so a braking vehicle
+        # turns tighter (down to turning on the spot)
+        w = self.kappa * (fl.speed if self.target is not None else v)  # heading rate
+        self.heading += w * dt
         c, s = math.cos(self.heading), math.sin(self.heading)
         self.pos = self.pos + v * dt * np.array([c, s, 0.0])
         self.pos[2] = fl.altitude
         vel = v * np.array([c, s, 0.0])
-        acc = v * v * self.kappa * np.array([-s, c, 0.0]) + (v - v_prev) / dt * np.array(
-            [c, s, 0.0]
-        )
-        yaw, rate, yacc = self.heading, self.kappa * v, 0.0
+        acc = v * w * np.array([-s, c, 0.0]) + (v - v_prev) / dt * np.array([c, s, 0.0])
+        yaw, rate, yacc = self.heading, w, 0.0
         if fl.yaw_weave_deg > 0:
             A = math.radians(fl.yaw_weave_deg)
             w = 2 * math.pi / fl.yaw_weave_period
@@ -55,8 +60,8 @@ class ReferencePath:
         return Reference(self.pos.copy(), vel, acc, yaw, rate, yacc)
 
     def get_state(self) -> tuple[Any, ...]:
-        return (self.pos.copy(), self.heading, self.speed, self.kappa)
+        return (self.pos.copy(), self.heading, self.speed, self.kappa, self.target)
 
     def set_state(self, state: tuple[Any, ...]) -> None:
-        pos, self.heading, self.speed, self.kappa = state
+        pos, self.heading, self.speed, self.kappa, self.target = state
         self.pos = pos.copy()

@@ -2,7 +2,8 @@
 
 :func:`crashed`: a MuJoCo contact on the vehicle's body. :func:`trunk_clearance`: the
 horizontal distance from the body centre to the nearest trunk surface (the flight intervenes
-below ``safety_distance``). :func:`clear_spot`: where the vehicle resumes after an
+when a rotor tip comes closer than ``flight.tip_clearance``: below :func:`rotor_tip_radius`
++ ``tip_clearance`` from the centre). :func:`clear_spot`: where the vehicle resumes after an
 intervention.
 """
 
@@ -57,3 +58,13 @@ def clear_spot(
             if len(tr) == 0 or d.min() > clearance:
                 return np.array([x + dx, y, altitude])
     return np.array([x, 0.0, altitude])
+
+
+def rotor_tip_radius(model: mujoco.MjModel) -> float:
+    """Horizontal distance from the body centre to the farthest rotor tip [m] (the rotor
+    geoms' offsets plus their radius; 0.23 m for assets/forest/quadrotor.xml)."""
+    r = 0.0
+    for i in range(1, 5):
+        g = model.geom(f"quad_rotor_{i}")
+        r = max(r, float(np.hypot(g.pos[0], g.pos[1]) + g.size[0]))
+    return r
