@@ -31,6 +31,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--condition", default="good")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--failure-table", action="store_true")
+    parser.add_argument("--label-table", action="store_true",
+                        help="per condition: depth-quality vs trajectory label rates, band "
+                        "coverage and error, flying on --depth")
+    parser.add_argument("--depth-table", action="store_true",
+                        help="every depth variant on the same frames: band coverage, error")
+    parser.add_argument("--picture", default="", help="--depth-table: PNG of one frame")
+    parser.add_argument("--depth", default="semidense",
+                        choices=("semidense", "stereo", "true", "sparse"))
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument(
         "--conditions",
@@ -118,10 +126,180 @@ def failure_rates(
     return out
 
 
+def label_rates(
+    conditions: list[str], seeds: list[int], seconds: float, skip: int, depth: str
+) -> dict[str, dict[str, float]]:
+    """Per condition, flying on ``depth`` (no maneuvers): how often the depth-quality label
+    and the paper's trajectory label fire, how often both do, and the planner's depth in its
+    band (coverage, median relative error) against rendered depth."""
+    from tqdm import tqdm
+
+    from datagen.forest import make_flight
+    from sim.config import apply_overrides
+    from sim.forest.config import SimConfig, condition
+
+    out: dict[str, dict[str, float]] = {}
+    for name in tqdm(conditions, desc="conditions", leave=False):
+        dq, tr, cov, err = [], [], [], []
+        for seed in seeds:
+            cfg = apply_overrides(condition(name, SimConfig()),
+                                  [f"planner.depth_source={depth}"])
+            fl = make_flight(cfg, seed=seed, distance=seconds * cfg.flight.speed + 5.0)
+            for k in range(skip + int(seconds * cfg.camera.fps)):
+                obs = fl.step(None, record=False)
+                if k >= skip and fl.last_traj is not None:
+                    dq.append(bool(obs.label.failed))
+                    tr.append(bool(fl.last_traj.failed))
+                    if obs.quality is not None:
+                        cov.append(obs.quality.coverage)
+                        err.append(obs.quality.rel_error)
+            fl.close()
+        a, b = np.array(dq), np.array(tr)
+        out[name] = dict(
+            depth_label_rate=float(a.mean()),
+            trajectory_label_rate=float(b.mean()),
+            both_rate=float((a & b).mean()),
+            p_traj_given_depth_ok=float(b[~a].mean()) if (~a).any() else float("nan"),
+            band_coverage=float(np.nanmean(cov)) if cov else float("nan"),
+            band_rel_error=float(np.nanmedian(err)) if np.isfinite(err).any() else float("nan"),
+            frames=len(a),
+        )
+    return out
+
+
+def depth_variants(
+    conditions: list[str], seeds: list[int], seconds: float, skip: int,
+    picture: str = "", picture_frame: int = 40,
+) -> dict[str, dict[str, dict[str, float]]]:
+    """Every depth variant on the same frames: the planner flies on rendered depth (so the
+    route is the same), and each frame the semi-dense filter, stereo SGBM (the right camera
+    rendered too) and the sparse estimator all estimate depth; coverage and median relative
+    error in the planner's band against rendered depth, per condition and variant (mean
+    coverage, median of the per-frame median errors). ``picture``: a PNG of the first
+    condition's frame ``picture_frame`` of the first seed, one panel per variant."""
+    import cv2
+    from tqdm import tqdm
+
+    from datagen.forest import make_flight
+    from sim.config import apply_overrides
+    from sim.forest.config import SimConfig, condition
+    from sim.forest.depth_quality import quality, sparse_to_map
+    from sim.forest.perception import DepthFromMotion
+    from sim.forest.semidense import SemiDenseDepth
+    from sim.forest.stereo import StereoDepth
+
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for ci, name in enumerate(tqdm(conditions, desc="conditions", leave=False)):
+        acc: dict[str, tuple[list[float], list[float]]] = {
+            v: ([], []) for v in ("semidense", "stereo", "sparse")}
+        for si, seed in enumerate(seeds):
+            cfg = apply_overrides(condition(name, SimConfig()), ["planner.depth_source=true"])
+            fl = make_flight(cfg, seed=seed, distance=seconds * cfg.flight.speed + 5.0)
+            K = fl.camera.K
+            sd = SemiDenseDepth(cfg.semidense, K, (cfg.camera.height, cfg.camera.width))
+            st = StereoDepth(cfg.stereo, K)
+            sp = DepthFromMotion(cfg.perception, K)
+            for k in range(skip + int(seconds * cfg.camera.fps)):
+                obs = fl.observe()
+                rgb_r, _ = fl.images.render_right(fl.data)
+                gyro = fl.quad.state(fl.data)[3]
+                right = fl.images.frame(rgb_r, obs.depth, obs.pose, gyro, float(fl.data.time),
+                                        fault=False)
+                gray = cv2.cvtColor(obs.image, cv2.COLOR_RGB2GRAY)
+                gr = cv2.cvtColor(right, cv2.COLOR_RGB2GRAY)
+                maps = {
+                    "semidense": sd.update(gray, obs.pose),
+                    "stereo": st.depth(gray, gr),
+                }
+                e = sp.update(gray, obs.pose)
+                maps["sparse"] = sparse_to_map(e.uv, e.depth, obs.depth.shape)
+                band = fl.nav.band_mask(obs.depth, obs.pose)
+                if k >= skip:
+                    for v, m in maps.items():
+                        q = quality(m, obs.depth, band)
+                        if q.band_pixels:
+                            acc[v][0].append(q.coverage)
+                            acc[v][1].append(q.rel_error)
+                if picture and ci == 0 and si == 0 and k == picture_frame:
+                    _depth_picture(picture, obs.image, obs.depth, maps, band, name)
+                fl.fly_frame(obs)
+            fl.close()
+        out[name] = {
+            v: dict(coverage=float(np.mean(c)) if c else float("nan"),
+                    rel_error=float(np.nanmedian(e)) if np.isfinite(e).any() else float("nan"),
+                    frames=len(c))
+            for v, (c, e) in acc.items()
+        }
+        out[name]["true"] = dict(coverage=1.0, rel_error=0.0, frames=len(acc["stereo"][0]))
+    return out
+
+
+def _depth_picture(path: str, image: np.ndarray, depth: np.ndarray,
+                   maps: dict[str, np.ndarray], band: np.ndarray, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = [("camera", None), ("true", depth), *maps.items()]
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.2 * len(panels), 2.9))
+    for ax, (name, d) in zip(axes, panels):
+        if d is None:
+            ax.imshow(image)
+            ax.contour(band, levels=[0.5], colors="yellow", linewidths=0.6)
+            ax.set_title(f"{title}: camera (band: yellow)", fontsize=8)
+        else:
+            show = np.where(np.isfinite(d) & (d < 12.0), d, np.nan)
+            if name == "sparse":  # one pixel per point: draw them larger
+                import cv2
+
+                filled = np.nan_to_num(show, nan=0.0).astype(np.float32)
+                show = np.where(cv2.dilate(filled, np.ones((5, 5), np.uint8)) > 0,
+                                cv2.dilate(filled, np.ones((5, 5), np.uint8)), np.nan)
+            im = ax.imshow(show, cmap="turbo_r", vmin=0.0, vmax=12.0)
+            cov = float(np.isfinite(d[band]).mean()) if band.any() else float("nan")
+            ax.set_title(f"{name} (band coverage {cov:.2f})", fontsize=8)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.colorbar(im, ax=axes, shrink=0.8, label="z-depth [m] (blank: none or > 12 m)")
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
 def main(args: argparse.Namespace) -> int:
     import faults
     from sim.forest.constants import CONDITIONS
 
+    if args.depth_table:
+        conds = args.conditions or list(CONDITIONS)
+        dv = depth_variants(conds, args.seeds, args.seconds, args.skip, args.picture)
+        print("| condition | " + " | ".join(
+            f"{v} coverage | {v} rel. error" for v in ("semidense", "stereo", "sparse"))
+            + " | frames |")
+        print("|---|" + "---|" * 7)
+        for name, byv in dv.items():
+            cells = " | ".join(f"{byv[v]['coverage']:.3f} | {byv[v]['rel_error']:.3f}"
+                               for v in ("semidense", "stereo", "sparse"))
+            print(f"| {name} | {cells} | {byv['stereo']['frames']} |")
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump(dv, fh, indent=1)
+        return 0
+    if args.label_table:
+        conds = args.conditions or list(CONDITIONS)
+        lr = label_rates(conds, args.seeds, args.seconds, args.skip, args.depth)
+        print(f"depth source: {args.depth}")
+        print("| condition | depth-quality label | trajectory label | both | "
+              "traj. label when depth ok | band coverage | band median rel. error | frames |")
+        print("|---|---|---|---|---|---|---|---|")
+        for name, r in lr.items():
+            print(f"| {name} | {r['depth_label_rate']:.2f} | {r['trajectory_label_rate']:.2f} | "
+                  f"{r['both_rate']:.2f} | {r['p_traj_given_depth_ok']:.2f} | "
+                  f"{r['band_coverage']:.2f} | {r['band_rel_error']:.3f} | {r['frames']} |")
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump(lr, fh, indent=1)
+        return 0
     if args.failure_table:
         conds = args.conditions or [*CONDITIONS, *(f"fault:{n}" for n in faults.names())]
         res = failure_rates(conds, args.seeds, args.seconds, args.skip)

@@ -56,18 +56,20 @@ def test_obstacle_map_fuses_hits_and_carves_free_space():
     assert occ(5.05, 0.0)
 
 
-def test_unobserved_cone_is_occupied_until_observed():
+def test_unobserved_cone_is_unknown_until_observed():
     m = _map()
     g = m.occupied_near(np.array([0.0, 0.0]), 10.0, cam_pos=np.array([0.0, 0.0, 1.5]),
                         cam_heading=0.0)
     res = g.resolution
+    assert g.unobserved is not None
     r0, c2 = int((0.0 - g.y0) / res), int((2.0 - g.x0) / res)
-    assert g.occupied[r0, c2]  # 2 m ahead, unknown: occupied
-    assert not g.occupied[int((2.0 - g.y0) / res), c2]  # outside the cone: not
+    assert g.unobserved[r0, c2] and not g.occupied[r0, c2]  # 2 m ahead: unknown
+    assert not g.unobserved[r0, int((0.5 - g.x0) / res)]  # not at the apex (cone_min)
+    assert not g.unobserved[int((2.0 - g.y0) / res), c2]  # outside the cone: not
     m.integrate(_wall_depth(6.0, -3.0, 3.0), POSE)  # rays through the cone to a wall at 6 m
     g = m.occupied_near(np.array([0.0, 0.0]), 10.0, cam_pos=np.array([0.0, 0.0, 1.5]),
                         cam_heading=0.0)
-    assert not g.occupied[r0, c2]  # observed free now
+    assert g.unobserved is not None and not g.unobserved[r0, c2]  # observed free now
     assert math.isclose(camera_heading(POSE), 0.0, abs_tol=1e-12)
 
 
@@ -182,3 +184,25 @@ def test_fly_many_same_logs_serial_pool_and_ray(tmp_path):
     finally:
         ray.shutdown()
     assert _logs(tmp_path / "ray") == la
+
+
+def test_free_run_brakes_and_escapes():
+    pl = PrimitivePlanner(PlannerConfig())
+    f, *o = _field_with_disc(3.0, 0.0, 0.2)
+    plan = pl.plan_field(f, *o, np.array([0.0, 0.0]), 0.0, 0.0)
+    straight = int(np.argmin(np.abs(pl.prims.turn)))
+    assert plan.free_run is not None
+    assert 2.0 <= plan.free_run[straight] <= 2.5  # ~3 m - 0.2 m trunk - 0.6 m radius
+    assert math.isinf(plan.free_run[0]) and math.isinf(plan.free_run[-1])  # sharp arcs: free
+    # boxed in ahead (a wall 1 m away): the longest free run wins over the heading terms
+    m = _map()
+    rows, cols = m.shape
+    yy = m.y0 + (np.arange(rows) + 0.5)[:, None] * m.res
+    xx = m.x0 + (np.arange(cols) + 0.5)[None, :] * m.res
+    from sim.forest.obstacle_map import LocalGrid
+
+    occ = (np.abs(xx - 1.2) < 0.1) & (np.abs(yy) < 3.0) | (np.abs(yy + 1.0) < 0.1) & (xx > 0)
+    g = LocalGrid(occ, m.x0, m.y0, m.res)
+    p2 = pl.plan_field(clearance_field(g), m.x0, m.y0, m.res, np.array([0.0, 0.0]), 0.0, 0.0)
+    assert p2.free_run is not None
+    assert p2.free_run[p2.choice] == p2.free_run.max()

@@ -156,7 +156,8 @@ class StereoConfig(Checked):
     baseline: float = 0.12  # must match the MJCF camera offset [m]
     num_disparities: int = 48  # multiple of 16 (48 px: depth down to ~0.5 m)
     block_size: int = 5
-    uniqueness: int = 10
+    uniqueness: int = 25  # 10 (the usual) left false near matches in the canopy: below
+    min_texture: float = 0.0  # no match where the block's mean |d/dx| is below (0: off)
     max_depth: float = 20.0  # [m]
 
     RANGES: ClassVar[dict[str, Range]] = {
@@ -214,14 +215,17 @@ class PlannerConfig(Checked):
     collision: Literal["discounted", "max"] = "discounted"
     tau: float = 1.5  # time-to-collision scale of the discount [s]
     speed: float = 1.5  # speed at which the discount's times are reckoned [m/s]
-    brake_p: float = 0.5  # slow down when the chosen primitive's P(collision) exceeds this
+    # Braking on time to collision: the chosen arc's free run (to its first sample with
+    # p > 0.5) below brake_from slows the reference linearly, to a stop at stop_at [m]
+    brake_from: float = 2.5
+    stop_at: float = 1.0
 
     RANGES: ClassVar[dict[str, Range]] = {
         "n_primitives": at_least(2), "length": positive("m"),
         "max_turn_deg": between(0, 180, "deg"), "samples": at_least(2),
         "resolution": positive("m"), "extent": positive("m"), "robot_radius": positive("m"),
         "sigma": positive("m"), "memory_frames": at_least(1), "tau": positive("s"),
-        "brake_p": FRACTION,
+        "brake_from": positive("m"), "stop_at": at_least(0, "m"),
     }
 
 
@@ -240,7 +244,9 @@ class MapConfig(Checked):
     max_free_range: float = 8.0  # and at most this far [m]
     max_free_rays: int = 1500  # rays carving free space per frame (an even subset)
     cone_deg: float = 8.0  # unobserved cone ahead: half-angle [deg] (0 range: off)
-    cone_range: float = 3.5  # and range [m]
+    cone_min: float = 1.0  # from this far ahead [m]
+    cone_range: float = 3.5  # to this far [m]
+    cone_speed: float = 0.3  # flying into it: at least this fraction of the flight speed
     window: float = 10.0  # half size of the planner's window [m]
 
     RANGES: ClassVar[dict[str, Range]] = {
@@ -276,6 +282,9 @@ class ManeuverConfig(Checked):
     rotate_deg: float = 45.0  # [deg] over `duration`
     probe_baseline: float = 0.3  # forward baseline of the probe view that judges recovery [m]
     probe_every: int = 2  # judge recovery every this many frames
+    # the hover point is pulled back by speed * overshoot_s (the position controller's
+    # measured overshoot stopping from 1.5 m/s: 0.26 m), then away from mapped obstacles
+    overshoot_s: float = 0.17
 
     RANGES: ClassVar[dict[str, Range]] = {
         "duration": positive("s"), "rotate_deg": ANY, "probe_every": at_least(1),

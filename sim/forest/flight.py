@@ -15,7 +15,8 @@ vehicle), or no progress for ``stall_s`` ("stuck"); each is logged with its caus
 (``intervention_log``); after one the vehicle is put back on a clear spot ahead and flies
 on. Planning goes through the :class:`~sim.forest.navigation.Navigator` (depth source,
 persistent obstacle map, primitives); the reference slows down when the chosen primitive's
-collision probability exceeds ``planner.brake_p`` (:mod:`~sim.forest.reference`).
+free run (distance to its first likely collision) is below ``planner.brake_from``, to a stop
+at ``planner.stop_at`` (:mod:`~sim.forest.reference`).
 
 Branching: :meth:`ForestFlight.snapshot` saves the physics with ``mj_getState`` (
 ``mjSTATE_INTEGRATION``) and the Python-side state (reference, perception buffer, RNG state,
@@ -323,10 +324,15 @@ class ForestFlight:
         t1 = time.perf_counter()
         self.stats.plan_ms += (t1 - t0) * 1e3
         self.kappa = plan.curvature
-        pcol = float(plan.p_collision[plan.choice])
-        # brake: full speed up to brake_p, down to a stop (turning at the arc's rate) at 1
-        slow = max(0.0, (1.0 - pcol) / (1.0 - pc.brake_p)) if pcol > pc.brake_p else 1.0
-        self.reference.target = fl.speed * min(slow, 1.0)
+        # brake on time to collision: full speed with brake_from of free run, a stop (still
+        # turning at the arc's rate) at stop_at
+        run = float(plan.free_run[plan.choice]) if plan.free_run is not None else math.inf
+        slow = (run - pc.stop_at) / max(pc.brake_from - pc.stop_at, 1e-6)
+        slow = min(max(slow, 0.0), 1.0)
+        mc = self.cfg.map
+        if math.isfinite(self.nav.cone_run):  # into the unobserved cone: as far as known free
+            slow = min(slow, max(mc.cone_speed, self.nav.cone_run / mc.cone_range))
+        self.reference.target = fl.speed * slow
         for _ in range(self.steps_per_frame):
             self.quad.step(self.data, self._fly_reference())
         self.stats.physics_ms += (time.perf_counter() - t1) * 1e3

@@ -11,9 +11,11 @@ depth it flies on:
 * ``sparse``: the first version's GFTT + LK two-view points (their rays carve free space
   too).
 
-Every source is fused into one :class:`~sim.forest.obstacle_map.ObstacleMap`; the
-unobserved cone ahead is occupied until observed for the monocular sources only (stereo and
-true depth observe it).
+Every source is fused into one :class:`~sim.forest.obstacle_map.ObstacleMap`. For the
+monocular sources the unobserved cone ahead is occupied until observed *for the speed*:
+``cone_run``, the chosen arc's known-free run before it enters the cone's unknown cells,
+caps the flight speed (``speed * cone_run / map.cone_range``, at least ``map.cone_speed``
+of it); stereo and true depth observe the cone.
 
 **The paper's failure label** (:func:`trajectory_label`): perception has failed when it
 cannot label the candidate trajectories correctly. Per frame the planner's choice on the
@@ -93,12 +95,21 @@ class Navigator:
         )
         self.planner = PrimitivePlanner(pc)
         self.cone = self.source in MONOCULAR
+        self.cone_run = math.inf  # the chosen arc's known-free run before the cone [m]
 
     def band_mask(self, true_depth: np.ndarray, pose: CameraPose) -> np.ndarray:
         """The pixels of the planner's band (:func:`sim.forest.depth_quality.band_mask`)."""
         lo, hi = self.map.lo, self.map.hi
         return band_mask(true_depth, pose, self.K, min_height=lo, max_height=hi,
                          max_range=self.cfg.planner.length)
+
+    def map_clearance(self, xy: np.ndarray, half: float = 2.0) -> float:
+        """Distance [m] from ``xy`` to the nearest occupied cell of the vehicle's own map."""
+        grid = self.map.occupied_near(np.asarray(xy, float), half)
+        field = clearance_field(grid)
+        r = int((xy[1] - grid.y0) / grid.resolution)
+        c = int((xy[0] - grid.x0) / grid.resolution)
+        return float(field[min(max(r, 0), field.shape[0] - 1), min(max(c, 0), field.shape[1] - 1)])
 
     @property
     def needs_right(self) -> bool:
@@ -163,8 +174,22 @@ class Navigator:
             pos, self.cfg.map.window, cam.t if cone else None, camera_heading(cam)
         )
         field = clearance_field(grid)
-        return self.planner.plan_field(field, grid.x0, grid.y0, grid.resolution, pos, heading,
+        plan = self.planner.plan_field(field, grid.x0, grid.y0, grid.resolution, pos, heading,
                                        goal)
+        self.cone_run = math.inf
+        if grid.unobserved is not None:  # known-free run of the chosen arc into the cone
+            c, s = math.cos(heading), math.sin(heading)
+            pts = self.planner.prims.samples[plan.choice]
+            wx = pos[0] + c * pts[:, 0] - s * pts[:, 1]
+            wy = pos[1] + s * pts[:, 0] + c * pts[:, 1]
+            col = np.clip(((wx - grid.x0) / grid.resolution).astype(int), 0,
+                          grid.unobserved.shape[1] - 1)
+            row = np.clip(((wy - grid.y0) / grid.resolution).astype(int), 0,
+                          grid.unobserved.shape[0] - 1)
+            inside = grid.unobserved[row, col]
+            if inside.any():
+                self.cone_run = float(self.planner.arc[int(inside.argmax())])
+        return plan
 
     def plan(
         self, pos: np.ndarray, heading: float, goal_heading: float, cam: CameraPose
@@ -172,7 +197,9 @@ class Navigator:
         plan = self._plan(self.map, self.cone, pos, heading, goal_heading, cam)
         if self.truth is None:
             return plan, None
+        run = self.cone_run
         ptrue = self._plan(self.truth, False, pos, heading, goal_heading, cam)
+        self.cone_run = run
         return plan, trajectory_label(plan, ptrue)
 
 

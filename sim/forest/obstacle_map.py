@@ -14,11 +14,15 @@ does. A cell is *occupied* with log-odds above ``occupied``, *known free* below
 ``-known``, else *unknown*.
 
 **The unobserved cone** (the monocular blind spot at the focus of expansion): a forward
-wedge of half-angle ``cone_deg`` and range ``cone_range`` in front of the camera. Its
-unknown cells are treated as occupied by :meth:`ObstacleMap.occupied_near` (the map keeps
-them unknown): "occupied until observed". True depth and stereo observe the cone and see
-through it; semi-dense monocular depth does not until the vehicle turns (parallax), so the
-planner weaves, which is what creates parallax.
+wedge of half-angle ``cone_deg`` from ``cone_min`` to ``cone_range`` in front of the camera.
+:meth:`ObstacleMap.occupied_near` returns its unknown cells (``LocalGrid.unobserved``); the
+flight treats them as occupied *for its speed*: it may fly into the cone only as fast as
+the known-free run along its arc allows (:class:`~sim.forest.navigation.Navigator`), so the
+depth filter gets more frames per metre of approach where it is blind. Making them
+obstacles of the cost does not work: every arc starts at the cone's apex, so inflated by
+the robot radius they block all 78 alike (tried: P = 0.71 for every arc, the heading terms
+chose straight, three too-close in 58 m on tuning seed 3) and, with braking on them, the
+vehicle never starts (no motion, no parallax, never observed).
 """
 
 from __future__ import annotations
@@ -38,6 +42,8 @@ class LocalGrid(NamedTuple):
     x0: float  # world x of column 0's left edge [m]
     y0: float  # world y of row 0's lower edge [m]
     resolution: float
+    unobserved: np.ndarray | None = None  # (rows, cols) bool: unknown cells of the cone
+
 
 
 class ObstacleMap:
@@ -158,8 +164,8 @@ class ObstacleMap:
         self, center: np.ndarray, half: float, cam_pos: np.ndarray | None = None,
         cam_heading: float = 0.0,
     ) -> LocalGrid:
-        """Occupied cells in a window around ``center``; with ``cam_pos``, the unknown cells
-        of the unobserved cone in front of the camera count as occupied (see module)."""
+        """Occupied cells in a window around ``center``; with ``cam_pos``, also the unknown
+        cells of the unobserved cone in front of the camera (``unobserved``, see module)."""
         cfg = self.cfg
         win, outside, x0, y0 = self.local(center, half)
         occ = (win > cfg.occupied) | outside
@@ -170,10 +176,10 @@ class ObstacleMap:
             c, s = math.cos(cam_heading), math.sin(cam_heading)
             fwd = c * xx + s * yy
             lat = -s * xx + c * yy
-            cone = (fwd > 0) & (fwd < cfg.cone_range) & (
+            cone = (fwd > cfg.cone_min) & (fwd < cfg.cone_range) & (
                 np.abs(lat) < fwd * math.tan(math.radians(cfg.cone_deg))
             )
-            occ |= cone & (win > -cfg.known)
+            return LocalGrid(occ, x0, y0, self.res, cone & ~occ & (win > -cfg.known))
         return LocalGrid(occ, x0, y0, self.res)
 
 

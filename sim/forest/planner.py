@@ -69,6 +69,9 @@ class Plan(NamedTuple):
     curvature: float  # [1/m]
     cost: np.ndarray  # (n,)
     p_collision: np.ndarray  # (n,)
+    # (n,) arc length to each primitive's first sample with undiscounted p > 0.5 (inf:
+    # none) [m]: what the flight brakes on (time to collision = free_run / speed)
+    free_run: np.ndarray | None = None
 
 
 class PrimitivePlanner:
@@ -83,6 +86,7 @@ class PrimitivePlanner:
             )
         )
         arc = np.linspace(cfg.length / cfg.samples, cfg.length, cfg.samples)
+        self.arc = arc
         self.discount = np.exp(-arc / (cfg.speed * cfg.tau))  # t = arc / speed
         self.shape = (
             int(round(2 * half / cfg.resolution)),
@@ -165,6 +169,9 @@ class PrimitivePlanner:
         cfg = self.cfg
         clearance = (dist - cfg.robot_radius) / cfg.sigma
         p = 1.0 / (1.0 + np.exp(np.clip(clearance, -50, 50)))
+        hit = p[:, self.skip :] > 0.5
+        first = np.where(hit.any(axis=1), hit.argmax(axis=1) + self.skip, -1)
+        free_run = np.where(first >= 0, self.arc[np.maximum(first, 0)], np.inf)
         if cfg.collision == "discounted":
             p = p * self.discount[None, :]
         p = p[:, self.skip :].max(axis=1)  # the first samples lie where the vehicle already is
@@ -176,4 +183,10 @@ class PrimitivePlanner:
             + cfg.w_goal * goal_err / math.pi
         )
         i = int(np.argmin(cost))
-        return Plan(i, float(self.prims.curvature[i]), cost, p)
+        if free_run[i] < cfg.stop_at and free_run.max() > free_run[i]:
+            # every arc the cost can rank is blocked within stop_at: the weighted sum cannot
+            # tell them apart (all near the same saturated P); take the longest free run
+            # (ties: the cheapest), which the braking vehicle turns onto
+            best = np.flatnonzero(free_run == free_run.max())
+            i = int(best[np.argmin(cost[best])])
+        return Plan(i, float(self.prims.curvature[i]), cost, p, free_run)

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, NamedTuple
 
+import numpy as np
+
 from sim.forest import constants as C
 from sim.forest import failure as F
 from sim.forest import maneuvers as M
@@ -36,7 +38,7 @@ def run_maneuver(
     """Fly maneuver ``name`` from the current state of ``fl``; judge recovery by probes
     during it (``record``: log each probe frame, mode ``maneuver``)."""
     mc = fl.cfg.maneuver
-    start = fl.pos()
+    start = hover_point(fl)
     start_yaw = fl.yaw()
     n = int(round(M.total_duration(mc) / fl.frame_dt))
     first_judged = int(round(mc.hover_before / fl.frame_dt))
@@ -62,6 +64,28 @@ def run_maneuver(
             crashed = True
             break
     return ManeuverResult(name, recovery >= 0, recovery, k + 1, crashed, tuple(labels))
+
+
+def hover_point(fl: ForestFlight) -> np.ndarray:
+    """Where a maneuver hovers: clearance-aware. The position controller stopping from
+    flight speed on a fixed point overshoots it by about ``speed * maneuver.overshoot_s``
+    (0.26 m at 1.5 m/s, measured), so the point is pulled back along the velocity by that
+    much; then, while the vehicle's own obstacle map (not the simulator's trunks) puts the
+    point within ``planner.robot_radius`` of an obstacle, back by 0.1 m more, at most 1 m."""
+    p, v, _, _ = fl.quad.state(fl.data)
+    v[2] = 0.0
+    speed = float(np.linalg.norm(v))
+    if speed < 1e-3:
+        return p
+    back = -v / speed
+    q = p + back * speed * fl.cfg.maneuver.overshoot_s
+    r = fl.cfg.planner.robot_radius
+    for _ in range(10):
+        if fl.nav.map_clearance(q) >= r:
+            break
+        q = q + 0.1 * back
+    q[2] = p[2]
+    return q
 
 
 def counterfactual(

@@ -40,5 +40,13 @@ class StereoDepth:
         disp = self.sgbm.compute(left, right).astype(np.float32) / 16.0
         with np.errstate(divide="ignore"):
             z = self.f * self.cfg.baseline / disp
-        z[(disp <= 0) | ~(z < self.cfg.max_depth)] = np.nan
+        bad = (disp <= 0) | ~(z < self.cfg.max_depth)
+        if self.cfg.min_texture > 0:
+            # SGBM fills textureless patches (sky, distant blur between trunks) with whatever
+            # its smoothness term prefers, often a near depth: a false obstacle. No match
+            # where the mean horizontal gradient over the block is below min_texture.
+            gx = np.abs(cv2.Sobel(left, cv2.CV_32F, 1, 0, ksize=3)) / 8.0
+            b = self.cfg.block_size + 2
+            bad |= cv2.blur(gx, (b, b)) < self.cfg.min_texture
+        z[bad] = np.nan
         return z
