@@ -204,6 +204,11 @@ CASES: list[tuple[list[str], str] | tuple[list[str], str, bool]] = [
     ([*FLY, "--seed", "-1"], "--seed"),
     ([*FLY[:-1], "{file}"], "is an existing file"),
     ([*FLY, "--set", "flight.speed=-1"], "flight.speed=-1.0 is out of range; valid: > 0 m/s"),
+    ([*FLY, "--workers", "0"], "--workers must be >= 1"),
+    ([*FLY, "--seeds", "3", "3"], "--seeds must be distinct non-negative integers"),
+    ([*FLY, "--seeds", "-2"], "--seeds must be distinct non-negative integers"),
+    ([*FLY, "--depth", "mono"], "invalid choice: 'mono'"),
+    ([*FLY, "--backend", "dask"], "invalid choice: 'dask'"),
     # protocol
     ([*PROTOCOL, "--plot", "{nodir}/p.png"], "does not exist; create it"),
     ([*PROTOCOL[:-2], "--out", "{file}"], "is an existing file"),
