@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
+import os
 import tempfile
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -87,7 +88,11 @@ def fly_many(
                 bar.update(1)
         else:
             ctx = mp.get_context("spawn")  # never fork a process holding GL state
-            with ProcessPoolExecutor(min(workers, len(seeds)), mp_context=ctx) as pool:
+            from f2f.workers import exit_with_parent
+
+            with ProcessPoolExecutor(min(workers, len(seeds)), mp_context=ctx,
+                                     initializer=exit_with_parent,
+                                     initargs=(os.getpid(),)) as pool:
                 futs = {pool.submit(fly_one, *a): a[1] for a in args}
                 for fut, seed in futs.items():
                     summaries[seed] = _write(out, seed, fut.result())
