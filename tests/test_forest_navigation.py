@@ -206,3 +206,14 @@ def test_free_run_brakes_and_escapes():
     p2 = pl.plan_field(clearance_field(g), m.x0, m.y0, m.res, np.array([0.0, 0.0]), 0.0, 0.0)
     assert p2.free_run is not None
     assert p2.free_run[p2.choice] == p2.free_run.max()
+
+
+def test_boxed_in_turns_on_the_spot():
+    """Every arc blocked within stop_at: the sharpest arc is chosen, not a straight one
+    (with which a stopped vehicle would stand still forever)."""
+    pl = PrimitivePlanner(PlannerConfig())
+    f, *o = _field_with_disc(1.3, 0.3, 0.25)  # a trunk just ahead, a little to the left
+    plan = pl.plan_field(f, *o, np.array([0.0, 0.0]), 0.0, 0.0)
+    assert plan.free_run is not None and plan.free_run.max() < PlannerConfig().stop_at
+    assert plan.choice in (0, len(pl.prims.turn) - 1)
+    assert pl.prims.turn[plan.choice] < 0  # away from it: turn right

@@ -183,10 +183,16 @@ class PrimitivePlanner:
             + cfg.w_goal * goal_err / math.pi
         )
         i = int(np.argmin(cost))
-        if free_run[i] < cfg.stop_at and free_run.max() > free_run[i]:
-            # every arc the cost can rank is blocked within stop_at: the weighted sum cannot
-            # tell them apart (all near the same saturated P); take the longest free run
-            # (ties: the cheapest), which the braking vehicle turns onto
-            best = np.flatnonzero(free_run == free_run.max())
-            i = int(best[np.argmin(cost[best])])
+        if free_run[i] < cfg.stop_at:
+            if free_run.max() > free_run[i]:
+                # the cheapest arc is blocked within stop_at and the weighted sum cannot tell
+                # the arcs apart (all near the same saturated P): take the longest free run
+                # (ties: the cheapest), which the braking vehicle turns onto
+                best = np.flatnonzero(free_run == free_run.max())
+                i = int(best[np.argmin(cost[best])])
+            else:
+                # every arc is blocked within stop_at (they diverge little in the first
+                # metre): the sharpest arc on the less colliding side, on which the stopped
+                # vehicle turns on the spot until an arc clears (else it would stand still)
+                i = 0 if p[0] <= p[-1] else len(p) - 1
         return Plan(i, float(self.prims.curvature[i]), cost, p, free_run)
