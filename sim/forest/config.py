@@ -243,6 +243,7 @@ class MapConfig(Checked):
     free_margin: float = 0.3  # rays carve free space up to this short of their point [m]
     max_free_range: float = 8.0  # and at most this far [m]
     max_free_rays: int = 1500  # rays carving free space per frame (an even subset)
+    free_vote: float = 0.5  # a cell is hit this frame when its points >= this x its rays
     cone_deg: float = 8.0  # unobserved cone ahead: half-angle [deg] (0 range: off)
     cone_min: float = 1.0  # from this far ahead [m]
     cone_range: float = 3.5  # to this far [m]

@@ -119,7 +119,7 @@ class ObstacleMap:
         # hits
         inb = (P[:, 2] > self.lo) & (P[:, 2] < self.hi)
         hit_idx, _ = self._cells(P[inb, 0], P[inb, 1])
-        hits = np.bincount(hit_idx, minlength=n) > 0
+        n_hit = np.bincount(hit_idx, minlength=n).astype(np.float32)
         # free space along each ray, in the slab, short of the point
         rng = np.linalg.norm(dirs, axis=1)
         unit = dirs / np.maximum(rng, 1e-9)[:, None]
@@ -134,8 +134,13 @@ class ObstacleMap:
         Q = origin[None, None, :] + unit[use, None, :] * S[..., None]  # (m, k, 3)
         m = (S < stop[use, None]) & (Q[..., 2] > self.lo) & (Q[..., 2] < self.hi)
         free_idx, _ = self._cells(Q[..., 0][m], Q[..., 1][m])
-        free = np.bincount(free_idx, minlength=n) > 0
-        free &= ~hits
+        # rays through a cell vote against the points in it (scaled to all rays when only
+        # a subset carved): a false match in front of a far surface (SGBM's near patches)
+        # is outvoted by the rays that see past it, a trunk's face is not (its rays stop)
+        n_free = np.bincount(free_idx, minlength=n).astype(np.float32)
+        n_free *= len(P) / max(int(use.sum()), 1)
+        hits = (n_hit > 0) & (n_hit >= cfg.free_vote * n_free)
+        free = (n_free > 0) & ~hits
         L = self.L.ravel()
         L[free] -= cfg.free
         L[hits] += cfg.hit
