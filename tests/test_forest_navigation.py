@@ -217,3 +217,15 @@ def test_boxed_in_turns_on_the_spot():
     assert plan.free_run is not None and plan.free_run.max() < PlannerConfig().stop_at
     assert plan.choice in (0, len(pl.prims.turn) - 1)
     assert pl.prims.turn[plan.choice] < 0  # away from it: turn right
+
+
+def test_no_standstill_at_exactly_stop_at():
+    """A free run of exactly stop_at stops the vehicle, so it must also trigger the escape
+    (held-out seed 2000 stood still 20 s twice with the straight arc's run at 1.0 m)."""
+    cfg = PlannerConfig()
+    pl = PrimitivePlanner(cfg)
+    for x in np.arange(1.6, 2.2, 0.05):  # a trunk ahead, at distances around the boundary
+        f, *o = _field_with_disc(float(x), 0.0, 0.2)
+        plan = pl.plan_field(f, *o, np.array([0.0, 0.0]), 0.0, 0.0)
+        assert plan.free_run is not None
+        assert plan.free_run[plan.choice] > cfg.stop_at or plan.choice in (0, 77), x

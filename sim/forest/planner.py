@@ -183,7 +183,7 @@ class PrimitivePlanner:
             + cfg.w_goal * goal_err / math.pi
         )
         i = int(np.argmin(cost))
-        if free_run[i] < cfg.stop_at:
+        if free_run[i] <= cfg.stop_at:  # (the flight stops at a free run of stop_at)
             if free_run.max() > free_run[i]:
                 # the cheapest arc is blocked within stop_at and the weighted sum cannot tell
                 # the arcs apart (all near the same saturated P): take the longest free run
