@@ -21,10 +21,13 @@ from datagen.forest_layout import (
 from datagen.schema import check_row
 from f2f.errors import InvalidNameError
 from learn.forest.thinning import l1_thin
-from sim.forest.config import ForestConfig, ManeuverConfig, SimConfig
+from sim.forest.config import ForestConfig, ManeuverConfig, PlannerConfig, SimConfig
 
+# The first version's sparse perception (the scenarios below were chosen with it; the
+# default planner.depth_source is now "semidense").
 BASE = dataclasses.replace(
-    SimConfig(forest=ForestConfig(length=40.0, width=16.0)),
+    SimConfig(forest=ForestConfig(length=40.0, width=16.0),
+              planner=PlannerConfig(depth_source="sparse")),
     maneuver=ManeuverConfig(hover_before=0.25, duration=0.5, hover_after=0.25, probe_every=4))
 
 
