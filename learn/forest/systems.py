@@ -3,7 +3,7 @@
 Every system flies the same forest (seed) under the same drawn situation
 (:mod:`datagen.forest_conditions`) along +x until ``route`` metres or ``max_seconds`` of
 simulated time, and is intervened on as the paper counts it (:mod:`sim.forest.flight`): a
-crash, the body closer than ``safety_distance`` to a trunk, or ``max_failed_recoveries``
+crash, a rotor tip closer than ``flight.tip_clearance`` to a trunk, or ``max_failed_recoveries``
 successive failed recoveries; after one the vehicle is put back on a clear spot ahead.
 
 * ``reactive`` -- the paper's [23]: camera image in, heading command out, no map; the
@@ -276,8 +276,7 @@ def fly_system(system: str, situation: Any, seed: int, route: float, max_seconds
             if ctrl is not None:
                 fl.planner.command = ctrl.push(obs.image)
             fl.fly_frame(obs)
-            event = ("crash" if fl.crashed() else
-                     "too_close" if fl.trunk_clearance() < cfg.flight.safety_distance else "")
+            event = "crash" if fl.crashed() else "too_close" if fl.too_close() else ""
             if event:
                 fl.intervene(event)
                 if det is not None:
@@ -370,7 +369,7 @@ def dagger_reactive(situations: list[tuple[int, Any]], seconds: float, iteration
                     thumbs.append(th)
                     segs.append(seg)
                     turns.append(wrap.expert_turn)
-                    if fl.crashed() or fl.trunk_clearance() < sit.cfg.flight.safety_distance:
+                    if fl.crashed() or fl.too_close():
                         fl.intervene("crash" if fl.crashed() else "too_close")
                         inter += 1
                         seg += 1
