@@ -163,11 +163,18 @@ def test_slower_detector_fails_timing_only(suite_file: Path, baseline: dict[str,
 
 
 def test_unchanged_tree_is_quiet_on_20_reruns(tmp_path: Path) -> None:
+    """No hash, rate or predictor alarm on an unchanged tree. Timing is a warning here, not
+    asserted: on a shared machine CPU time per frame moves by more than the tolerance (seen:
+    +63 % beside another test run), and speed is measured in benchmarks, not in timed tests
+    (the timing check's false-alarm rate is measured by `f2f bench regress`, docs/regress.md;
+    test_slower_detector_fails_timing_only above checks that the check fires)."""
     suite = load_suite(str(_suite(tmp_path, TINY)))
     base = run_suite(suite, predictor=PREDICTOR, progress=False)
     for _ in range(20):
-        rep = compare(run_suite(suite, predictor=PREDICTOR, progress=False), base)
-        assert rep.exit_code == 0 and rep.count("warn") == 0, rep.text()
+        rep = compare(run_suite(suite, predictor=PREDICTOR, progress=False), base,
+                      warn=frozenset({"timing"}))
+        alarms = [f for f in rep.findings if f.status in ("fail", "warn") and f.check != "timing"]
+        assert rep.exit_code == 0 and not alarms, rep.text()
 
 
 def _cli(args: list[str], pythonpath: list[Path]) -> subprocess.CompletedProcess[str]:
