@@ -17,6 +17,7 @@ Usage::
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import NamedTuple
 
 import h5py
@@ -44,6 +45,26 @@ class Split(NamedTuple):
     test: np.ndarray
 
 
+def _stratified(
+    labels: np.ndarray, seed: int, val_frac: float,
+    carve: Callable[[np.ndarray, bool], tuple[np.ndarray, np.ndarray]],
+) -> Split:
+    """The split rule shared by every split: per class (success, then failure), permute the
+    class's indices with ``seed``'s generator, let ``carve`` take the test part and the rest,
+    and give ``val_frac`` of the rest (rounded) to validation, the remainder to train."""
+    rng = np.random.default_rng(seed)
+    labels = np.asarray(labels).astype(bool)
+    parts: dict[str, list[np.ndarray]] = {"train": [], "val": [], "test": []}
+    for cls in (False, True):
+        idx = np.flatnonzero(labels == cls)
+        test, rest = carve(idx[rng.permutation(len(idx))], cls)
+        n_val = int(round(val_frac * len(rest)))
+        parts["test"].append(test)
+        parts["val"].append(rest[:n_val])
+        parts["train"].append(rest[n_val:])
+    return Split(*(np.sort(np.concatenate(parts[k])).astype(np.int64) for k in Split._fields))
+
+
 def split_indices(
     labels: np.ndarray, seed: int, test_frac: float = DEFAULT_TEST_FRAC,
     val_frac: float = DEFAULT_VAL_FRAC,
@@ -54,19 +75,11 @@ def split_indices(
     """
     if not (0.0 < test_frac < 1.0 and 0.0 <= val_frac < 1.0):
         raise InvalidParameterError(f"bad split fractions test={test_frac} val={val_frac}")
-    rng = np.random.default_rng(seed)
-    labels = np.asarray(labels).astype(bool)
-    parts: dict[str, list[np.ndarray]] = {"train": [], "val": [], "test": []}
-    for cls in (False, True):
-        idx = np.flatnonzero(labels == cls)
-        idx = idx[rng.permutation(len(idx))]
+    def carve(idx: np.ndarray, cls: bool) -> tuple[np.ndarray, np.ndarray]:
         n_test = int(round(test_frac * len(idx)))
-        rest = idx[n_test:]
-        n_val = int(round(val_frac * len(rest)))
-        parts["test"].append(idx[:n_test])
-        parts["val"].append(rest[:n_val])
-        parts["train"].append(rest[n_val:])
-    return Split(*(np.sort(np.concatenate(parts[k])).astype(np.int64) for k in Split._fields))
+        return idx[:n_test], idx[n_test:]
+
+    return _stratified(labels, seed, val_frac, carve)
 
 
 def kfold_split(
@@ -85,20 +98,13 @@ def kfold_split(
                                     f"0 <= fold < n_folds")
     if not 0.0 <= val_frac < 1.0:
         raise InvalidParameterError(f"bad validation fraction {val_frac}")
-    rng = np.random.default_rng(seed)
-    labels = np.asarray(labels).astype(bool)
-    parts: dict[str, list[np.ndarray]] = {"train": [], "val": [], "test": []}
-    for cls in (False, True):
-        idx = np.flatnonzero(labels == cls)
-        idx = idx[rng.permutation(len(idx))]
+    def carve(idx: np.ndarray, cls: bool) -> tuple[np.ndarray, np.ndarray]:
         chunks = np.array_split(idx, n_folds)
         rest = np.concatenate([c for k, c in enumerate(chunks) if k != fold])
         rest = rest[np.random.default_rng([seed, fold, int(cls)]).permutation(len(rest))]
-        n_val = int(round(val_frac * len(rest)))
-        parts["test"].append(chunks[fold])
-        parts["val"].append(rest[:n_val])
-        parts["train"].append(rest[n_val:])
-    return Split(*(np.sort(np.concatenate(parts[k])).astype(np.int64) for k in Split._fields))
+        return chunks[fold], rest
+
+    return _stratified(labels, seed, val_frac, carve)
 
 
 def default_split(labels: np.ndarray) -> Split:
