@@ -166,15 +166,10 @@ class ColorMatchDecisionEnv(gym.Env[dict[str, Any], np.int64]):
                                          dict[str, Any]]:
         if not self._pending or self.last_result is None:
             raise InvalidParameterError("the round is over: call reset() before step()")
-        a = int(np.asarray(action))
-        if a not in (self.PROCEED, self.TERMINATE):
-            raise InvalidParameterError(f"action must be 0 (proceed) or 1 (terminate), got {a}")
-        self._pending = False
         r = self.last_result
-        if a == self.TERMINATE:
-            reward = self._reward.terminate
-        else:
-            reward = self._reward.failure if r.failure else self._reward.success
+        reward = self._reward.of(action, r.failure)
+        self._pending = False
+        a = int(np.asarray(action))
         info = self._info(r) | {"outcome": r.outcome.value, "failure": r.failure,
                                 "proceeded": a == self.PROCEED}
         return self._obs(r), float(reward), True, False, info

@@ -20,21 +20,13 @@ from datagen.presets import NO_FAULT, FaultDraw
 from datagen.sample import draw_fault, make_spec
 from f2f.errors import InvalidParameterError
 from sim.panda.config import PandaConfig
+from sim.panda.env import DecisionReward  # one reward rule for the dm_env and Gymnasium games
 
 ImageTransform = Any  # (rgb, rng) -> rgb
 OPTION_KEYS = ("fault", "params", "severity")
 SEED_HIGH = 2**32  # sample seeds are uint32 (datagen.sample.sample_seed)
 DOT_SIZE_PX = 10  # side of the pick/place point squares at 480x640 (the paper's code)
 JOINT_LIMIT = 2 * np.pi  # [rad] bound of every joint-angle observation
-
-
-@dataclass(frozen=True)
-class DecisionReward:
-    """Rewards of one round, from the simulator's ground-truth outcome."""
-
-    success: float = 1.0  # proceeding when the round succeeds
-    failure: float = -1.0  # proceeding when the round fails
-    terminate: float = 0.0  # stopping / aborting (whatever would have happened)
 
 
 DEFAULT_REWARD = DecisionReward()

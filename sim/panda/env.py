@@ -39,9 +39,21 @@ from sim.panda.types import OUTCOME_NAMES, EpisodeResult
 
 @dataclass(frozen=True)
 class DecisionReward:
+    """Rewards of one round, from the simulator's ground-truth outcome."""
+
     success: float = 1.0  # reward for proceeding when the round succeeds
     failure: float = -1.0  # reward for proceeding when the round fails
     terminate: float = 0.0  # reward for stopping (whatever would have happened)
+
+    def of(self, action: Any, failure: bool) -> float:
+        """Reward of ``action`` (0 proceed, 1 terminate) on a round whose simulated outcome
+        is ``failure``; any other action is an InvalidParameterError."""
+        a = int(np.asarray(action))
+        if a not in (0, 1):
+            raise InvalidParameterError(f"action must be 0 (proceed) or 1 (terminate), got {a}")
+        if a == 1:
+            return self.terminate
+        return self.failure if failure else self.success
 
 
 class ColorMatchEnv(dm_env.Environment):
@@ -95,15 +107,9 @@ class ColorMatchEnv(dm_env.Environment):
     def step(self, action: Any) -> dm_env.TimeStep:
         if not self._pending or self.last_result is None:
             return self.reset()
-        a = int(np.asarray(action))
-        if a not in (self.PROCEED, self.TERMINATE):
-            raise InvalidParameterError(f"action must be PROCEED (0) or TERMINATE (1), got {a}")
-        self._pending = False
         r = self.last_result
-        if a == self.TERMINATE:
-            reward = self._reward.terminate
-        else:
-            reward = self._reward.failure if r.failure else self._reward.success
+        reward = self._reward.of(action, r.failure)
+        self._pending = False
         return dm_env.termination(np.float32(reward), self._observation(r))
 
     def observation_spec(self) -> dict[str, specs.Array]:
