@@ -102,8 +102,54 @@ def evaluate(files: list[Path], resamples: int = 2000, seed: int = 0) -> dict[st
             res["mechanisms"] = {k: int(np.sum(mech[fails] == k)) for k in dict.fromkeys(
                 mech[fails].tolist())}
         res["outcomes"] = outcome_counts(files, rows)
+        phys = physical_steps(files)
+        if phys:
+            res["physics"] = {k: int(np.sum(v[rows & y])) for k, v in phys.items()}
         out[fault] = res
     return out
+
+
+TURN_MIN_DEG = 15.0  # [deg] a cube that turned this far in the hand while carried
+
+
+def physical_steps(files: list[Path]) -> dict[str, np.ndarray]:
+    """Per row, the physical steps between the plan and the outcome (ground truth, each on
+    its own, not exclusive): ``turned_in_hand`` (the cube turned > 15 deg in the hand while
+    carried; files with ``hand_rotation_deg``), ``fell_off_rim`` (a place failure whose cube
+    ended beside its cylinder, within the radius plus half a cube diagonal of the axis: it
+    landed partly on the rim and fell), ``finger_hit_table`` (a finger pad touched the
+    table: the grasp height was too low)."""
+    import h5py
+
+    from datagen import layout as L
+
+    parts: dict[str, list[np.ndarray]] = {"turned_in_hand": [], "fell_off_rim": [],
+                                          "finger_hit_table": []}
+    for path in files:
+        with h5py.File(path, "r") as f:
+            g = f[L.SAMPLES]
+            if not all(k in g for k in (L.OUTCOME, L.OFFSET_XY, L.CONTACT_PAIRS)):
+                return {}
+            try:
+                cfg = json.loads(str(f.attrs[L.ATTR_CONFIG]))["panda"]["scene"]
+            except (KeyError, TypeError, ValueError):
+                cfg = {}
+            radius = float(cfg.get("cylinder_radius", 0.05))
+            size = float(cfg.get("cube_size", 0.04))
+            ds = g[L.OUTCOME]
+            lut = [str(x) for x in ds.attrs[L.ATTR_NAMES]]
+            outcome = np.asarray([lut[int(v)] for v in ds[:]], dtype=object)
+            n = len(outcome)
+            rot = np.asarray(g[L.HAND_ROTATION_DEG][:], dtype=np.float64) \
+                if L.HAND_ROTATION_DEG in g else np.zeros(n)
+            parts["turned_in_hand"].append(np.nan_to_num(rot) > TURN_MIN_DEG)
+            off = np.nan_to_num(np.asarray(g[L.OFFSET_XY][:], dtype=np.float64), nan=1.0)
+            parts["fell_off_rim"].append((outcome == "place_failure")
+                                         & (off < radius + size / np.sqrt(2)))
+            pairs = g[L.CONTACT_PAIRS].asstr()[:]
+            parts["finger_hit_table"].append(np.array(
+                ["finger" in p and "table" in p for p in pairs], dtype=bool))
+    return {k: np.concatenate(v) for k, v in parts.items()}
 
 
 def outcome_counts(files: list[Path], rows: np.ndarray) -> dict[str, int]:
@@ -145,6 +191,8 @@ def format_results(res: dict[str, dict]) -> str:
         lines.append(f"outcomes, {fault}: {r['outcomes']}")
         if "mechanisms" in r:
             lines.append(f"mechanisms of failures, {fault}: {r['mechanisms']}")
+        if "physics" in r:
+            lines.append(f"physical steps of failures, {fault}: {r['physics']}")
     return "\n".join(lines)
 
 

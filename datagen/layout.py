@@ -106,6 +106,7 @@ LIFT_HEIGHT = "lift_height"
 CUBE_HEIGHT = "cube_height"
 ON_CYLINDER = "on_cylinder"
 MAX_CONTACT_FORCE = "max_contact_force"
+HAND_ROTATION_DEG = "hand_rotation_deg"
 CONTACT_PAIRS = "contact_pairs"
 SEED = "seed"
 SAMPLE_INDEX = "sample_index"
@@ -179,6 +180,8 @@ def columns(height: int, width: int, wmax: int) -> tuple[Column, ...]:
         Column(CUBE_HEIGHT, (), f32, "scalar", "final cube bottom height above the table [m]"),
         Column(ON_CYLINDER, (), "bool", "scalar", "cube bottom on the cylinder top, in contact"),
         Column(MAX_CONTACT_FORCE, (), f32, "scalar", "largest unexpected contact force [N]"),
+        Column(HAND_ROTATION_DEG, (), f32, "scalar",
+               "largest rotation of the cube in the hand while grasped and lifted [deg]"),
         Column(CONTACT_PAIRS, (), "str", "str", "unexpected contacts 'geomA|geomB' (JSON list)"),
         Column(TRUE_POSES, (), "str", "str",
                "true layout at the look pose (JSON): per color cube [x, y, yaw] and cylinder "

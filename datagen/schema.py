@@ -47,7 +47,7 @@ __all__ = [
 
 MEASUREMENT_FIELDS = (
     "offset_xy", "max_corner_radius", "tilt_deg", "lift_height", "cube_height",
-    "max_contact_force",
+    "max_contact_force", "hand_rotation_deg",
 )
 
 

@@ -126,6 +126,7 @@ class CameraConfig(Checked):
 
 
 PERCEPTION_METHODS = ("depth_band", "blob_centroid", "contours")
+PAD_CONTACTS = ("box", "tip")
 
 
 @dataclass(frozen=True)
@@ -248,13 +249,43 @@ class ExecutorConfig(Checked):
     # default). A lower force lets a cube gripped off-centre turn between the pads under its
     # own weight and the arm's accelerations (friction x force, not a script).
     grip_force: float = 30.0
+    # How the finger pads touch the cube they grasp (sim/panda/scene.py, PAD_CONTACTS):
+    # "box": the asset's flat rigid 22 x 55 mm pad boxes (several contact points spread over
+    #   the overlap: a 51 g cube gripped 18 mm off-centre does not turn at 8 or 30 N);
+    # "tip": a compliant rubber fingertip, modelled as one soft contact per pad: a sphere of
+    #   pad_tip_radius at the pad's inner face, level with the TCP, takes the contact with
+    #   the round's target cube (the box pads still touch everything else), with sliding and
+    #   torsional friction pad_tip_friction and condim pad_tip_condim. A cube gripped
+    #   off-centre along the pads turns about the grasp axis when gravity's (and the arm's
+    #   accelerations') torque exceeds 2 x torsional friction x grip force.
+    pad_contact: str = "box"
+    pad_tip_radius: float = 0.008  # [m] fingertip sphere radius (its surface at the pad face)
+    # (sliding [-], torsional [m], rolling [m]) of the fingertip contact; the torsional
+    # coefficient of a soft patch of radius a is ~ (2/3) mu a (uniform pressure).
+    pad_tip_friction: tuple[float, float, float] = (1.0, 0.001, 0.0001)
+    pad_tip_condim: int = 4  # 4: sliding + torsional friction; 6: also rolling
+    # MuJoCo's noslip iterations (mjOption.noslip_iterations): 0 keeps the soft friction,
+    # under which a two-point grasp creeps about the grasp axis at any load (measured: 8-34
+    # deg per transport at 10 N, centred grasps, pad_contact="tip"); a few iterations make
+    # static friction hold up to its Coulomb limit.
+    noslip_iterations: int = 0
 
     # The Panda hand's finger joints travel 0..0.04 m each.
     RANGES: ClassVar[dict[str, Range]] = {
         "control_dt": positive("s"), "gripper_open": between(0.0, 0.04, "m"),
         "grip_force": between(0.0, 200.0, "N", low_open=True),
         "gripper_closed": between(0.0, 0.04, "m"),
+        "pad_tip_radius": between(0.001, 0.008, "m"), "pad_tip_friction": between(0.0, 5.0),
     }
+
+    def check(self) -> None:
+        if self.pad_contact not in PAD_CONTACTS:
+            raise InvalidNameError(
+                f"unknown executor.pad_contact {self.pad_contact!r}; use one of {PAD_CONTACTS}"
+            )
+        if self.pad_tip_condim not in (3, 4, 6):
+            raise ConfigValueError("pad_tip_condim", self.pad_tip_condim, "3, 4 or 6",
+                                   owner="ExecutorConfig")
 
 
 @dataclass(frozen=True)

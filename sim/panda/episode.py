@@ -48,7 +48,14 @@ from sim.panda.planning import (
     pick_place_points,
     time_parameterize_segments,
 )
-from sim.panda.scene import Layout, apply_layout, build_robot_model, build_scene, sample_layout
+from sim.panda.scene import (
+    Layout,
+    apply_layout,
+    build_robot_model,
+    build_scene,
+    sample_layout,
+    set_grasp_target,
+)
 from sim.panda.types import Detection, EpisodeResult, Outcome
 
 log = logging.getLogger(__name__)
@@ -132,6 +139,7 @@ class PandaSim:
         mujoco.mj_resetData(m, d)
         lay, target = self.layout(seed)
         apply_layout(m, d, lay, self.config.scene)
+        set_grasp_target(m, self.config, target)
         d.qpos[self.arm_qadr] = self.planner.look_q
         d.qpos[self.finger_qadr] = self.config.executor.gripper_open
         self.executor.hold(d, self.planner.look_q, self.config.executor.gripper_open)

@@ -26,6 +26,10 @@ class ExecutionLog:
     max_contact_force: float = 0.0  # [N] largest unexpected normal force
     cube_start_z: float = 0.0  # [m] target cube center z before motion
     max_cube_rise_closed: float = 0.0  # [m] max rise of the cube while the gripper was closed
+    # [deg] largest rotation of the cube relative to the hand while the gripper was closed and
+    # the cube lifted (>= labels.lift_min), from the hand-relative orientation at lift-off
+    max_hand_rotation_deg: float = 0.0
+    hand_R0: np.ndarray | None = None  # (3, 3) cube orientation in the hand frame at lift-off
     sim_time: float = 0.0  # [s]
     steps: int = 0
 
@@ -60,8 +64,10 @@ class Executor:
         self.cfg = cfg
         self.arm_act = np.array([int(model.actuator(a).id) for a in C.ARM_ACTUATORS])
         self.finger_act = np.array([int(model.actuator(a).id) for a in C.FINGER_ACTUATORS])
+        self.hand_body = int(model.body(C.HAND_BODY).id)
         f = float(cfg.executor.grip_force)
         model.actuator_forcerange[self.finger_act] = [-f, f]
+        model.opt.noslip_iterations = int(cfg.executor.noslip_iterations)
         gain = model.actuator_gainprm[self.arm_act, 0]
         self.ff = -model.actuator_biasprm[self.arm_act, 2] / gain  # kv / kp [s]
         robot_bodies = set()
@@ -140,6 +146,8 @@ class Executor:
             if g == ec.gripper_closed:
                 rise = float(data.xpos[cube_body, 2]) - log.cube_start_z
                 log.max_cube_rise_closed = max(log.max_cube_rise_closed, rise)
+                if rise >= lc.lift_min:
+                    self._hand_rotation(data, log, cube_body)
             if data.ncon:
                 geoms = data.contact.geom[: data.ncon]
                 rob = self.robot_geom[geoms]
@@ -156,6 +164,16 @@ class Executor:
         run.tick = end
         log.sim_time = run.tick * run.dt
         log.steps = run.tick * n_sub
+
+    def _hand_rotation(self, data: mujoco.MjData, log: ExecutionLog, cube_body: int) -> None:
+        """Track the cube's rotation in the hand (slip, turning about the grasp axis)."""
+        rel = data.xmat[self.hand_body].reshape(3, 3).T @ data.xmat[cube_body].reshape(3, 3)
+        if log.hand_R0 is None:
+            log.hand_R0 = rel.copy()
+            return
+        c = (float(np.trace(log.hand_R0.T @ rel)) - 1.0) / 2.0
+        ang = float(np.degrees(np.arccos(min(1.0, max(-1.0, c)))))
+        log.max_hand_rotation_deg = max(log.max_hand_rotation_deg, ang)
 
     def execute(
         self,

@@ -66,6 +66,7 @@ def measure(
         on_cylinder=bool(on),
         contact_pairs=tuple(sorted(log.contact_pairs)) if log else (),
         max_contact_force=float(log.max_contact_force) if log else 0.0,
+        hand_rotation_deg=float(log.max_hand_rotation_deg) if log else 0.0,
     )
 
 

@@ -141,17 +141,28 @@ def _cube_yaw(
     return _yaw_mod90(pts[:, :2])
 
 
+@dataclass(frozen=True)
+class _Frame:
+    """What every per-color detector reads besides the color's mask (one wrist frame)."""
+
+    depth: np.ndarray  # (H, W) clean z-depth [m]
+    height: np.ndarray  # (H, W) height above the table from the clean depth [m]
+    K: np.ndarray  # (3, 3) intrinsics [px]
+    world_T_cam: np.ndarray  # (4, 4)
+    cfg: PerceptionConfig
+    scene: SceneConfig
+    faces: Callable[[], np.ndarray]  # components of the cube-height band (lazy)
+
+    def backproject(self, px: np.ndarray) -> np.ndarray:
+        """World points (n, 3) [m] of pixels (n, 2) [(u, v)] at the clean depth."""
+        return backproject_pixels(self.K, self.world_T_cam, self.depth, px)
+
+    def cube_yaw(self, blob: np.ndarray, pts: np.ndarray) -> float:
+        return _cube_yaw(blob, pts, self.faces, self.K, self.world_T_cam, self.depth, self.cfg)
+
+
 def _detect_blob_centroid(
-    on: np.ndarray,
-    depth: np.ndarray,
-    height: np.ndarray,
-    K: np.ndarray,
-    world_T_cam: np.ndarray,
-    cfg: PerceptionConfig,
-    scene: SceneConfig,
-    faces: Callable[[], np.ndarray],
-    color: str,
-    reasons: dict[str, str],
+    on: np.ndarray, fr: _Frame, color: str, reasons: dict[str, str]
 ) -> Detection | None:
     """The paper's naive RGB detector for one color mask (``method="blob_centroid"``).
 
@@ -163,6 +174,7 @@ def _detect_blob_centroid(
     depth at the centroid pixel, back-projected: a blob merged by blur or eroded by noise
     gives a wrong point and a plan, not a missed detection.
     """
+    cfg, scene = fr.cfg, fr.scene
     _, labels, stats, cents = cv2.connectedComponentsWithStats(
         on.astype(np.uint8), connectivity=cfg.blob_connectivity
     )
@@ -176,7 +188,7 @@ def _detect_blob_centroid(
     uv = np.rint(cents[keep]).astype(np.int64)
     uv[:, 0] = np.clip(uv[:, 0], 0, w_img - 1)
     uv[:, 1] = np.clip(uv[:, 1], 0, h_img - 1)
-    h = height[uv[:, 1], uv[:, 0]]
+    h = fr.height[uv[:, 1], uv[:, 0]]
     is_cube = np.abs(h - scene.cube_size) < np.abs(h - scene.cylinder_height)
     order = np.argsort(-stats[keep, cv2.CC_STAT_AREA], kind="stable")
     largest = int(order[0])
@@ -191,18 +203,17 @@ def _detect_blob_centroid(
 
     def point(i: int) -> tuple[np.ndarray, np.ndarray]:
         px = uv[i : i + 1]
-        return cents[keep[i]].astype(np.float64), backproject_pixels(K, world_T_cam, depth, px)[0]
+        return cents[keep[i]].astype(np.float64), fr.backproject(px)[0]
 
     cube_px, cube_xyz = point(i_cube)
     cyl_px, cyl_xyz = point(i_cyl)
     vs, us = np.nonzero(labels == keep[i_cube])
     blob = np.stack([us, vs], axis=1)
-    pts = backproject_pixels(K, world_T_cam, depth, blob)
     return Detection(
         color=color,
         cube_px=cube_px,
         cube_xyz=cube_xyz,
-        cube_yaw=_cube_yaw(blob, pts, faces, K, world_T_cam, depth, cfg),
+        cube_yaw=fr.cube_yaw(blob, fr.backproject(blob)),
         cylinder_px=cyl_px,
         cylinder_xyz=cyl_xyz,
         cube_area_px=int(stats[keep[i_cube], cv2.CC_STAT_AREA]),
@@ -211,20 +222,13 @@ def _detect_blob_centroid(
 
 
 def _detect_contours(
-    on: np.ndarray,
-    depth: np.ndarray,
-    K: np.ndarray,
-    world_T_cam: np.ndarray,
-    cfg: PerceptionConfig,
-    scene: SceneConfig,
-    faces: Callable[[], np.ndarray],
-    color: str,
-    reasons: dict[str, str],
+    on: np.ndarray, fr: _Frame, color: str, reasons: dict[str, str]
 ) -> Detection | None:
     """The paper's detector for one color mask (``method="contours"``, see the config)."""
+    cfg, scene, depth = fr.cfg, fr.scene, fr.depth
     found, _ = cv2.findContours(on.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     h_img, w_img = on.shape
-    f = float(K[0, 0])
+    f = float(fr.K[0, 0])
     cands: list[tuple[np.ndarray, np.ndarray, np.ndarray, float, int]] = []
     for c in found:
         area = cv2.contourArea(c)
@@ -234,7 +238,7 @@ def _detect_contours(
         uv = np.array([m["m10"] / m["m00"], m["m01"] / m["m00"]])
         px = np.rint(uv).astype(np.int64)
         px[0], px[1] = np.clip(px[0], 0, w_img - 1), np.clip(px[1], 0, h_img - 1)
-        xyz = backproject_pixels(K, world_T_cam, depth, px[None])[0]
+        xyz = fr.backproject(px[None])[0]
         (_, _), (rw, rh), _ = cv2.minAreaRect(c)
         extent = max(rw, rh) * float(depth[px[1], px[0]]) / f  # [m]
         cands.append((c, uv, xyz, extent, int(round(area))))
@@ -265,8 +269,7 @@ def _detect_contours(
         cv2.drawContours(blob_mask, [c], -1, 1, thickness=-1)
         vs, us = np.nonzero(blob_mask & on.astype(np.uint8))
         blob = np.stack([us, vs], axis=1)
-        pts = backproject_pixels(K, world_T_cam, depth, blob)
-        cube_yaw = _cube_yaw(blob, pts, faces, K, world_T_cam, depth, cfg)
+        cube_yaw = fr.cube_yaw(blob, fr.backproject(blob))
     if i_cyl >= 0:
         _, cyl_px, cyl_xyz, _, cyl_area = cands[i_cyl]
     return Detection(
@@ -295,6 +298,8 @@ def detect(
     def faces() -> np.ndarray:  # components of the cube-height band, computed on first use
         return np.asarray(cv2.connectedComponents(cube_band.astype(np.uint8), connectivity=8)[1])
 
+    fr = _Frame(depth, height, K, world_T_cam, cfg, scene, faces)
+    per_color = {"blob_centroid": _detect_blob_centroid, "contours": _detect_contours}
     masks: dict[str, np.ndarray] = {}
     dets: dict[str, Detection | None] = {}
     reasons: dict[str, str] = {}
@@ -302,15 +307,8 @@ def detect(
         m = hsv_mask(hsv, hue, cfg)
         on = m > 0
         masks[color] = on
-        if cfg.method == "blob_centroid":
-            dets[color] = _detect_blob_centroid(
-                on, depth, height, K, world_T_cam, cfg, scene, faces, color, reasons
-            )
-            continue
-        if cfg.method == "contours":
-            dets[color] = _detect_contours(
-                on, depth, K, world_T_cam, cfg, scene, faces, color, reasons
-            )
+        if cfg.method in per_color:
+            dets[color] = per_color[cfg.method](on, fr, color, reasons)
             continue
         cube_pts, why_cube = _best_blob(
             (on & cube_band).astype(np.uint8), cfg.min_cube_area_px, cfg

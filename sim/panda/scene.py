@@ -31,6 +31,14 @@ WORLD_CONTYPE, WORLD_CONAFFINITY = 1, 3
 ROBOT_CONTYPE, ROBOT_CONAFFINITY = 2, 1
 # Planning proxies touch only robot geoms (and the held cube), never the table or each other.
 PROXY_CONTYPE, PROXY_CONAFFINITY = 0, 2
+# executor.pad_contact="tip": the round's target cube takes contype 4 / conaffinity 1, which
+# the box pads (2 / 1) do not touch; the fingertip spheres and every other robot geom get
+# conaffinity 1 | 4 and do (set_grasp_target). Every other pair is as above.
+TARGET_CONTYPE, TARGET_CONAFFINITY = 4, 1
+TIP_CONTYPE, TIP_CONAFFINITY = 2, 1 | 4
+# Fingertip spheres, one per finger pad (executor.pad_contact="tip"), level with the TCP.
+TIP_GEOMS: tuple[str, ...] = ("left_finger_tip", "right_finger_tip")
+_TIP_Z = 0.045  # [m] TCP height in the finger frame (hand 0.1034 - finger origin 0.0584)
 
 
 @dataclass(frozen=True)
@@ -129,6 +137,8 @@ def scene_spec(cfg: PandaConfig, layout: Layout | None = None) -> mujoco.MjSpec:
             "a cube from its same-colored cylinder by height."
         )
     spec = _load_spec(cfg)
+    if cfg.executor.pad_contact == "tip":
+        _add_fingertips(spec, cfg)
     half = sc.cube_size / 2
     th = sc.table_height
     for i, (color, rgb) in enumerate(sc.rgb):
@@ -176,6 +186,42 @@ def scene_spec(cfg: PandaConfig, layout: Layout | None = None) -> mujoco.MjSpec:
             conaffinity=WORLD_CONAFFINITY,
         )
     return spec
+
+
+def _add_fingertips(spec: mujoco.MjSpec, cfg: PandaConfig) -> None:
+    """Fingertip contact spheres inside the pad boxes (``executor.pad_contact="tip"``).
+
+    Each sphere's surface is at its pad's inner face, level with the TCP; it takes the
+    contact with the target cube (priority 1: its friction, condim, solref and solimp),
+    invisible (alpha 0) and massless (the fingers' inertia is explicit in the asset).
+    """
+    ec = cfg.executor
+    r = ec.pad_tip_radius
+    pad_names = set(C.FINGER_PAD_GEOMS)
+    for g in spec.geoms:
+        if g.contype == ROBOT_CONTYPE and g.name not in pad_names:
+            g.conaffinity = TIP_CONAFFINITY
+    for finger, pad, tip in zip(C.FINGER_BODIES, C.FINGER_PAD_GEOMS, TIP_GEOMS, strict=True):
+        side = 1.0 if spec.geom(pad).pos[1] > 0 else -1.0
+        spec.body(finger).add_geom(
+            name=tip, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[r, 0, 0],
+            pos=[0.0, side * r, _TIP_Z], rgba=[0, 0, 0, 0], contype=TIP_CONTYPE,
+            conaffinity=TIP_CONAFFINITY, condim=ec.pad_tip_condim,
+            friction=list(ec.pad_tip_friction), priority=1,
+            solref=list(spec.geom(pad).solref), solimp=list(spec.geom(pad).solimp),
+        )
+
+
+def set_grasp_target(model: mujoco.MjModel, cfg: PandaConfig, target: str) -> None:
+    """Contact bits of the cubes for a round with ``target`` (``pad_contact="tip"`` only):
+    the target cube touches the fingertips and the arm, not the box pads."""
+    if cfg.executor.pad_contact != "tip":
+        return
+    for color, _ in cfg.scene.rgb:
+        g = int(model.geom(C.cube_geom(color)).id)
+        tgt = color == target
+        model.geom_contype[g] = TARGET_CONTYPE if tgt else WORLD_CONTYPE
+        model.geom_conaffinity[g] = TARGET_CONAFFINITY if tgt else WORLD_CONAFFINITY
 
 
 def apply_layout(

@@ -58,6 +58,8 @@ class OutcomeMeasurements:
     on_cylinder: bool  # cube bottom within tolerance of the cylinder top, in contact
     contact_pairs: tuple[str, ...]  # unexpected contacts "geomA|geomB" during execution
     max_contact_force: float  # [N] largest normal force of an unexpected contact
+    # [deg] largest rotation of the cube in the hand while grasped and lifted (slip, turning)
+    hand_rotation_deg: float = 0.0
 
 
 @dataclass(frozen=True)
