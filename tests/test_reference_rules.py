@@ -144,3 +144,23 @@ def test_command_on_a_synthetic_file(tmp_path: Path, capsys: pytest.CaptureFixtu
     res = json.loads(out.read_text())
     assert "empty_plan" in res["all"] and "oracle" not in res["all"]  # no true poses there
     assert "target blob count" in capsys.readouterr().out
+
+
+def test_physical_steps_from_ground_truth(tmp_path: Path) -> None:
+    path = tmp_path / "phys.h5"
+    names = ["success", "inaccurate_place", "place_failure", "grasp_failure", "collision",
+             "plan_failure"]
+    with h5py.File(path, "w") as f:
+        f.attrs[L.ATTR_CONFIG] = json.dumps({"panda": {"scene": {"cylinder_radius": R,
+                                                                 "cube_size": S}}})
+        g = f.create_group(L.SAMPLES)
+        ds = g.create_dataset(L.OUTCOME, data=np.array([2, 2, 0, 4], np.int8))
+        ds.attrs[L.ATTR_NAMES] = names
+        g[L.OFFSET_XY] = np.array([0.06, 0.30, 0.0, 0.0], np.float32)  # beside / far away
+        g[L.HAND_ROTATION_DEG] = np.array([40.0, 0.0, 3.0, 0.0], np.float32)
+        g.create_dataset(L.CONTACT_PAIRS, data=np.array(
+            ["[]", "[]", "[]", '["left_finger_pad|table_top"]'], dtype=h5py.string_dtype()))
+    steps = bench_rules.physical_steps([path])
+    assert steps["turned_in_hand"].tolist() == [True, False, False, False]
+    assert steps["fell_off_rim"].tolist() == [True, False, False, False]
+    assert steps["finger_hit_table"].tolist() == [False, False, False, True]

@@ -344,8 +344,15 @@ PROFILES: dict[str, tuple[str, ...]] = {
         "perception.method=contours",
         "perception.median_px=0",
         "perception.yaw_from_depth=false",
-        "perception.s_min=90",
+        "perception.s_min=140",
         "planner.approach_ignores_objects=true",
+        # The fingertip contact (one soft contact per pad, torsional friction of a ~1 mm
+        # patch), a gentle 5 N grasp and noslip: a cube gripped off-centre or at a yaw error
+        # can turn in the hand (sweep: docs/dataset.md, "Profile paper").
+        "executor.pad_contact=tip",
+        "executor.grip_force=5",
+        "executor.pad_tip_friction=[1.5,0.0007,0.0001]",
+        "executor.noslip_iterations=5",
     ),
 }
 
