@@ -208,6 +208,11 @@ class PlannerConfig(Checked):
     # is then executed and fails in physics (collision, grasp failure) instead of being
     # refused as collision_in_straight. Off by default; on in the "naive_rgb" profile.
     approach_ignores_objects: bool = False
+    # With approach_ignores_objects: first try the grasp yaws (the cube's 90-degree
+    # symmetry) against the other detected objects as obstacles, as a planning scene with
+    # the target allowed would; execute a yaw that trusts the grasp point only when none
+    # is free. Off by default and in "naive_rgb"; on in "paper".
+    approach_prefers_free_yaw: bool = False
     # IK (mink)
     ik_max_iters: int = 300  # iterations per pose
     ik_dt: float = 0.1  # [s] mink integration step
@@ -346,6 +351,7 @@ PROFILES: dict[str, tuple[str, ...]] = {
         "perception.yaw_from_depth=false",
         "perception.s_min=140",
         "planner.approach_ignores_objects=true",
+        "planner.approach_prefers_free_yaw=true",
         # The fingertip contact (one soft contact per pad, torsional friction of a ~1 mm
         # patch), a gentle 5 N grasp and noslip: a cube gripped off-centre or at a yaw error
         # can turn in the hand (sweep: docs/dataset.md, "Profile paper").

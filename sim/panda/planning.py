@@ -322,16 +322,27 @@ class MotionPlanner:
         # Grasp yaw: the cube is symmetric under 90 deg; try the closest-to-neutral finger
         # axis first, then the perpendicular ones, until the straight segments are free.
         yaw0 = grasp_yaw(det.cube_yaw)
+        # With approach_ignores_objects and approach_prefers_free_yaw, a yaw whose approach
+        # and lift clear the other detected objects is preferred; only when none does is
+        # the first one executed trusting the grasp point.
         first: RoundPlan | None = None
-        for yaw in (yaw0, yaw0 + np.pi / 2, yaw0 - np.pi / 2):
-            cand = self._straight_segments(poses, yaw, tgt_cube, tgt_cyl)
-            if cand.ok:
-                plan = cand
+        passes = (False, True) if p.approach_ignores_objects and p.approach_prefers_free_yaw \
+            else (p.approach_ignores_objects,)
+        found: RoundPlan | None = None
+        for trust_all in passes:
+            first = None
+            for yaw in (yaw0, yaw0 + np.pi / 2, yaw0 - np.pi / 2):
+                cand = self._straight_segments(poses, yaw, tgt_cube, tgt_cyl, trust_all)
+                if cand.ok:
+                    found = cand
+                    break
+                first = first or cand
+            if found is not None:
                 break
-            first = first or cand
-        else:
+        if found is None:
             assert first is not None
             return first
+        plan = found
         q_pre, q_grasp, q_lift, q_preplace, q_place = plan.ik_targets
         approach, lift, descend = (seg.path for seg in plan.segments)
         plan.ok = False
@@ -361,7 +372,8 @@ class MotionPlanner:
         return plan
 
     def _straight_segments(
-        self, poses: dict[str, np.ndarray], yaw: float, tgt_cube: int, tgt_cyl: int
+        self, poses: dict[str, np.ndarray], yaw: float, tgt_cube: int, tgt_cyl: int,
+        trust_all: bool,
     ) -> RoundPlan:
         """IK of the five poses at grasp ``yaw`` and the three checked straight segments."""
         rot = top_down_rotation(yaw)
@@ -377,7 +389,7 @@ class MotionPlanner:
             q_prev = q
         q_pre, q_grasp, q_lift, q_preplace, q_place = targets
         trusted: tuple[int, ...] = (tgt_cube,)
-        if self.pcfg.approach_ignores_objects:
+        if trust_all:
             trusted = tuple(self.cube_geom.values()) + tuple(self.cyl_geom.values())
         self.set_mode(holding=False, ignore=trusted, support_ok=True)
         approach = self._straight(q_pre, q_grasp)
