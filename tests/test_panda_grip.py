@@ -48,3 +48,19 @@ def test_off_centre_grasp_turns_with_fingertips_not_with_flat_pads() -> None:
 def test_unknown_pad_contact_lists_the_valid_ones() -> None:
     with pytest.raises(InvalidNameError, match="tip"):
         apply_overrides(PandaConfig(), ("executor.pad_contact=rubber",))
+
+
+def test_free_grasp_yaw_keeps_an_open_finger_out_of_a_neighbouring_cylinder() -> None:
+    # Paper profile, clean seed 163: the first grasp yaw puts the open left finger into the
+    # red cylinder beside the blue cube; preferring a yaw whose approach clears the other
+    # detected objects picks the perpendicular one.
+    from sim.panda.config import profile_overrides
+
+    base = (*profile_overrides("paper"), "scene.cylinder_radius=0.05")  # the layout it was found on
+    off = PandaSim(apply_overrides(PandaConfig(), (*base,
+                                                   "planner.approach_prefers_free_yaw=false")))
+    on = PandaSim(apply_overrides(PandaConfig(), base))
+    hit, free = off.run(163), on.run(163)
+    assert hit.outcome.value == "collision", hit.outcome
+    assert free.outcome.value == "success", free.outcome
+    assert abs(abs(free.grasp_yaw - hit.grasp_yaw) - np.pi / 2) < 1e-6

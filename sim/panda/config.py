@@ -352,6 +352,9 @@ PROFILES: dict[str, tuple[str, ...]] = {
         "perception.s_min=140",
         "planner.approach_ignores_objects=true",
         "planner.approach_prefers_free_yaw=true",
+        # A 4.5 cm cylinder (the default is 5 cm): off-centre places become inaccurate places
+        # rather than collisions with a neighbour; blur unchanged (docs/dataset.md sweep).
+        "scene.cylinder_radius=0.045",
         # The fingertip contact (one soft contact per pad, torsional friction of a ~1 mm
         # patch), a gentle 5 N grasp and noslip: a cube gripped off-centre or at a yaw error
         # can turn in the hand (sweep: docs/dataset.md, "Profile paper").
