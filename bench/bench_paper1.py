@@ -28,6 +28,7 @@ from pathlib import Path
 from f2f.errors import InvalidParameterError
 
 log = logging.getLogger(__name__)
+OUTPUT_DIRS = ("out",)  # a run directory: a rerun into it resumes
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

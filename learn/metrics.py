@@ -54,12 +54,18 @@ def binary_metrics(
 
 
 def best_f1_threshold(y_true: npt.ArrayLike, score: npt.ArrayLike) -> float:
-    """The score threshold that maximizes F1 of ``score >= threshold`` (ties: the lowest).
+    """A score threshold that maximizes F1 of ``score >= threshold``, placed between scores.
 
     One ``sklearn.metrics.precision_recall_curve`` pass (every distinct score is a candidate
     threshold), so it costs a sort, not one metric call per distinct score. F1 values within
-    1e-12 of the best count as ties. Without positives every threshold scores F1 0 and the
-    lowest score is returned; without samples, 0.0.
+    1e-12 of the best count as ties; of the tied candidates the lowest score ``t`` is taken
+    (the most recall), and the threshold returned is the midpoint between ``t`` and the next
+    lower distinct score. ``score >= threshold`` then classifies every given sample exactly
+    as ``score >= t`` does (no score lies in between), but an unseen positive scored just
+    below the smallest validation positive is no longer missed: the threshold sits in the
+    gap the validation data leaves, not on its edge. When ``t`` is the lowest score there
+    is no gap below it and ``t`` is returned. Without positives every threshold scores F1 0
+    and the lowest score is returned; without samples, 0.0.
     """
     y = np.asarray(y_true).astype(int).ravel()
     s = np.asarray(score, dtype=np.float64).ravel()
@@ -72,7 +78,9 @@ def best_f1_threshold(y_true: npt.ArrayLike, score: npt.ArrayLike) -> float:
     denom = p + r
     f1 = np.divide(2 * p * r, denom, out=np.zeros_like(denom), where=denom > 0)
     best = np.flatnonzero(f1 >= f1.max() - 1e-12)
-    return float(thresholds[best].min())
+    t = float(thresholds[best].min())
+    below = s[s < t]
+    return 0.5 * (t + float(below.max())) if len(below) else t
 
 
 def calibration(y_true: npt.ArrayLike, prob: npt.ArrayLike, n_bins: int = 10

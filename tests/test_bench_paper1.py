@@ -106,3 +106,23 @@ def test_scales() -> None:
     assert medium.height >= 120 and medium.width >= 160 and len(medium.folds) >= 3
     with pytest.raises(InvalidNameError, match="available"):
         get_scale("huge")
+
+
+def test_cli_accepts_an_existing_out_to_resume(tmp_path: Path) -> None:
+    """``f2f bench paper1 --out DIR`` writes into an existing run directory (a rerun
+    resumes), and still refuses a file there."""
+    import argparse
+
+    from bench import bench_paper1
+    from bench.commands.bench import check_outputs
+    from f2f.errors import InvalidParameterError
+
+    parser = argparse.ArgumentParser()
+    bench_paper1.add_arguments(parser)
+    out = tmp_path / "out"
+    (out / "runs").mkdir(parents=True)
+    (out / "report.md").write_text("earlier run")
+    check_outputs(parser.parse_args(["--out", str(out)]), dirs=bench_paper1.OUTPUT_DIRS)
+    with pytest.raises(InvalidParameterError, match="existing file"):
+        check_outputs(parser.parse_args(["--out", str(out / "report.md")]),
+                      dirs=bench_paper1.OUTPUT_DIRS)

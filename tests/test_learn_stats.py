@@ -178,6 +178,7 @@ def test_majority_breaks_ties_by_probability() -> None:
 
 
 def _brute_best_f1_threshold(y: np.ndarray, s: np.ndarray) -> float:
+    """The lowest distinct score with the best F1 of ``s >= t`` (one metric call each)."""
     best_t, best_f = float(np.max(s)), -1.0
     for t in np.unique(s):
         f = precision_recall_fscore_support(y, (s >= t).astype(int), average="binary",
@@ -187,14 +188,22 @@ def _brute_best_f1_threshold(y: np.ndarray, s: np.ndarray) -> float:
     return best_t
 
 
-def test_best_f1_threshold_equals_the_exhaustive_search() -> None:
+def test_best_f1_threshold_is_the_midpoint_below_the_exhaustive_search() -> None:
     rng = np.random.default_rng(7)
     for _ in range(15):
         n = int(rng.integers(5, 120))
         y = rng.random(n) < rng.uniform(0.05, 0.6)
         s = np.round(rng.random(n) + 0.5 * y, int(rng.integers(1, 4)))  # many ties
-        assert best_f1_threshold(y, s) == _brute_best_f1_threshold(y, s)
-    assert best_f1_threshold([0, 1, 1], [0.2, 0.7, 0.9]) == 0.7
+        t = _brute_best_f1_threshold(y, s)
+        below = s[s < t]
+        want = 0.5 * (t + below.max()) if len(below) else t
+        thr = best_f1_threshold(y, s)
+        assert thr == pytest.approx(want)
+        # on the given samples it decides exactly as the edge threshold does
+        np.testing.assert_array_equal(s >= thr, s >= t)
+    # separated scores: halfway between the highest negative and the lowest positive
+    assert best_f1_threshold([0, 1, 1], [0.2, 0.7, 0.9]) == pytest.approx(0.45)
+    assert best_f1_threshold([1, 1], [0.7, 0.9]) == 0.7  # no score below: the edge itself
     assert best_f1_threshold([0, 0], [0.3, 0.1]) == 0.1  # no positives: the lowest score
     assert best_f1_threshold([], []) == 0.0
 

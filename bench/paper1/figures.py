@@ -172,10 +172,13 @@ def pairwise(doc: dict[str, Any], path: Path, rule: str = "p0.5") -> None:
     adjusted paired-bootstrap p < 0.05."""
     plt = _plt()
     ds = _datasets(doc)
-    fig, axes = plt.subplots(1, len(ds), figsize=(5.0 * len(ds), 4.8), squeeze=False)
-    for ax, d in zip(axes[0], ds):
+    ks = [len(doc["datasets"][d]["models"]) for d in ds]
+    cell = 0.42  # inches per matrix cell: room for "+100.0*" at the font below
+    fig, axes = plt.subplots(1, len(ds), figsize=(sum(cell * k + 1.6 for k in ks),
+                                                  cell * max(ks) + 2.2),
+                             squeeze=False, gridspec_kw={"width_ratios": ks})
+    for ax, d, k in zip(axes[0], ds, ks):
         names = list(doc["datasets"][d]["models"])
-        k = len(names)
         mat = np.full((k, k), np.nan)
         sig = np.zeros((k, k), bool)
         for p in doc["datasets"][d]["pairs"][rule]:
@@ -183,15 +186,17 @@ def pairwise(doc: dict[str, Any], path: Path, rule: str = "p0.5") -> None:
             mat[i, j], mat[j, i] = 100 * p["delta_f1"], -100 * p["delta_f1"]
             sig[i, j] = sig[j, i] = p["significant"]
         lim = np.nanmax(np.abs(mat)) if np.isfinite(mat).any() else 1.0
+        lim = lim if lim > 0 else 1.0
         ax.imshow(mat, cmap="RdBu", vmin=-lim, vmax=lim)
         for (i, j), v in np.ndenumerate(mat):
             if np.isfinite(v):
-                ax.text(j, i, f"{v:+.1f}{'*' if sig[i, j] else ''}", ha="center",
-                        va="center", fontsize=6,
+                ax.text(j, i, f"{v:+.0f}{'*' if sig[i, j] else ''}", ha="center",
+                        va="center", fontsize=5.5,
                         color="white" if abs(v) > 0.6 * lim else "black")
-        ax.set_xticks(range(k), [label(n) for n in names], rotation=70, ha="right",
-                      fontsize=6)
+        ax.set_xticks(range(k), [label(n) for n in names], rotation=60, ha="right",
+                      rotation_mode="anchor", fontsize=6)
         ax.set_yticks(range(k), [label(n) for n in names], fontsize=6)
+        ax.tick_params(length=2, pad=2)
         ax.set_title(f"{DATASET_LABELS[d]}: F1 row - column [points]", fontsize=8)
     fig.suptitle("Paired F1 differences on the same test items (* Holm-adjusted paired "
                  "bootstrap p < 0.05)", fontsize=9)
