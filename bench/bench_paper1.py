@@ -43,6 +43,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--profile", default=None,
                         help="Panda scene profile (default: the scale's, i.e. the default "
                              "pipeline)")
+    parser.add_argument("--datasets", nargs="+", default=(),
+                        choices=("blur", "noise", "combination"),
+                        help="run only these datasets (a partial run, e.g. to time a scale; "
+                             "the report says so)")
+    parser.add_argument("--folds", nargs="+", type=int, default=(),
+                        help="run only these folds of the scale's split (a partial run)")
     parser.add_argument("--no-inference", action="store_true",
                         help="skip the inference-time table")
     parser.add_argument("--no-progress", action="store_true")
@@ -54,9 +60,9 @@ def main(args: argparse.Namespace) -> int:
     import torch
 
     from bench.paper1.pipeline import run
-    from bench.paper1.scales import get_scale
+    from bench.paper1.scales import get_scale, restrict
 
-    scale = get_scale(args.scale)
+    scale = restrict(get_scale(args.scale), tuple(args.datasets), tuple(args.folds))
     if args.profile is not None:
         scale = dataclasses.replace(scale, profile=args.profile)
     if args.device.startswith("cuda") and not torch.cuda.is_available():

@@ -126,3 +126,21 @@ def test_cli_accepts_an_existing_out_to_resume(tmp_path: Path) -> None:
     with pytest.raises(InvalidParameterError, match="existing file"):
         check_outputs(parser.parse_args(["--out", str(out / "report.md")]),
                       dirs=bench_paper1.OUTPUT_DIRS)
+
+
+def test_partial_run_plans_only_its_datasets_and_folds(tmp_path: Path) -> None:
+    from bench.paper1.runner import plan
+    from bench.paper1.scales import restrict
+    from f2f.errors import InvalidParameterError
+
+    part = restrict(get_scale("medium"), ("blur",), (0,))
+    assert part.datasets == ("blur",) and part.folds == (0,)
+    assert "partial run" in part.protocol() and "partial" not in get_scale("medium").protocol()
+    files = {"blur": tmp_path / "b.h5", "noise": tmp_path / "n.h5"}
+    jobs = [j for u in plan(part, files, tmp_path, "cpu", 1) for j in u]
+    assert {(j.dataset, j.fold) for j in jobs} == {("blur", 0)}
+    assert {j.model for j in jobs} == {*part.models, "paad_backbone", "aead"}
+    with pytest.raises(InvalidNameError, match="available"):
+        restrict(part, ("snow",))
+    with pytest.raises(InvalidParameterError, match="out of range"):
+        restrict(part, folds=(5,))

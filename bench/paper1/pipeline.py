@@ -160,7 +160,8 @@ def inference_table(scale: Scale, threads: int) -> dict[str, Any]:
     from learn.inference import APPLIED
 
     s = time_forms(["mfp", "fino", "paad", "cui"], ["eager", "eager_channels_last", "optimised"],
-                   batches=scale.infer_batches, warmup=scale.infer_warmup,
+                   batch_size=scale.infer_batch_size, batches=scale.infer_batches,
+                   warmup=scale.infer_warmup,
                    budget_s=scale.infer_budget_s, threads=threads,
                    compile_=scale.infer_compile)
     s["applied"] = APPLIED
@@ -195,7 +196,7 @@ def run(scale: Scale, out: Path, *, device: str = "cpu", data_dir: Path | None =
                            threads), workers, progress)
     doc: dict[str, Any] = {"datasets": {}, "aead": {}, "runs": records,
                            "ablations": list(scale.ablations)}
-    for d in DATASETS:
+    for d in (d for d in DATASETS if d in scale.datasets):
         ds = open_dataset(list(sets[d]))
         models = list(scale.models) + (list(scale.ablations) if d == "combination" else [])
         extra = [m for m in dict.fromkeys(r["model"] for r in records if r["dataset"] == d)
@@ -235,8 +236,9 @@ def write(doc: dict[str, Any], out: Path) -> None:
     from bench.table1 import plot as table1_plot
     from bench.table1 import table
 
+    first: dict[str, Any] = next(iter(doc["datasets"].values()), {})
     main = [m for m in ("mfp", "fino", "paad", "paad_frozen", "cui", "cui_flatten")
-            if m in doc["datasets"].get("blur", {}).get("models", {})]
+            if m in first.get("models", {})]
     figures.f1_with_ci(doc, out / "f1_ci.png")
     figures.confusion(doc, out / "fig6_confusion.png", main)
     figures.reliability(doc, out / "reliability.png", main)

@@ -207,7 +207,7 @@ def inference(doc: dict[str, Any]) -> list[str]:
         return []
     forms = inf["forms"]
     models = list(dict.fromkeys(r["model"] for r in inf["rows"]))
-    lines = ["## Inference: ms per batch of 64 at "
+    lines = [f"## Inference: ms per batch of {inf['batch_size']} at "
              f"{inf['input'][0]}x{inf['input'][1]}", "",
              "Each form is applied to every model alike (`learn.inference`): "
              + "; ".join(f"`{f}` = {a}" for f, a in inf["applied"].items() if f in forms)

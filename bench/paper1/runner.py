@@ -36,10 +36,11 @@ from sim.config import to_dict
 
 log = logging.getLogger(__name__)
 
-# Relative training cost per sample and epoch (CPU, 120x160, 1 thread; bench/paper1 notes):
-# only the order in which units start depends on it.
-COST = {"fino": 0.17, "cui_flatten": 0.08, "paad": 0.055, "paad_backbone": 0.042,
-        "cui": 0.033, "paad_frozen": 0.02, "aead": 0.005, "mfp": 0.004}
+# Training cost [CPU ms per image and epoch] at 120x160, bf16 autocast, 1 thread, measured
+# (docs/benchmark.md, Run times; cui_flatten: not measured, its larger head): only the order
+# in which units start depends on it.
+COST = {"fino": 48.0, "cui_flatten": 20.0, "paad": 14.6, "paad_backbone": 11.7,
+        "cui": 13.5, "paad_frozen": 5.8, "aead": 1.6, "mfp": 1.3}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,6 +81,8 @@ def plan(scale: Scale, files: dict[str, Path], runs: Path, device: str, threads:
             "combination": (str(files["blur"]), str(files["noise"]))}
     units: list[tuple[float, list[Job]]] = []
     for dataset, paths in sets.items():
+        if dataset not in scale.datasets:
+            continue
         models = list(scale.models) + (list(scale.ablations) if dataset == "combination"
                                        else [])
         n = len(paths) * scale.n_per_fault
@@ -96,7 +99,7 @@ def plan(scale: Scale, files: dict[str, Path], runs: Path, device: str, threads:
                     src = chain[0].out if chain else ""
                     chain.append(Job(dataset, paths, model, fold, seed, train_config(
                         scale, model, fold, seed, device, threads, src), str(d), src))
-                    cost = sum(COST.get(j.model, 0.003) for j in chain) * n
+                    cost = sum(COST.get(j.model, 0.7) for j in chain) * n
                     units.append((cost * scale.epochs, chain))
             d = run_dir(runs, dataset, "aead", fold, scale.seeds[0])  # one AEAD per fold
             units.append((COST["aead"] * n * scale.aead_epochs, [Job(

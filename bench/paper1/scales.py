@@ -25,8 +25,9 @@ from __future__ import annotations
 import dataclasses
 from typing import Literal
 
-from f2f.errors import InvalidNameError
+from f2f.errors import InvalidNameError, InvalidParameterError
 
+DATASETS = ("blur", "noise", "combination")  # bench.paper1.paper.DATASETS, the paper's order
 SINGLE = ("mfp", "fino", "paad", "paad_frozen", "cui")  # Table II models, every dataset
 ABLATIONS = ("mfp_rgb", "mfp_rgb_mask", "mfp_rgb_point", "mfp_no_w2i")  # Table III
 
@@ -50,11 +51,13 @@ class Scale:
     amp: Literal["off", "bf16"] = "off"  # autocast in training and evaluation (CPU bf16)
     models: tuple[str, ...] = SINGLE  # on Blur, Noise and Combination
     ablations: tuple[str, ...] = ABLATIONS  # on Combination only (Table III)
+    datasets: tuple[str, ...] = DATASETS  # run (a subset: a partial run, e.g. a timing check)
     aead_epochs: int = 5  # the anomaly detector (clean frames only)
     data_seeds: tuple[int, int] = (1301, 1302)  # job seeds of Blur, Noise (never calibrated on)
     profile: str = ""  # Panda scene profile; "" = the default pipeline
     n_resamples: int = 2000  # bootstrap replicates
     infer_batches: int = 20  # inference benchmark: batches per row at 240x320
+    infer_batch_size: int = 64  # ... of this many images (the paper's 64)
     infer_budget_s: float = 30.0  # ... and seconds per row
     infer_warmup: int = 1  # untimed batches per row after the equivalence check's batch
     infer_compile: bool = False  # also torch.compile every model
@@ -66,13 +69,15 @@ class Scale:
                 f"stratified {self.n_folds}-fold split (folds {list(self.folds)} run, test = "
                 f"one fold), validation {self.val_frac:g} of the rest, selection on "
                 f"validation F1 at p = 0.5, init seeds {list(self.seeds)}, autocast "
-                f"{self.amp}, {self.n_per_fault} samples per fault")
+                f"{self.amp}, {self.n_per_fault} samples per fault"
+                + ("" if self.datasets == DATASETS else
+                   f"; partial run: datasets {list(self.datasets)} only"))
 
 
 SCALES: dict[str, Scale] = {
     "small": Scale("small", n_per_fault=200, height=48, width=64, epochs=3, folds=(0, 1),
-                   aead_epochs=2, n_resamples=500, infer_batches=2, infer_budget_s=5.0,
-                   infer_warmup=0),
+                   aead_epochs=2, n_resamples=500, infer_batches=1, infer_batch_size=16,
+                   infer_budget_s=5.0, infer_warmup=0),
     "medium": Scale("medium", n_per_fault=1000, height=120, width=160, epochs=8,
                     amp="bf16", aead_epochs=5),
     "full": Scale("full", n_per_fault=2000, height=240, width=320, epochs=50, lr=5e-5,
@@ -86,3 +91,21 @@ def get_scale(name: str) -> Scale:
     if name not in SCALES:
         raise InvalidNameError(f"unknown scale {name!r}; available: {list(SCALES)}")
     return SCALES[name]
+
+
+def restrict(scale: Scale, datasets: tuple[str, ...] = (), folds: tuple[int, ...] = ()
+             ) -> Scale:
+    """``scale`` on a subset of its datasets and folds (a partial run: its report says so);
+    every training setting stays the scale's."""
+    bad = [d for d in datasets if d not in DATASETS]
+    if bad:
+        raise InvalidNameError(f"unknown dataset(s) {bad}; available: {list(DATASETS)}")
+    wrong = [f for f in folds if not 0 <= f < scale.n_folds]
+    if wrong:
+        raise InvalidParameterError(f"fold(s) {wrong} out of range 0..{scale.n_folds - 1}")
+    if datasets:
+        scale = dataclasses.replace(scale, datasets=tuple(d for d in DATASETS
+                                                          if d in datasets))
+    if folds:
+        scale = dataclasses.replace(scale, folds=tuple(sorted(set(folds))))
+    return scale
