@@ -104,6 +104,8 @@ def test_scales() -> None:
     assert (full.height, full.width, full.epochs, full.lr) == (240, 320, 50, 5e-5)
     medium = get_scale("medium")
     assert medium.height >= 120 and medium.width >= 160 and len(medium.folds) >= 3
+    assert set(medium.models) >= {"mfp", "fino", "paad", "paad_frozen", "cui"}
+    assert len(medium.ablations) == 4 and medium.datasets == ("blur", "noise", "combination")
     with pytest.raises(InvalidNameError, match="available"):
         get_scale("huge")
 

@@ -7,10 +7,12 @@
   8x30x40, 16x7x10 and 32x2x2 (128 features; 32x4x5 = 640 at the paper's 240x320, 32x1x1
   at 60x80, ``learn.models.mfp.cnn_output_hw``), so the last map still says in which
   quadrant a Waypoints2Img dot lies, and the 10x10 px square (at 480x640) is 2.5 px wide.
-  1000 samples per fault, 3 of 5 folds, 8 epochs, Adam lr 1e-3, bf16 autocast on CPU for
-  every model (2.6x faster FINO-Net training, measured). Designed for <= 2 h on 2 quiet
-  cores, it needs about a day there (estimated from FINO-Net's measured epochs,
-  docs/benchmark.md).
+  1000 samples per fault, 3 of 5 folds, 1 init seed, 8 epochs, Adam lr 1e-3, bf16 autocast
+  of the training passes for every model, every model and ablation. By the per-image
+  training costs measured on 2 cores (docs/benchmark.md, Run times: FINO-Net 48 CPU ms per
+  image, PAAD 15, Cui et al. 14, MFP 1.3) its training is ~7,200 core-seconds, ~2.5
+  core-hours with data, inference and analysis: ~1.3 h on 2 quiet cores (2 workers x 1
+  thread).
 - ``full``: the paper's protocol (240x320, 50 epochs, Adam lr 5e-5, weight decay 1.5e-4,
   batch 32, 2000 samples per fault, 80/20) for every model, over all 5 folds and 3 init
   seeds: a GPU machine's job (docs/benchmark.md gives the command and its expected time).
