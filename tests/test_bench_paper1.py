@@ -89,6 +89,14 @@ def test_every_model_trained_under_one_protocol(bench_run: tuple[Path, dict[str,
     assert seen["epochs"] == SCALE.epochs and seen["lr"] == SCALE.lr  # + 2 folds of rgb
 
 
+def test_header_times_every_stage(bench_run: tuple[Path, dict[str, Any]]) -> None:
+    out, doc = bench_run
+    stages = json.loads((out / "results.json").read_text())["header"]["stages"]
+    assert list(stages) == ["datasets", "training", "analysis", "report"]  # no inference
+    assert all(v["wall_s"] >= 0 and v["cpu_s"] >= 0 for v in stages.values())
+    assert "time per stage" in (out / "report.md").read_text()
+
+
 def test_rerun_resumes_without_training(bench_run: tuple[Path, dict[str, Any]]) -> None:
     out, doc = bench_run
     files = {k: Path(v["path"]) for k, v in doc["header"]["datasets"].items()}

@@ -185,15 +185,25 @@ def run(scale: Scale, out: Path, *, device: str = "cpu", data_dir: Path | None =
 
     ``files``: existing ``{"blur": path, "noise": path}`` to use instead of generating."""
     t0, c0 = time.perf_counter(), _cpu_seconds()
+    stages: dict[str, dict[str, float]] = {}
+    mark = [t0, c0]
+
+    def stage(name: str) -> None:  # wall and CPU (this process + its reaped workers)
+        t, c = time.perf_counter(), _cpu_seconds()
+        stages[name] = {"wall_s": t - mark[0], "cpu_s": c - mark[1]}
+        mark[:] = [t, c]
+
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
     out.mkdir(parents=True, exist_ok=True)
     runs = out / "runs"
     data = external_files(files) if files else ensure_datasets(
         data_dir or out / "data", scale.n_per_fault, scale.data_seeds, scale.profile,
         workers=max(workers * threads, 1), progress=progress)
+    stage("datasets")
     sets = dataset_files(data)
     records = run_all(plan(scale, {k: v.path for k, v in data.items()}, runs, device,
                            threads), workers, progress)
+    stage("training")
     doc: dict[str, Any] = {"datasets": {}, "aead": {}, "runs": records,
                            "ablations": list(scale.ablations)}
     for d in (d for d in DATASETS if d in scale.datasets):
@@ -210,14 +220,16 @@ def run(scale: Scale, out: Path, *, device: str = "cpu", data_dir: Path | None =
         doc["aead"][d] = aead_summary(runs, d, scale, min(scale.n_resamples, 1000))
         ds.close()
     doc["table1"] = table1_rows([data["blur"].path, data["noise"].path])
+    stage("analysis")
     if inference:
         doc["inference"] = inference_table(scale, max(workers * threads, 1))
+        stage("inference")
     doc["header"] = {
         "scale": scale.name, "protocol": scale.protocol(), "command": command,
         "device": device_description(device), "commit": git_commit(),
         "profile": scale.profile or f"{default_profile()} (the default)",
         "started_utc": started,
-        "wall_s": time.perf_counter() - t0, "cpu_s": _cpu_seconds() - c0,
+        "wall_s": time.perf_counter() - t0, "cpu_s": _cpu_seconds() - c0, "stages": stages,
         "load_average": [round(x, 2) for x in os.getloadavg()],
         "workers": workers, "threads": threads,
         "datasets": {k: {"path": str(v.path), "n": scale.n_per_fault,
@@ -227,6 +239,10 @@ def run(scale: Scale, out: Path, *, device: str = "cpu", data_dir: Path | None =
                          for k, v in scale.__dict__.items()},
     }
     write(doc, out)
+    stage("report")  # figures and report.md: after the header, so in results.json only
+    doc["header"]["wall_s"], doc["header"]["cpu_s"] = (time.perf_counter() - t0,
+                                                       _cpu_seconds() - c0)
+    (out / "results.json").write_text(json.dumps(doc, indent=1, default=float))
     return doc
 
 

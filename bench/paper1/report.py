@@ -51,6 +51,11 @@ def header(doc: dict[str, Any]) -> list[str]:
              f"| started (UTC) | {h['started_utc']} |",
              f"| wall time | {h['wall_s'] / 60:.1f} min (CPU {h['cpu_s'] / 60:.1f} min; load "
              f"average at the end {h['load_average']}) |"]
+    if h.get("stages"):
+        lines.append("| time per stage | " + "; ".join(
+            f"{k} {v['wall_s'] / 60:.1f} min wall, {v['cpu_s'] / 60:.1f} min CPU"
+            for k, v in h["stages"].items()) + " (CPU: this process and its finished "
+            "workers) |")
     for name, d in h["datasets"].items():
         lines.append(f"| data `{name}` | `{d['path']}`: {d['n']} samples, config hash "
                      f"`{d['config_hash']}`, sha256 `{d['sha256'][:16]}…`, "
