@@ -68,7 +68,8 @@ def f1_with_ci(doc: dict[str, Any], path: Path, rule: str = "p0.5") -> None:
                                Patch(facecolor="0.8", hatch="//", edgecolor="0.3",
                                      label="reference rule")], fontsize=7, loc="lower left")
     fig.suptitle(textwrap.fill(f"f2f bench paper1, scale {doc['header']['scale']}: "
-                               f"{doc['header']['protocol']}", 150), fontsize=8)
+                               f"{doc['header']['protocol']}", min(150, int(11 * 5.2 * len(ds)))),
+                 fontsize=8)  # ~11 characters per inch at this size
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -80,7 +81,8 @@ def confusion(doc: dict[str, Any], path: Path, models: list[str], rule: str = "p
     plt = _plt()
     ds = _datasets(doc)
     models = [m for m in models if all(m in doc["datasets"][d]["models"] for d in ds)]
-    fig, axes = plt.subplots(len(models), len(ds), figsize=(3.0 * len(ds), 2.6 * len(models)),
+    width = max(3.0 * len(ds), 5.0)  # one dataset: room for the title and the row labels
+    fig, axes = plt.subplots(len(models), len(ds), figsize=(width, 2.6 * len(models)),
                              squeeze=False)
     for i, m in enumerate(models):
         for j, d in enumerate(ds):
@@ -100,8 +102,9 @@ def confusion(doc: dict[str, Any], path: Path, models: list[str], rule: str = "p
                 ax.set_xlabel("predicted", fontsize=8)
             if i == 0:
                 ax.set_title(DATASET_LABELS[d], fontsize=9)
-    fig.suptitle("Fig. 6: confusion matrices on the pooled test folds (p >= 0.5; "
-                 "mean counts over init seeds, row shares)", fontsize=9)
+    fig.suptitle(textwrap.fill("Fig. 6: confusion matrices on the pooled test folds (p >= 0.5; "
+                               "mean counts over init seeds, row shares)", int(10 * width)),
+                 fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -159,9 +162,10 @@ def aead_roc(doc: dict[str, Any], path: Path) -> None:
         ax.set_xlabel("false-positive rate (clean frames flagged)")
         ax.set_ylabel("true-positive rate (faulty frames flagged)")
         ax.legend(fontsize=6, loc="lower right")
-    fig.suptitle("AEAD: faulty vs clean test frames (dots: the calibrated threshold, rule "
-                 f"{next(iter(aead.values()))['threshold_rule'] if aead else '-'})",
-                 fontsize=9)
+    fig.suptitle(textwrap.fill(
+        "AEAD: faulty vs clean test frames (dots: the calibrated threshold, rule "
+        f"{next(iter(aead.values()))['threshold_rule'] if aead else '-'})",
+        int(11 * 4.2 * max(len(ds), 1))), fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -194,6 +194,7 @@ def run(scale: Scale, out: Path, *, device: str = "cpu", data_dir: Path | None =
         mark[:] = [t, c]
 
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    commit = git_commit()  # the code that runs, not whatever is checked out at the end
     out.mkdir(parents=True, exist_ok=True)
     runs = out / "runs"
     data = external_files(files) if files else ensure_datasets(
@@ -226,7 +227,7 @@ def run(scale: Scale, out: Path, *, device: str = "cpu", data_dir: Path | None =
         stage("inference")
     doc["header"] = {
         "scale": scale.name, "protocol": scale.protocol(), "command": command,
-        "device": device_description(device), "commit": git_commit(),
+        "device": device_description(device), "commit": commit,
         "profile": scale.profile or f"{default_profile()} (the default)",
         "started_utc": started,
         "wall_s": time.perf_counter() - t0, "cpu_s": _cpu_seconds() - c0, "stages": stages,
