@@ -50,7 +50,7 @@ class DecisionReward:
         is ``failure``; any other action is an InvalidParameterError."""
         a = int(np.asarray(action))
         if a not in (0, 1):
-            raise InvalidParameterError(f"action must be 0 (proceed) or 1 (terminate), got {a}")
+            raise InvalidParameterError(f"action must be 0 (PROCEED) or 1 (TERMINATE), got {a}")
         if a == 1:
             return self.terminate
         return self.failure if failure else self.success
