@@ -176,6 +176,11 @@ class FailureConfig(Checked):
     grid: tuple[int, int] = (6, 8)  # coverage cells (rows, cols)
     structure_depth: float = 20.0  # a cell has structure when its median true depth is below
     hold_frames: int = 0  # keep the flag raised this many frames after it clears
+    # the depth-quality label above (the sparse GFTT + LK estimate against rendered depth;
+    # maneuvers trigger on it). Off (with band_quality and trajectory_label off too), a
+    # flight renders only what its planner needs: depth alone for the true source, colour
+    # alone for the others (ForestFlight.render_needs)
+    depth_label: bool = True
     band_quality: bool = True  # measure the planner's depth in its band each frame
     trajectory_label: bool = True  # the paper's label: plan on rendered depth too, compare
 

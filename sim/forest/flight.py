@@ -55,7 +55,7 @@ from sim.forest.config import SimConfig
 from sim.forest.forest import Forest, build_forest, sun_direction
 from sim.forest.imaging import ImagePipeline
 from sim.forest.navigation import Navigator, TrajectoryLabel
-from sim.forest.observation import Observation, observe
+from sim.forest.observation import Observation, observe, render_needs
 from sim.forest.perception import DepthFromMotion
 from sim.forest.planner import PrimitivePlanner
 from sim.forest.quadrotor import Quadrotor, Reference, yaw_of
@@ -204,7 +204,12 @@ class ForestFlight:
     def observe(self) -> Observation:
         """Render, post-process, estimate depth and label failure at the current state."""
         return observe(self.model, self.data, self.quad, self.images, self.perception,
-                       self.rng, self.cfg.failure, self.nav)
+                       self.rng, self.cfg.failure, self.nav, self.render_needs())
+
+    def render_needs(self) -> tuple[bool, bool]:
+        """(colour, depth) this flight's frames render (:func:`~sim.forest.observation.
+        render_needs`; a video, ``on_frame``, needs both)."""
+        return render_needs(self.cfg, self.nav, video=self.on_frame is not None)
 
     def probe(self) -> tuple[F.FailureLabel, Observation]:
         """Judge perception here: current view vs. one ``probe_baseline`` ahead (see module)."""
@@ -362,6 +367,11 @@ class ForestFlight:
     def step(self, policy: Policy | None, record: bool = True) -> Observation:
         """One frame of flight (a maneuver, when triggered, runs to its end inside)."""
         fl = self.cfg.flight
+        if policy is not None and not self.cfg.failure.depth_label:
+            raise InvalidParameterError(
+                "maneuvers trigger on the depth-quality label, which failure.depth_label="
+                "false switches off: fly with policy none, or set failure.depth_label=true"
+            )
         t0 = time.perf_counter()
         obs = self.observe()
         self.stats.observe_ms += (time.perf_counter() - t0) * 1e3

@@ -40,12 +40,20 @@ class ImagePipeline:
         self.rng = rng
         self.frame_transform = frame_transform
 
-    def render(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray, CameraPose, float]:
-        """(rgb (h, w, 3) uint8, true z-depth (h, w) [m], camera pose, render time [ms])."""
+    def render(
+        self, data: mujoco.MjData, rgb: bool = True, depth: bool = True
+    ) -> tuple[np.ndarray, np.ndarray, CameraPose, float]:
+        """(rgb (h, w, 3) uint8, true z-depth (h, w) [m], camera pose, render time [ms]).
+
+        Render only what is needed: ``rgb=False`` or ``depth=False`` skips that pass (on
+        Mesa llvmpipe at 320x240 the colour pass costs ~23 ms, the depth pass ~7 ms; they
+        cannot share one pass: MuJoCo's depth read after a colour render is not the depth
+        pass's) and returns an empty array, (0, 0, 3) or (0, 0), in its place."""
         t0 = time.perf_counter()
-        rgb, depth = self.camera.render(data)
-        assert rgb is not None and depth is not None
-        return rgb, depth, self.camera.pose(data), (time.perf_counter() - t0) * 1e3
+        col, z = self.camera.render(data, depth=depth, rgb=rgb)
+        col = np.zeros((0, 0, 3), np.uint8) if col is None else col
+        z = np.zeros((0, 0), np.float32) if z is None else z
+        return col, z, self.camera.pose(data), (time.perf_counter() - t0) * 1e3
 
     def render_right(self, data: mujoco.MjData) -> tuple[np.ndarray, float]:
         """The stereo right camera's RGB (after :meth:`render`) and its render time [ms]."""
@@ -64,7 +72,9 @@ class ImagePipeline:
         il = self.cfg
         K = self.camera.K
         px = sun_pixel(pose, K, self.to_sun)
-        vis = sun_visibility(depth, px, self.far, radius=int(0.08 * depth.shape[1]))
+        vis = 0.0  # only glare uses how much of the sun is in view (and needs the depth)
+        if px is not None and (il.bloom > 0 or il.veil > 0):
+            vis = sun_visibility(depth, px, self.far, radius=int(0.08 * depth.shape[1]))
         f = K[0, 0]
         motion = (f * gyro[2] * il.exposure_s, f * gyro[1] * il.exposure_s)
         img = apply_illumination(rgb, il, self.rng, sun_px=px, sun_visible=vis, motion_px=motion)

@@ -16,7 +16,7 @@ import numpy as np
 from sim._mujoco import mujoco
 from sim.forest import failure as F
 from sim.forest.camera import CameraPose
-from sim.forest.config import FailureConfig
+from sim.forest.config import FailureConfig, SimConfig
 from sim.forest.depth_quality import DepthQuality, quality, sparse_to_map
 from sim.forest.imaging import ImagePipeline
 from sim.forest.navigation import Navigator, map_as_estimate
@@ -36,6 +36,27 @@ class Observation(NamedTuple):
     quality: DepthQuality | None = None  # the planner's depth in its band vs rendered depth
 
 
+def render_needs(cfg: SimConfig, nav: Navigator | None, video: bool = False) -> tuple[bool, bool]:
+    """(colour, depth): the passes a frame must render for its consumers.
+
+    Colour: every depth source but ``true`` estimates from it; the depth-quality label's
+    sparse estimate and a video need it. Rendered depth: the ``true`` source flies on it;
+    the depth-quality label, the band quality, the trajectory label's truth map, glare
+    (how much of the sun is in view) and a video's overlay judge against it. With every
+    label off (``failure.depth_label``, ``band_quality``, ``trajectory_label``) a true-depth
+    flight renders depth alone and a monocular or stereo one colour alone."""
+    if nav is None:
+        return True, True
+    fc, il = cfg.failure, cfg.illumination
+    rgb = nav.source != "true" or fc.depth_label or video
+    depth = (nav.source == "true" or fc.depth_label or fc.band_quality or nav.truth is not None
+             or il.bloom > 0 or il.veil > 0 or video)
+    return rgb, depth
+
+
+UNLABELLED = F.FailureLabel(False, float("nan"), float("nan"), 0, "")  # depth_label off
+
+
 def observe(
     model: mujoco.MjModel,
     data: mujoco.MjData,
@@ -45,6 +66,7 @@ def observe(
     rng: np.random.Generator,
     cfg: FailureConfig,
     nav: Navigator | None = None,
+    needs: tuple[bool, bool] = (True, True),
 ) -> Observation:
     """Render, post-process, estimate depth and label failure at the state ``data``.
 
@@ -52,13 +74,16 @@ def observe(
     frame's depth (the sparse estimator runs only for the ``sparse`` and ``true`` sources),
     the obstacle map fuses it, the depth-quality label judges the planner's depth (the
     sparse estimate for ``true``, as the failure table always has), and ``quality`` is
-    measured in the planner's band (:mod:`sim.forest.depth_quality`)."""
+    measured in the planner's band (:mod:`sim.forest.depth_quality`). ``needs``: (colour,
+    depth) to render (:func:`render_needs`); a pass not rendered leaves an empty array in
+    ``image`` or ``depth``, and with ``cfg.depth_label`` off the label is ``UNLABELLED`` and
+    ``estimate`` empty (the true source's sparse estimator does not run)."""
     mujoco.mj_kinematics(model, data)
     mujoco.mj_camlight(model, data)
-    rgb, depth, pose, render_ms = images.render(data)
+    rgb, depth, pose, render_ms = images.render(data, rgb=needs[0], depth=needs[1])
     gyro = quad.state(data)[3]
     t = float(data.time)
-    img = images.frame(rgb, depth, pose, gyro, t)
+    img = images.frame(rgb, depth, pose, gyro, t) if needs[0] else rgb
     gray_r = None
     if nav is not None and nav.needs_right:
         rgb_r, ms = images.render_right(data)
@@ -66,27 +91,37 @@ def observe(
         gray_r = cv2.cvtColor(images.frame(rgb_r, depth, pose, gyro, t, fault=False),
                               cv2.COLOR_RGB2GRAY)
     t0 = time.perf_counter()
-    gray = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+    gray = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) if needs[0] else img
     if nav is None:
         est = perception.update(gray, pose, rng)
         perception_ms = (time.perf_counter() - t0) * 1e3
         return Observation(img, depth, pose, est, F.label(est, depth, cfg), render_ms,
                            perception_ms)
-    sparse = perception.update(gray, pose, rng) if nav.source in ("sparse", "true") else None
+    sparse = None
+    if nav.source == "sparse" or (nav.source == "true" and cfg.depth_label):
+        sparse = perception.update(gray, pose, rng)
     est_depth = nav.estimate(gray, pose, gray_r)
     perception_ms = (time.perf_counter() - t0) * 1e3
     nav.integrate(pose, est_depth, depth, sparse)
-    if sparse is not None:
+    if not cfg.depth_label:
+        est, lab = DepthEstimate.empty(), UNLABELLED
+    elif sparse is not None:
         est = sparse
-        planner_depth = depth if nav.source == "true" else sparse_to_map(
-            sparse.uv, sparse.depth, depth.shape)
+        lab = F.label(est, depth, cfg)
     else:
         assert est_depth is not None
         est = map_as_estimate(est_depth, pose, images.camera.K)
-        planner_depth = est_depth
+        lab = F.label(est, depth, cfg)
     q = None
     if cfg.band_quality:
+        if nav.source == "true":
+            planner_depth = depth
+        elif nav.source == "sparse":
+            assert sparse is not None
+            planner_depth = sparse_to_map(sparse.uv, sparse.depth, depth.shape)
+        else:
+            assert est_depth is not None
+            planner_depth = est_depth
         band = nav.band_mask(depth, pose)
         q = quality(planner_depth, depth, band)
-    return Observation(img, depth, pose, est, F.label(est, depth, cfg), render_ms,
-                       perception_ms, est_depth, q)
+    return Observation(img, depth, pose, est, lab, render_ms, perception_ms, est_depth, q)

@@ -115,11 +115,9 @@ class ObstacleMap:
             return
         origin = np.asarray(origin, float)
         dirs = P - origin
-        n = self.shape[0] * self.shape[1]
         # hits
         inb = (P[:, 2] > self.lo) & (P[:, 2] < self.hi)
         hit_idx, _ = self._cells(P[inb, 0], P[inb, 1])
-        n_hit = np.bincount(hit_idx, minlength=n).astype(np.float32)
         # free space along each ray, in the slab, short of the point
         rng = np.linalg.norm(dirs, axis=1)
         unit = dirs / np.maximum(rng, 1e-9)[:, None]
@@ -134,18 +132,22 @@ class ObstacleMap:
         Q = origin[None, None, :] + unit[use, None, :] * S[..., None]  # (m, k, 3)
         m = (S < stop[use, None]) & (Q[..., 2] > self.lo) & (Q[..., 2] < self.hi)
         free_idx, _ = self._cells(Q[..., 0][m], Q[..., 1][m])
+        # Counts over the touched cells only (np.unique): the work scales with the rays,
+        # not with the map (a 500 m route's map has ~1.5 M cells).
+        cells, inv = np.unique(np.concatenate([hit_idx, free_idx]), return_inverse=True)
+        n_hit = np.bincount(inv[: len(hit_idx)], minlength=len(cells)).astype(np.float32)
         # rays through a cell vote against the points in it (scaled to all rays when only
         # a subset carved): a false match in front of a far surface (SGBM's near patches)
         # is outvoted by the rays that see past it, a trunk's face is not (its rays stop)
-        n_free = np.bincount(free_idx, minlength=n).astype(np.float32)
+        n_free = np.bincount(inv[len(hit_idx) :], minlength=len(cells)).astype(np.float32)
         n_free *= len(P) / max(int(use.sum()), 1)
         hits = (n_hit > 0) & (n_hit >= cfg.free_vote * n_free)
         free = (n_free > 0) & ~hits
-        L = self.L.ravel()
-        L[free] -= cfg.free
-        L[hits] += cfg.hit
-        np.clip(L, -cfg.clamp, cfg.clamp, out=L)
-        self.L = L.reshape(self.shape)
+        L = self.L.ravel()  # a view: updated in place
+        upd = L[cells]
+        upd[free] -= cfg.free
+        upd[hits] += cfg.hit
+        L[cells] = np.clip(upd, -cfg.clamp, cfg.clamp)
 
     # -- queries -------------------------------------------------------------------------
     def local(self, center: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray, float, float]:
