@@ -51,6 +51,14 @@ def _vee(S: np.ndarray) -> np.ndarray:
     return np.array([S[2, 1], S[0, 2], S[1, 0]])
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of two (3,) vectors: np.cross's own arithmetic (bit-identical) without its
+    axis handling, which cost ~2.5 ms of every 25 control steps (one camera frame)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 class Quadrotor:
     """Controller and mixer for the quadrotor of ``assets/forest/quadrotor.xml``."""
 
@@ -100,15 +108,15 @@ class Quadrotor:
         F = self.mass * a
         b3 = F / np.linalg.norm(F)
         b1c = np.array([math.cos(ref.yaw), math.sin(ref.yaw), 0.0])
-        b2 = np.cross(b3, b1c)
+        b2 = _cross(b3, b1c)
         b2 /= np.linalg.norm(b2)
-        Rd = np.column_stack([np.cross(b2, b3), b2, b3])
+        Rd = np.column_stack([_cross(b2, b3), b2, b3])
         thrust = float(F @ R[:, 2])
         eR = 0.5 * _vee(Rd.T @ R - R.T @ Rd)
         wd = R.T @ np.array([0.0, 0.0, ref.yaw_rate])
         ew = w - wd
         J = self.inertia
-        tau = -self.kr * eR - self.kw * ew + np.cross(w, J * w)
+        tau = -self.kr * eR - self.kw * ew + _cross(w, J * w)
         tau[2] += J[2] * ref.yaw_acc
         u = self.mix @ np.array([thrust, *tau])
         return np.clip(u, self.ctrl_lo, self.ctrl_hi)
