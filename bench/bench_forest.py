@@ -46,6 +46,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="conditions for --failure-table (default: all, and every fault family)",
     )
+    parser.add_argument("--compare", nargs="*", default=None, metavar="DEPTH",
+                        help="throughput of each depth source (default: true stereo "
+                        "semidense) with every label on and off, in one run, with ratios")
     parser.add_argument("--skip", type=int, default=16, help="frames skipped at the start")
     parser.add_argument("--json", default="", help="also write the figures to this JSON file")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -90,6 +93,29 @@ def throughput(condition_name: str, seed: int, seconds: float,
         physics_ms=st.physics_ms / f,
         interventions=st.interventions,
     )
+
+
+NO_LABELS = ["failure.depth_label=false", "failure.band_quality=false",
+             "failure.trajectory_label=false"]
+
+
+def compare(depths: list[str], condition_name: str, seed: int, seconds: float,
+            sets: list[str]) -> list[dict[str, float]]:
+    """:func:`throughput` of each depth source with every label on (what the label tables
+    fly) and off (what the distance runs fly: only the planner's renders), one after the
+    other in this process, with the load average before and after each."""
+    import os
+
+    rows = []
+    for d in depths:
+        for labels in (True, False):
+            la = os.getloadavg()[0]
+            r = throughput(condition_name, seed, seconds,
+                           [f"planner.depth_source={d}", *sets, *([] if labels else NO_LABELS)])
+            r.update(labels=labels, load_before=la,  # type: ignore[dict-item]
+                     load_after=os.getloadavg()[0])
+            rows.append(r)
+    return rows
 
 
 def failure_rates(
@@ -313,6 +339,25 @@ def main(args: argparse.Namespace) -> int:
         if args.json:
             with open(args.json, "w") as fh:
                 json.dump(res, fh, indent=1)
+        return 0
+    if args.compare is not None:
+        rows = compare(args.compare or ["true", "stereo", "semidense"], args.condition,
+                       args.seed, args.seconds, args.set)
+        print("| depth | labels | km / CPU h | km / wall h | CPU ms / frame | render | "
+              "perception | map + labels | plan | physics | x CPU (labels off / on) | load |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+        for k, r in enumerate(rows):
+            base = rows[k - 1] if not r["labels"] else r
+            ratio = r["km_per_cpu_hour"] / base["km_per_cpu_hour"]
+            print(f"| {r['depth_source']} | {'on' if r['labels'] else 'off'} | "
+                  f"{r['km_per_cpu_hour']:.1f} | {r['km_per_wall_hour']:.1f} | "
+                  f"{r['cpu_s'] / r['frames'] * 1e3:.1f} | {r['render_ms']:.1f} | "
+                  f"{r['perception_ms']:.1f} | {r['map_and_labels_ms']:.1f} | "
+                  f"{r['plan_ms']:.1f} | {r['physics_ms']:.1f} | {ratio:.2f} | "
+                  f"{r['load_before']:.1f}-{r['load_after']:.1f} |")
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump(rows, fh, indent=1)
         return 0
     r = throughput(args.condition, args.seed, args.seconds, args.set)
     for k, v in r.items():

@@ -229,3 +229,104 @@ def test_no_standstill_at_exactly_stop_at():
         plan = pl.plan_field(f, *o, np.array([0.0, 0.0]), 0.0, 0.0)
         assert plan.free_run is not None
         assert plan.free_run[plan.choice] > cfg.stop_at or plan.choice in (0, 77), x
+
+
+def _integrate_full_map(m: ObstacleMap, P: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """The first version's fusion (counts over the whole map), as a reference."""
+    cfg = m.cfg
+    dirs = P - origin
+    n = m.shape[0] * m.shape[1]
+    inb = (P[:, 2] > m.lo) & (P[:, 2] < m.hi)
+    hit_idx, _ = m._cells(P[inb, 0], P[inb, 1])
+    n_hit = np.bincount(hit_idx, minlength=n).astype(np.float32)
+    rng = np.linalg.norm(dirs, axis=1)
+    unit = dirs / np.maximum(rng, 1e-9)[:, None]
+    stop = np.minimum(rng - cfg.free_margin, cfg.max_free_range)
+    steps = np.arange(0.0, cfg.max_free_range, m.res)
+    use = stop > 0
+    idx = np.flatnonzero(use)
+    if len(idx) > cfg.max_free_rays:
+        use[:] = False
+        use[idx[:: int(math.ceil(len(idx) / cfg.max_free_rays))]] = True
+    S = steps[None, :]
+    Q = origin[None, None, :] + unit[use, None, :] * S[..., None]
+    mk = (S < stop[use, None]) & (Q[..., 2] > m.lo) & (Q[..., 2] < m.hi)
+    free_idx, _ = m._cells(Q[..., 0][mk], Q[..., 1][mk])
+    n_free = np.bincount(free_idx, minlength=n).astype(np.float32)
+    n_free *= len(P) / max(int(use.sum()), 1)
+    hits = (n_hit > 0) & (n_hit >= cfg.free_vote * n_free)
+    free = (n_free > 0) & ~hits
+    L = m.L.copy().ravel()
+    L[free] -= cfg.free
+    L[hits] += cfg.hit
+    return np.clip(L, -cfg.clamp, cfg.clamp).reshape(m.shape)
+
+
+def test_map_fusion_over_touched_cells_equals_full_map_counts():
+    rng = np.random.default_rng(0)
+    m = _map(MapConfig(max_free_rays=300))
+    for k in range(6):
+        origin = np.array([0.5 * k, rng.uniform(-1, 1), 1.5])
+        P = origin + rng.uniform([-1, -6, -1.2], [12, 6, 1.5], (900, 3))
+        P[:50] = P[50:100]  # repeated points: counts above one per cell
+        want = _integrate_full_map(m, P, origin)
+        m.integrate_points(P, origin)
+        assert np.array_equal(m.L, want)
+        assert (m.L != 0).any()
+
+
+def test_cross_is_bit_identical_to_numpy():
+    from sim.forest.quadrotor import _cross
+
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        a, b = rng.normal(size=3) * 10 ** rng.uniform(-3, 3), rng.normal(size=3)
+        assert np.array_equal(_cross(a, b), np.cross(a, b))
+
+
+def test_render_needs_follow_the_consumers():
+    from types import SimpleNamespace
+
+    from sim.forest.observation import render_needs
+
+    off = ["failure.depth_label=false", "failure.band_quality=false",
+           "failure.trajectory_label=false"]
+    from sim.config import apply_overrides
+
+    def needs(src: str, sets: list[str], video: bool = False) -> tuple[bool, bool]:
+        cfg = apply_overrides(SimConfig(), [f"planner.depth_source={src}", *sets])
+        truth = object() if cfg.failure.trajectory_label and src != "true" else None
+        nav = SimpleNamespace(source=src, truth=truth)
+        return render_needs(cfg, nav, video=video)  # type: ignore[arg-type]
+
+    for src in ("true", "semidense", "stereo", "sparse"):
+        assert needs(src, []) == (True, True)  # labels on: colour and depth, as before
+        assert needs(src, off, video=True) == (True, True)
+    assert needs("true", off) == (False, True)
+    assert needs("semidense", off) == (True, False)
+    assert needs("stereo", off) == (True, False)
+    assert needs("semidense", [*off, "illumination.veil=0.5"]) == (True, True)  # glare
+    assert needs("true", ["failure.band_quality=false", "failure.trajectory_label=false"]) \
+        == (True, True)  # the depth-quality label's sparse estimate needs colour
+
+
+def test_label_free_true_depth_flight_renders_depth_only():
+    from datagen.forest import make_flight
+    from sim.config import apply_overrides
+    from sim.errors import InvalidParameterError
+    from sim.forest.config import ForestConfig
+
+    cfg = apply_overrides(SimConfig(forest=ForestConfig(length=20.0, width=12.0)), [
+        "planner.depth_source=true", "failure.depth_label=false",
+        "failure.band_quality=false", "failure.trajectory_label=false"])
+    fl = make_flight(cfg, seed=0, distance=5.0)
+    try:
+        for _ in range(20):
+            obs = fl.step(None, record=True)
+        assert obs.image.shape == (0, 0, 3) and obs.depth.shape == (240, 320)
+        assert not obs.label.failed and obs.label.n_points == 0
+        assert fl.stats.distance > 0.3  # it flies on the depth alone
+        with pytest.raises(InvalidParameterError, match="depth_label"):
+            fl.step(lambda f, o: "hover")
+    finally:
+        fl.close()
