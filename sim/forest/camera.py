@@ -41,6 +41,12 @@ def camera_pose(data: mujoco.MjData, cam_id: int) -> CameraPose:
     return CameraPose(R=R.copy(), t=data.cam_xpos[cam_id].copy())
 
 
+def backproject(uv1: np.ndarray, z: np.ndarray, Kinv: np.ndarray, pose: CameraPose) -> np.ndarray:
+    """World points (n, 3) [m] of homogeneous pixels ``uv1`` (n, 3) at z-depths ``z`` (n,)
+    [m] seen from ``pose``; ``Kinv`` the inverse of the pinhole matrix."""
+    return ((uv1 @ Kinv.T) @ pose.R.T) * z[:, None] + pose.t
+
+
 class ForestCamera:
     """Renders the forward camera (culling far forest geoms first)."""
 

@@ -129,7 +129,6 @@ class ForestFlight:
         )
         self.state_size = mujoco.mj_stateSize(self.model, STATE_SPEC)
         self.frame = 0
-        self.memory: list[np.ndarray] = []  # estimated world points of recent frames
         self.stats = FlightStats()
         self.log: list[FrameRecord] = []
         self.on_frame: Callable[[Observation, FrameRecord], None] | None = None
@@ -154,7 +153,6 @@ class ForestFlight:
         self.since_resume = 0
         self.perception.reset()
         self.nav.reset_perception()
-        self.memory = []
         self.best_x = float(pos[0])  # progress since the last placement, for "stuck"
         self.best_x_frame = self.frame if hasattr(self, "frame") else 0
 
@@ -216,20 +214,6 @@ class ForestFlight:
         return P.probe(self.model, self.data, self.probe_data, self.quad, self.images,
                        self.perception, self.rng, self.cfg.failure,
                        self.cfg.maneuver.probe_baseline, self.cfg.flight.speed)
-
-    def obstacle_points(self, obs: Observation) -> np.ndarray:
-        """World points the planner treats as obstacles (estimated, or true in survey mode)."""
-        if self.cfg.planner.depth_source == "true":
-            z = obs.depth[::4, ::4]
-            v, u = np.mgrid[0 : obs.depth.shape[0] : 4, 0 : obs.depth.shape[1] : 4]
-            m = z < 20.0
-            Kinv = np.linalg.inv(self.camera.K)
-            rays = np.stack([u[m], v[m], np.ones(m.sum())], axis=1) @ Kinv.T
-            pts = (rays * z[m][:, None]) @ obs.pose.R.T + obs.pose.t
-            return pts
-        self.memory.append(obs.estimate.points)
-        self.memory = self.memory[-self.cfg.planner.memory_frames :]
-        return np.concatenate(self.memory, axis=0) if self.memory else np.zeros((0, 3))
 
     # -- safety ----------------------------------------------------------------------------
     def crashed(self) -> bool:

@@ -34,7 +34,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from sim.forest.camera import CameraPose
+from sim.forest.camera import CameraPose, backproject
 from sim.forest.config import SimConfig
 from sim.forest.depth_quality import band_mask
 from sim.forest.obstacle_map import ObstacleMap, clearance_field
@@ -63,8 +63,8 @@ def map_as_estimate(depth: np.ndarray, pose: CameraPose, K: np.ndarray) -> Depth
     """A depth map's finite pixels as a :class:`DepthEstimate` (for the depth-quality label)."""
     v, u = np.nonzero(np.isfinite(depth))
     z = depth[v, u].astype(float)
-    rays = np.stack([u, v, np.ones_like(u)], axis=1).astype(float) @ np.linalg.inv(K).T
-    pts = (rays * z[:, None]) @ pose.R.T + pose.t
+    pts = backproject(np.stack([u, v, np.ones_like(u)], axis=1).astype(float), z,
+                      np.linalg.inv(K), pose)
     return DepthEstimate(np.stack([u, v], axis=1).astype(float), z, pts, len(z), 0.0)
 
 

@@ -33,7 +33,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from sim.forest.camera import CameraPose
+from sim.forest.camera import CameraPose, backproject
 from sim.forest.config import MapConfig
 
 
@@ -102,9 +102,7 @@ class ObstacleMap:
         ok = np.isfinite(z) & (z > 0.05)
         if not ok.any():
             return
-        rays = uv1[ok] @ self.Kinv.T  # z = 1 in the camera
-        z = z[ok].astype(float)
-        self.integrate_points((rays @ pose.R.T) * z[:, None] + pose.t, pose.t)
+        self.integrate_points(backproject(uv1[ok], z[ok].astype(float), self.Kinv, pose), pose.t)
 
     def integrate_points(self, P: np.ndarray, origin: np.ndarray) -> None:
         """Fuse world points (m, 3) [m] seen from ``origin``: hits, and free space along

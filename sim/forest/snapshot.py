@@ -38,7 +38,6 @@ def snapshot(fl: ForestFlight) -> Snapshot:
         monitor=fl.monitor.get_state(),
         rng=copy.deepcopy(fl.rng.bit_generator.state),
         faults=None if ft is None else ft.get_state(),
-        memory=list(fl.memory),
         nav=fl.nav.get_state(),
         progress=(fl.best_x, fl.best_x_frame),
     )
@@ -57,6 +56,5 @@ def restore(fl: ForestFlight, snap: Snapshot) -> None:
     fl.rng.bit_generator.state = copy.deepcopy(p["rng"])
     if fl.frame_transform is not None and p["faults"] is not None:
         fl.frame_transform.set_state(p["faults"])
-    fl.memory = list(p["memory"])
     fl.nav.set_state(p["nav"])
     fl.best_x, fl.best_x_frame = p["progress"]
