@@ -207,7 +207,8 @@ class PlannerConfig(Checked):
     min_hits: int = 3  # points in a 3x3-cell neighbourhood that make a cell occupied
     robot_radius: float = 0.6  # inflation [m]
     sigma: float = 0.1  # softness of the collision probability [m]
-    memory_frames: int = 16  # unused since every source fuses into the persistent map (kept: older config.json files load)
+    # unused since every source fuses into the persistent map (kept: older configs load)
+    memory_frames: int = 16
     # Where the planner's depth comes from (docs/forest.md, "Depth variants"): "semidense"
     # (monocular inverse-depth filter, the paper's), "stereo" (a second camera, SGBM: the
     # labelled upper bound), "true" (rendered depth: the oracle; the failure label then
