@@ -56,6 +56,7 @@ class ForestCamera:
         self.model = forest.model
         self.cam_id = self.model.camera(C.CAMERA).id
         self.model.cam_fovy[self.cam_id] = cfg.fovy
+        self.model.vis.quality.offsamples = cfg.antialias  # read when the context is made
         self.renderer = make_renderer(self.model, cfg.height, cfg.width)
         self.option = mujoco.MjvOption()
         self.option.geomgroup[:] = 1

@@ -73,9 +73,13 @@ class CameraConfig(Checked):
     height: int = 240  # [px]
     fps: float = 16.0  # the paper's frame rate [Hz]
     fovy: float = 60.0  # vertical field of view [deg] (must match the MJCF camera)
+    # multisample antialiasing of the colour render (MuJoCo's vis.quality.offsamples): 4
+    # as MuJoCo ships; 0 renders colour ~2.5x faster on Mesa llvmpipe (27 -> 11 ms CPU at
+    # 320x240) with jagged trunk edges (docs/forest.md, "Throughput")
+    antialias: int = 4
 
     RANGES: ClassVar[dict[str, Range]] = {
-        "width": IMAGE_PX, "height": IMAGE_PX, "fps": positive("Hz"),
+        "width": IMAGE_PX, "height": IMAGE_PX, "fps": positive("Hz"), "antialias": at_least(0),
         "fovy": between(0, 180, "deg", low_open=True, high_open=True),
     }
 
