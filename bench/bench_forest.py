@@ -95,16 +95,14 @@ def throughput(condition_name: str, seed: int, seconds: float,
     )
 
 
-NO_LABELS = ["failure.depth_label=false", "failure.band_quality=false",
-             "failure.trajectory_label=false"]
-
-
 def compare(depths: list[str], condition_name: str, seed: int, seconds: float,
             sets: list[str]) -> list[dict[str, float]]:
     """:func:`throughput` of each depth source with every label on (what the label tables
     fly) and off (what the distance runs fly: only the planner's renders), one after the
     other in this process, with the load average before and after each."""
     import os
+
+    from bench.commands.fly import NO_LABELS
 
     rows = []
     for d in depths:

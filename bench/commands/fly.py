@@ -6,6 +6,8 @@ Examples::
     f2f fly --seed 1 --distance 100 --policy random --condition glare --out runs/glare
     f2f fly --seed 2 --distance 50 --policy rotate_left --no-video --out runs/rl \\
         --set flight.speed=1.5 --set failure.hold_frames=2
+    f2f fly --seeds 5000 5001 --distance 500 --depth true --policy none --no-labels \
+        --no-video --out runs/dist        # distance between interventions, depth-only render
 
 Writes to ``--out``: ``frames.csv`` (one row per frame: pose, failure flags and reasons,
 chosen primitive, maneuver, events), ``summary.json`` (distance, interventions by kind,
@@ -52,6 +54,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ray-address", default=None, help="Ray cluster address (ray backend)")
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--no-video", action="store_true", help="skip flight.mp4")
+    parser.add_argument("--no-labels", action="store_true",
+                        help="no ground-truth labels (= --set failure.depth_label=false "
+                        "failure.band_quality=false failure.trajectory_label=false): render "
+                        "only what the planner needs; needs --policy none")
     parser.add_argument("--max-frames", type=int, default=0, help="stop after this many frames")
     parser.add_argument(
         "--set",
@@ -60,6 +66,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="KEY=VALUE",
         help="config override applied after --condition, e.g. flight.speed=1.5 (repeatable)",
     )
+
+
+NO_LABELS = ["failure.depth_label=false", "failure.band_quality=false",
+             "failure.trajectory_label=false"]
 
 
 def make_policy(spec: str) -> Any:
@@ -90,7 +100,8 @@ def main(args: argparse.Namespace) -> int:
                                     f"{seeds}")
     # The named condition first, then --depth, then --set (the rule of every command: a
     # --set wins).
-    sets = ([f"planner.depth_source={args.depth}"] if args.depth else []) + list(args.set)
+    sets = ([f"planner.depth_source={args.depth}"] if args.depth else []) + (
+        NO_LABELS if args.no_labels else []) + list(args.set)
     cfg = apply_overrides(condition(args.condition, SimConfig()), sets)
     policy = make_policy(args.policy)
     args.out = out
