@@ -44,6 +44,17 @@ def test_fly_applies_the_condition_then_set(tmp_path: Path) -> None:
     assert cfg["forest"]["sun_elevation"] == 20.0  # glare alone flies at 12 deg
 
 
+def test_fly_no_labels_switches_every_label_off_and_set_still_wins(tmp_path: Path) -> None:
+    from bench.cli import main
+
+    out = tmp_path / "nl"
+    assert main(["fly", "--no-labels", "--depth", "true", "--set", "failure.band_quality=true",
+                 "--set", "forest.length=20", "--set", "forest.width=12", "--distance", "2",
+                 "--max-frames", "1", "--no-video", "--policy", "none", "--out", str(out)]) == 0
+    f = json.loads((out / "config.json").read_text())["failure"]
+    assert (f["depth_label"], f["trajectory_label"], f["band_quality"]) == (False, False, True)
+
+
 def test_an_unknown_scene_is_one_error_everywhere(tmp_path: Path) -> None:
     from bench.commands import view
     from datagen.sample import make_spec
