@@ -219,6 +219,24 @@ def test_boxed_in_turns_on_the_spot():
     assert pl.prims.turn[plan.choice] < 0  # away from it: turn right
 
 
+def test_boxed_in_keeps_turning_to_the_same_side():
+    """Boxed in, the side chosen once is kept while still boxed in (held-out seed 5000 stood
+    still 20 s, yawing back and forth, when the side was chosen anew each frame), and an arc
+    that runs free beyond stop_at ends the escape."""
+    pl = PrimitivePlanner(PlannerConfig())
+    o = np.array([0.0, 0.0])
+    f, *g = _field_with_disc(1.3, 0.3, 0.25)  # trunk ahead-left: turn right
+    first = pl.plan_field(f, *g, o, 0.0, 0.0)
+    assert first.escape == -1 and first.choice == 0
+    f2, *g2 = _field_with_disc(1.3, -0.3, 0.25)  # now ahead-right: alone, it would turn left
+    assert pl.plan_field(f2, *g2, o, 0.0, 0.0).escape == 1
+    kept = pl.plan_field(f2, *g2, o, 0.0, 0.0, escape=first.escape)
+    assert kept.escape == -1 and kept.choice == 0
+    f3, *g3 = _field_with_disc(4.0, 0.0, 0.2)  # clear ahead: the escape ends
+    free = pl.plan_field(f3, *g3, o, 0.0, 0.0, escape=-1)
+    assert free.escape == 0 and free.choice not in (0, 77)
+
+
 def test_no_standstill_at_exactly_stop_at():
     """A free run of exactly stop_at stops the vehicle, so it must also trigger the escape
     (held-out seed 2000 stood still 20 s twice with the straight arc's run at 1.0 m)."""

@@ -96,6 +96,10 @@ class Navigator:
         self.planner = PrimitivePlanner(pc)
         self.cone = self.source in MONOCULAR
         self.cone_run = math.inf  # the chosen arc's known-free run before the cone [m]
+        # the side a boxed-in vehicle turns on the spot to (Plan.escape), kept until the
+        # chosen arc runs free beyond planner.brake_from: hysteresis against yawing back
+        # and forth on the spot
+        self.escape = 0
 
     def band_mask(self, true_depth: np.ndarray, pose: CameraPose) -> np.ndarray:
         """The pixels of the planner's band (:func:`sim.forest.depth_quality.band_mask`)."""
@@ -121,6 +125,7 @@ class Navigator:
             sd=None if self.semidense is None else self.semidense.get_state(),
             map=self.map.get_state(),
             truth=None if self.truth is None else self.truth.get_state(),
+            escape=self.escape,
         )
 
     def set_state(self, s: dict[str, Any]) -> None:
@@ -129,12 +134,14 @@ class Navigator:
         self.map.set_state(s["map"])
         if self.truth is not None:
             self.truth.set_state(s["truth"])
+        self.escape = s["escape"]
 
     def reset_perception(self) -> None:
         """A new start (after an intervention or maneuver): the depth filter restarts; the
         map stays (it is in the world frame)."""
         if self.semidense is not None:
             self.semidense.reset()
+        self.escape = 0
 
     # -- per frame -----------------------------------------------------------------------
     def estimate(
@@ -168,14 +175,14 @@ class Navigator:
 
     def _plan(
         self, m: ObstacleMap, cone: bool, pos: np.ndarray, heading: float, goal: float,
-        cam: CameraPose,
+        cam: CameraPose, escape: int = 0,
     ) -> Plan:
         grid = m.occupied_near(
             pos, self.cfg.map.window, cam.t if cone else None, camera_heading(cam)
         )
         field = clearance_field(grid)
         plan = self.planner.plan_field(field, grid.x0, grid.y0, grid.resolution, pos, heading,
-                                       goal)
+                                       goal, escape)
         self.cone_run = math.inf
         if grid.unobserved is not None:  # known-free run of the chosen arc into the cone
             c, s = math.cos(heading), math.sin(heading)
@@ -194,7 +201,12 @@ class Navigator:
     def plan(
         self, pos: np.ndarray, heading: float, goal_heading: float, cam: CameraPose
     ) -> tuple[Plan, TrajectoryLabel | None]:
-        plan = self._plan(self.map, self.cone, pos, heading, goal_heading, cam)
+        plan = self._plan(self.map, self.cone, pos, heading, goal_heading, cam, self.escape)
+        assert plan.free_run is not None
+        if plan.escape:
+            self.escape = plan.escape
+        elif plan.free_run[plan.choice] > self.cfg.planner.brake_from:
+            self.escape = 0
         if self.truth is None:
             return plan, None
         run = self.cone_run

@@ -72,6 +72,9 @@ class Plan(NamedTuple):
     # (n,) arc length to each primitive's first sample with undiscounted p > 0.5 (inf:
     # none) [m]: what the flight brakes on (time to collision = free_run / speed)
     free_run: np.ndarray | None = None
+    # the side a boxed-in vehicle turns on the spot to (-1: right, arc 0; +1: left, the last
+    # arc; 0: not boxed in): pass it back to the next plan, which keeps it while still boxed
+    escape: int = 0
 
 
 class PrimitivePlanner:
@@ -147,9 +150,11 @@ class PrimitivePlanner:
         pos: np.ndarray,
         heading: float,
         goal_heading: float,
+        escape: int = 0,
     ) -> Plan:
         """Choose a primitive on a world-frame clearance field [m] (rows = y, cols = x) of
-        ``res`` cells whose cell (0, 0) has its lower-left corner at (x0, y0)."""
+        ``res`` cells whose cell (0, 0) has its lower-left corner at (x0, y0); ``escape``:
+        the last plan's (:meth:`score`)."""
         c, s = math.cos(heading), math.sin(heading)
         sx, sy = self.prims.samples[..., 0], self.prims.samples[..., 1]
         wx = pos[0] + c * sx - s * sy
@@ -162,10 +167,16 @@ class PrimitivePlanner:
             field[np.clip(row, 0, field.shape[0] - 1), np.clip(col, 0, field.shape[1] - 1)],
             0.0,  # beyond the window: unknown, not free
         )
-        return self.score(dist, heading, goal_heading)
+        return self.score(dist, heading, goal_heading, escape)
 
-    def score(self, dist: np.ndarray, heading: float, goal_heading: float) -> Plan:
-        """The paper's weighted cost from each primitive's sample clearances (n, s) [m]."""
+    def score(
+        self, dist: np.ndarray, heading: float, goal_heading: float, escape: int = 0
+    ) -> Plan:
+        """The paper's weighted cost from each primitive's sample clearances (n, s) [m].
+
+        ``escape``: the side the previous plan turned on the spot to (``Plan.escape``); a
+        vehicle still boxed in keeps turning to it (without it, the side chosen anew every
+        frame flipped as the vehicle turned, and it stood still, yawing back and forth)."""
         cfg = self.cfg
         clearance = (dist - cfg.robot_radius) / cfg.sigma
         p = 1.0 / (1.0 + np.exp(np.clip(clearance, -50, 50)))
@@ -183,8 +194,9 @@ class PrimitivePlanner:
             + cfg.w_goal * goal_err / math.pi
         )
         i = int(np.argmin(cost))
+        side = 0
         if free_run[i] <= cfg.stop_at:  # (the flight stops at a free run of stop_at)
-            if free_run.max() > free_run[i]:
+            if free_run.max() > cfg.stop_at if escape else free_run.max() > free_run[i]:
                 # the cheapest arc is blocked within stop_at and the weighted sum cannot tell
                 # the arcs apart (all near the same saturated P): take the longest free run
                 # (ties: the cheapest), which the braking vehicle turns onto
@@ -194,5 +206,6 @@ class PrimitivePlanner:
                 # every arc is blocked within stop_at (they diverge little in the first
                 # metre): the sharpest arc on the less colliding side, on which the stopped
                 # vehicle turns on the spot until an arc clears (else it would stand still)
-                i = 0 if p[0] <= p[-1] else len(p) - 1
-        return Plan(i, float(self.prims.curvature[i]), cost, p, free_run)
+                side = escape or (-1 if p[0] <= p[-1] else 1)
+                i = 0 if side < 0 else len(p) - 1
+        return Plan(i, float(self.prims.curvature[i]), cost, p, free_run, side)
