@@ -344,15 +344,15 @@ def main(args: argparse.Namespace) -> int:
         print("| depth | labels | km / CPU h | km / wall h | CPU ms / frame | render | "
               "perception | map + labels | plan | physics | x CPU (labels off / on) | load |")
         print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-        for k, r in enumerate(rows):
-            base = rows[k - 1] if not r["labels"] else r
-            ratio = r["km_per_cpu_hour"] / base["km_per_cpu_hour"]
-            print(f"| {r['depth_source']} | {'on' if r['labels'] else 'off'} | "
-                  f"{r['km_per_cpu_hour']:.1f} | {r['km_per_wall_hour']:.1f} | "
-                  f"{r['cpu_s'] / r['frames'] * 1e3:.1f} | {r['render_ms']:.1f} | "
-                  f"{r['perception_ms']:.1f} | {r['map_and_labels_ms']:.1f} | "
-                  f"{r['plan_ms']:.1f} | {r['physics_ms']:.1f} | {ratio:.2f} | "
-                  f"{r['load_before']:.1f}-{r['load_after']:.1f} |")
+        for j, row in enumerate(rows):
+            base = rows[j - 1] if not row["labels"] else row
+            ratio = row["km_per_cpu_hour"] / base["km_per_cpu_hour"]
+            print(f"| {row['depth_source']} | {'on' if row['labels'] else 'off'} | "
+                  f"{row['km_per_cpu_hour']:.1f} | {row['km_per_wall_hour']:.1f} | "
+                  f"{row['cpu_s'] / row['frames'] * 1e3:.1f} | {row['render_ms']:.1f} | "
+                  f"{row['perception_ms']:.1f} | {row['map_and_labels_ms']:.1f} | "
+                  f"{row['plan_ms']:.1f} | {row['physics_ms']:.1f} | {ratio:.2f} | "
+                  f"{row['load_before']:.1f}-{row['load_after']:.1f} |")
         if args.json:
             with open(args.json, "w") as fh:
                 json.dump(rows, fh, indent=1)

@@ -348,3 +348,13 @@ def test_label_free_true_depth_flight_renders_depth_only():
             fl.step(lambda f, o: "hover")
     finally:
         fl.close()
+
+
+def test_bench_compare_flies_each_source_with_labels_on_and_off():
+    from bench.bench_forest import compare
+
+    rows = compare(["true"], "good", 0, 0.5, ["forest.length=20", "forest.width=12"])
+    assert [(r["depth_source"], r["labels"]) for r in rows] == [("true", True), ("true", False)]
+    # labels off: no sparse estimator, no colour render
+    assert rows[1]["perception_ms"] < 0.05 < rows[0]["perception_ms"]
+    assert all(r["frames"] == 8 and r["km_per_cpu_hour"] > 0 for r in rows)
