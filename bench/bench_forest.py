@@ -290,6 +290,13 @@ def _depth_picture(path: str, image: np.ndarray, depth: np.ndarray,
     plt.close(fig)
 
 
+def _write_json(path: str, figures: object) -> None:
+    """``--json``: also write the figures to ``path`` (nothing when it is empty)."""
+    if path:
+        with open(path, "w") as fh:
+            json.dump(figures, fh, indent=1)
+
+
 def main(args: argparse.Namespace) -> int:
     import faults
     from sim.forest.constants import CONDITIONS
@@ -305,9 +312,7 @@ def main(args: argparse.Namespace) -> int:
             cells = " | ".join(f"{byv[v]['coverage']:.3f} | {byv[v]['rel_error']:.3f}"
                                for v in ("semidense", "stereo", "sparse"))
             print(f"| {name} | {cells} | {byv['stereo']['frames']} |")
-        if args.json:
-            with open(args.json, "w") as fh:
-                json.dump(dv, fh, indent=1)
+        _write_json(args.json, dv)
         return 0
     if args.label_table:
         conds = args.conditions or list(CONDITIONS)
@@ -320,9 +325,7 @@ def main(args: argparse.Namespace) -> int:
             print(f"| {name} | {r['depth_label_rate']:.2f} | {r['trajectory_label_rate']:.2f} | "
                   f"{r['both_rate']:.2f} | {r['p_traj_given_depth_ok']:.2f} | "
                   f"{r['band_coverage']:.2f} | {r['band_rel_error']:.3f} | {r['frames']} |")
-        if args.json:
-            with open(args.json, "w") as fh:
-                json.dump(lr, fh, indent=1)
+        _write_json(args.json, lr)
         return 0
     if args.failure_table:
         conds = args.conditions or [*CONDITIONS, *(f"fault:{n}" for n in faults.names())]
@@ -334,9 +337,7 @@ def main(args: argparse.Namespace) -> int:
                 f"| {name} | {r['failure_rate']:.2f} | {r['median_rel_error']:.3f} | "
                 f"{r['mean_coverage']:.2f} | {r['frames']} |"
             )
-        if args.json:
-            with open(args.json, "w") as fh:
-                json.dump(res, fh, indent=1)
+        _write_json(args.json, res)
         return 0
     if args.compare is not None:
         rows = compare(args.compare or ["true", "stereo", "semidense"], args.condition,
@@ -353,14 +354,10 @@ def main(args: argparse.Namespace) -> int:
                   f"{row['perception_ms']:.1f} | {row['map_and_labels_ms']:.1f} | "
                   f"{row['plan_ms']:.1f} | {row['physics_ms']:.1f} | {ratio:.2f} | "
                   f"{row['load_before']:.1f}-{row['load_after']:.1f} |")
-        if args.json:
-            with open(args.json, "w") as fh:
-                json.dump(rows, fh, indent=1)
+        _write_json(args.json, rows)
         return 0
     r = throughput(args.condition, args.seed, args.seconds, args.set)
     for k, v in r.items():
         print(f"{k:>18}: {v:.2f}" if isinstance(v, float) else f"{k:>18}: {v}")
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(r, fh, indent=1)
+    _write_json(args.json, r)
     return 0
