@@ -196,7 +196,9 @@ class PrimitivePlanner:
         i = int(np.argmin(cost))
         side = 0
         if free_run[i] <= cfg.stop_at:  # (the flight stops at a free run of stop_at)
-            if free_run.max() > cfg.stop_at if escape else free_run.max() > free_run[i]:
+            # (a vehicle already turning on the spot keeps turning until an arc runs free
+            # beyond stop_at)
+            if free_run.max() > (cfg.stop_at if escape else free_run[i]):
                 # the cheapest arc is blocked within stop_at and the weighted sum cannot tell
                 # the arcs apart (all near the same saturated P): take the longest free run
                 # (ties: the cheapest), which the braking vehicle turns onto
