@@ -206,6 +206,7 @@ CASES: list[tuple[list[str], str] | tuple[list[str], str, bool]] = [
     ([*FLY, "--set", "flight.speed=-1"], "flight.speed=-1.0 is out of range; valid: > 0 m/s"),
     ([*FLY, "--workers", "0"], "--workers must be >= 1"),
     ([*FLY, "--seeds", "3", "3"], "--seeds must be distinct non-negative integers"),
+    ([*FLY, "--policy", "random", "--no-labels"], "maneuvers trigger on the depth-quality label"),
     ([*FLY, "--seeds", "-2"], "--seeds must be distinct non-negative integers"),
     ([*FLY, "--depth", "mono"], "invalid choice: 'mono'"),
     ([*FLY, "--backend", "dask"], "invalid choice: 'dask'"),

@@ -55,6 +55,15 @@ def test_fly_no_labels_switches_every_label_off_and_set_still_wins(tmp_path: Pat
     assert (f["depth_label"], f["trajectory_label"], f["band_quality"]) == (False, False, True)
 
 
+
+def test_fly_refuses_a_policy_without_the_label_before_flying(tmp_path: Path) -> None:
+    from bench.cli import main
+
+    out = tmp_path / "nl"
+    assert main(["fly", "--no-labels", "--policy", "random", "--distance", "2",
+                 "--max-frames", "1", "--no-video", "--out", str(out)]) == 2
+    assert not (out / "config.json").exists()  # refused before the flight wrote anything
+
 def test_an_unknown_scene_is_one_error_everywhere(tmp_path: Path) -> None:
     from bench.commands import view
     from datagen.sample import make_spec

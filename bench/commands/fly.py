@@ -82,6 +82,7 @@ def main(args: argparse.Namespace) -> int:
     from datagen.forest import fly
     from sim.config import apply_overrides
     from sim.forest.config import SimConfig, condition
+    from sim.forest.flight import check_policy
 
     out = output_dir(args.out, "--out")
     if args.seed < 0:
@@ -104,6 +105,7 @@ def main(args: argparse.Namespace) -> int:
         NO_LABELS if args.no_labels else []) + list(args.set)
     cfg = apply_overrides(condition(args.condition, SimConfig()), sets)
     policy = make_policy(args.policy)
+    check_policy(cfg, policy)  # before any flight starts
     args.out = out
     if seeds is not None:
         from datagen.forest_fly import fly_many

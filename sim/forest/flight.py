@@ -74,6 +74,7 @@ __all__ = [
     "Observation",
     "Policy",
     "Snapshot",
+    "check_policy",
     "fixed_policy",
     "random_policy",
 ]
@@ -81,6 +82,17 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 Policy = Callable[["ForestFlight", Observation], str]
+
+
+def check_policy(cfg: SimConfig, policy: Policy | None) -> None:
+    """Raise when ``policy`` cannot fly under ``cfg``: maneuvers trigger on the depth-quality
+    label, so a recovery policy needs ``failure.depth_label`` on."""
+    if policy is not None and not cfg.failure.depth_label:
+        raise InvalidParameterError(
+            "maneuvers trigger on the depth-quality label, which failure.depth_label="
+            "false (or --no-labels) switches off: fly with policy none, or set "
+            "failure.depth_label=true"
+        )
 
 
 class ForestFlight:
@@ -351,11 +363,7 @@ class ForestFlight:
     def step(self, policy: Policy | None, record: bool = True) -> Observation:
         """One frame of flight (a maneuver, when triggered, runs to its end inside)."""
         fl = self.cfg.flight
-        if policy is not None and not self.cfg.failure.depth_label:
-            raise InvalidParameterError(
-                "maneuvers trigger on the depth-quality label, which failure.depth_label="
-                "false switches off: fly with policy none, or set failure.depth_label=true"
-            )
+        check_policy(self.cfg, policy)
         t0 = time.perf_counter()
         obs = self.observe()
         self.stats.observe_ms += (time.perf_counter() - t0) * 1e3
