@@ -100,19 +100,22 @@ def compare(depths: list[str], condition_name: str, seed: int, seconds: float,
     """:func:`throughput` of each depth source with every label on (what the label tables
     fly) and off (what the distance runs fly: only the planner's renders), one after the
     other in this process, with the load average before and after each."""
+    import itertools
     import os
+
+    from tqdm import tqdm
 
     from bench.commands.fly import NO_LABELS
 
     rows = []
-    for d in depths:
-        for labels in (True, False):
-            la = os.getloadavg()[0]
-            r = throughput(condition_name, seed, seconds,
-                           [f"planner.depth_source={d}", *sets, *([] if labels else NO_LABELS)])
-            r.update(labels=labels, load_before=la,  # type: ignore[dict-item]
-                     load_after=os.getloadavg()[0])
-            rows.append(r)
+    runs = list(itertools.product(depths, (True, False)))
+    for d, labels in tqdm(runs, desc="depth x labels", leave=False):
+        la = os.getloadavg()[0]
+        r = throughput(condition_name, seed, seconds,
+                       [f"planner.depth_source={d}", *sets, *([] if labels else NO_LABELS)])
+        r.update(labels=labels, load_before=la,  # type: ignore[dict-item]
+                 load_after=os.getloadavg()[0])
+        rows.append(r)
     return rows
 
 
