@@ -106,6 +106,23 @@ def test_rerun_resumes_without_training(bench_run: tuple[Path, dict[str, Any]]) 
     assert again["datasets"]["noise"]["models"]["paad_frozen"]["val"]["f1"]["mean"] == a
 
 
+def test_rerun_on_other_data_trains_again(bench_run: tuple[Path, dict[str, Any]],
+                                          tmp_path: Path) -> None:
+    """A run directory trained on another file (an older dataset in the same --out) is not
+    reused: is_done checks the recorded data argument as well as the configuration."""
+    from bench.paper1.runner import is_done, plan
+
+    out, doc = bench_run
+    files = {k: Path(v["path"]) for k, v in doc["header"]["datasets"].items()}
+    units = plan(SCALE, files, out / "runs", "cpu", 1)
+    job = units[0][0]
+    assert is_done(job)
+    moved = {k: tmp_path / f"other_{v.name}" for k, v in files.items()}
+    other = plan(SCALE, moved, out / "runs", "cpu", 1)[0][0]
+    assert other.out == job.out and other.config == job.config
+    assert not is_done(other)
+
+
 def test_scales() -> None:
     assert set(SCALES) == {"small", "medium", "full"}
     full = get_scale("full")

@@ -110,16 +110,25 @@ def plan(scale: Scale, files: dict[str, Path], runs: Path, device: str, threads:
 
 
 def is_done(job: Job) -> bool:
-    """The run directory holds results of exactly this configuration."""
+    """The run directory holds results of exactly this configuration, trained on exactly
+    these files (their names carry the config hash, ``bench.paper1.datasets``): results of
+    an older dataset in the same --out are trained again, not reused."""
     p = Path(job.out) / "test_metrics.json"
     q = Path(job.out) / "predictions.npz"
     if not (p.is_file() and q.is_file()):
         return False
     try:
-        done = json.loads(p.read_text()).get("config")
+        done = json.loads(p.read_text())
     except (OSError, ValueError):
         return False
-    return bool(done == json.loads(json.dumps(to_dict(job.config), default=str)))
+    if not isinstance(done, dict) or done.get("data") != data_arg(job.paths):
+        return False
+    return bool(done.get("config") == json.loads(json.dumps(to_dict(job.config), default=str)))
+
+
+def data_arg(paths: tuple[str, ...]) -> str:
+    """The data argument ``learn.train.train`` gets for a job's files (and records)."""
+    return "+".join(paths)
 
 
 _OPEN: dict[tuple[tuple[str, ...], DataConfig], F2FDataset | ConcatF2F] = {}
@@ -149,8 +158,7 @@ def run_unit(chain: list[Job]) -> list[dict[str, Any]]:
             skipped = True
         else:
             ds = _dataset(job.paths, job.config.data)
-            path = "+".join(job.paths)
-            res = train(job.config, path, job.out, progress=False, dataset=ds)
+            res = train(job.config, data_arg(job.paths), job.out, progress=False, dataset=ds)
             skipped = False
         out.append({"dataset": job.dataset, "model": job.model, "fold": job.fold,
                     "seed": job.seed, "out": job.out, "f1": res.get("f1"),
