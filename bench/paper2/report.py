@@ -6,6 +6,7 @@ its uncertainty and the paper's numbers beside."""
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
@@ -30,6 +31,17 @@ def ci(m: dict[str, Any], scale: float = 100.0, digits: int = 1) -> str:
         return "inf" if not math.isfinite(v) else f"{scale * v:.{digits}f}"
 
     return f"{f(m['mean'])} [{f(m['lo'])}, {f(m['hi'])}]"
+
+
+def table(head: Sequence[str], rows: Iterable[Sequence[Any]]) -> list[str]:
+    """A markdown table: the header row, its rule, one line per row (cells as ``str``)."""
+    return (["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+            + ["| " + " | ".join(str(c) for c in r) + " |" for r in rows])
+
+
+def paper_pct(x: float | None) -> str:
+    """The paper's rate beside ours, as a cell ("" where the paper has none)."""
+    return "" if x is None else pct(x) + " %"
 
 
 def header(doc: dict[str, Any]) -> list[str]:
@@ -62,26 +74,21 @@ def introspection(doc: dict[str, Any]) -> list[str]:
              f"{fit['train_forests']} training forests, its fc7 features into a linear SVM, "
              f"Platt-scaled and thresholded (best F1) on {fit['calibration_frames']} frames of "
              f"{fit['calibration_forests']} calibration forests (model "
-             f"`{intro['model_sha256']}`); evaluated once on the held-out flights.", "",
-             "| label | frames | failure rate | precision | recall | ROC-AUC | PR-AUC | "
-             "threshold | onsets | detected | fired before onset | median lead [frames (s)] |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for name, r in ev.items():
-        o, ld = r["overall"], r["lead"]
-        lines.append(
-            f"| {name} | {o['n']} | {pct(o['n_positive'] / max(o['n'], 1))} % | "
-            f"{pct(o['precision'])} | {pct(o['recall'])} | {o['roc_auc']:.3f} | "
-            f"{o['pr_auc']:.3f} | {o['threshold']:.3f} | {ld['onsets']} | {ld['detected']} | "
-            f"{ld['before_onset']} | {ld['median_frames']:.1f} ({ld['median_s']:.2f}) |")
-    lines += ["", "Per condition (held-out frames):", "",
-              "| label | condition | frames | failure rate | precision | recall | ROC-AUC |",
-              "|---|---|---|---|---|---|---|"]
-    for name, r in ev.items():
-        for c, m in r["per_condition"].items():
-            auc = m.get("roc_auc", float("nan"))
-            lines.append(f"| {name} | {c} | {m['n']} | {pct(m['failure_rate'])} % | "
-                         f"{pct(m['precision'])} | {pct(m['recall'])} | "
-                         f"{'-' if auc is None or math.isnan(auc) else f'{auc:.3f}'} |")
+             f"`{intro['model_sha256']}`); evaluated once on the held-out flights.", ""]
+    lines += table(
+        ("label", "frames", "failure rate", "precision", "recall", "ROC-AUC", "PR-AUC",
+         "threshold", "onsets", "detected", "fired before onset", "median lead [frames (s)]"),
+        ((name, o["n"], f"{pct(o['n_positive'] / max(o['n'], 1))} %", pct(o["precision"]),
+          pct(o["recall"]), f"{o['roc_auc']:.3f}", f"{o['pr_auc']:.3f}",
+          f"{o['threshold']:.3f}", ld["onsets"], ld["detected"], ld["before_onset"],
+          f"{ld['median_frames']:.1f} ({ld['median_s']:.2f})")
+         for name, o, ld in ((n, r["overall"], r["lead"]) for n, r in ev.items())))
+    lines += ["", "Per condition (held-out frames):", ""]
+    lines += table(
+        ("label", "condition", "frames", "failure rate", "precision", "recall", "ROC-AUC"),
+        ((name, c, m["n"], f"{pct(m['failure_rate'])} %", pct(m["precision"]),
+          pct(m["recall"]), _auc(m.get("roc_auc", float("nan"))))
+         for name, r in ev.items() for c, m in r["per_condition"].items()))
     labels = list(ev)
     lines += ["", f"Labels in the data: {labels}. The issue's trajectory-labelling label "
               "comes with the forest-flight issue's perception rewrite; "
@@ -91,19 +98,20 @@ def introspection(doc: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _auc(auc: float | None) -> str:
+    return "-" if auc is None or math.isnan(auc) else f"{auc:.3f}"
+
+
 def data_section(doc: dict[str, Any]) -> list[str]:
     c = doc["fig7"]["counts"]
     lines = ["## Counterfactual failures", "",
              "Each failure is an introspection alarm in flight, replayed from the saved state "
              "with all four maneuvers (bit-exact, tested); frames recorded during each maneuver "
              "until recovery or its end, thinned greedily in L1 in the response-feature space "
-             "to 10 % per maneuver (Eq. 1).", "",
-             "| forests | samples | failures | maneuver frames | kept by L1 thinning |",
-             "|---|---|---|---|---|"]
-    for role in ("train", "test"):
-        r = c[role]
-        lines.append(f"| {'training' if role == 'train' else 'held-out'} | {r['samples']} | "
-                     f"{r['failures']} | {r['maneuver_frames']} | {r['kept_frames']} |")
+             "to 10 % per maneuver (Eq. 1).", ""]
+    lines += table(("forests", "samples", "failures", "maneuver frames", "kept by L1 thinning"),
+                   ((name, r["samples"], r["failures"], r["maneuver_frames"], r["kept_frames"])
+                    for name, r in (("training", c["train"]), ("held-out", c["test"]))))
     tot = c["train"]["failures"] + c["test"]["failures"]
     lines += ["", f"{tot} counterfactual failures in total (the issue asks for >= 1,000). "
               "Training, held-out, DAgger and Fig. 8 forests are disjoint (checked: "
@@ -121,48 +129,41 @@ def fig7(doc: dict[str, Any]) -> list[str]:
              "(random: in expectation), 95 % bootstrap CIs over forests. The learned policy is "
              f"`{f7['learned']}`, the candidate with the best forest-grouped cross-validated "
              "recovery on the training failures (chosen before the held-out ones are read). "
-             f"Best constant maneuver (training): `{f7['best_constant']}`.", "",
-             "| policy | recovery [%] (95 % CI) | paper (hand-flown) |", "|---|---|---|"]
-    for n, m, lo, hi in fig7_rows(doc):
-        paper = FIG7["hand_flown"].get(n)
-        lines.append(f"| {LABELS.get(n, n)} | {100 * m:.1f} [{100 * lo:.1f}, {100 * hi:.1f}] | "
-                     f"{pct(paper) + ' %' if paper is not None else ''} |")
+             f"Best constant maneuver (training): `{f7['best_constant']}`.", ""]
+    lines += table(("policy", "recovery [%] (95 % CI)", "paper (hand-flown)"),
+                   ((LABELS.get(n, n), f"{100 * m:.1f} [{100 * lo:.1f}, {100 * hi:.1f}]",
+                     paper_pct(FIG7["hand_flown"].get(n))) for n, m, lo, hi in fig7_rows(doc)))
     lines += ["", "Paired differences on the same held-out failures (percentage points, 95 % "
-              "bootstrap CI):", "", "| difference | mean [95 % CI] | verdict |", "|---|---|---|"]
-    for k, v in f7["paired"].items():
-        verdict = ("learned better" if v["lo"] > 0 else "learned worse" if v["hi"] < 0 else
-                   "not distinguishable")
-        lines.append(f"| {k} | {ci(v)} | {verdict} |")
+              "bootstrap CI):", ""]
+    lines += table(("difference", "mean [95 % CI]", "verdict"),
+                   ((k, ci(v), "learned better" if v["lo"] > 0 else "learned worse"
+                     if v["hi"] < 0 else "not distinguishable") for k, v in f7["paired"].items()))
     gap = f7["paired"]["learned-oracle"]
     lines += ["", f"Distance to the oracle: {100 * gap['mean']:.1f} points "
               f"[{100 * gap['lo']:.1f}, {100 * gap['hi']:.1f}].", "",
-              "Candidates (forest-grouped CV on training failures):", "",
-              "| candidate | C | CV recovery [%] | note |", "|---|---|---|---|"]
-    for n, c in f7["cv"].items():
-        cv = "-" if c["cv_recovery"] < 0 else pct(c["cv_recovery"])
-        note = f"not fitted: {c['error']}" if "error" in c else ""
-        lines.append(f"| {LABELS.get(n, n)} | {c['C']:g} | {cv} | {note} |")
+              "Candidates (forest-grouped CV on training failures):", ""]
+    lines += table(("candidate", "C", "CV recovery [%]", "note"),
+                   ((LABELS.get(n, n), f"{c['C']:g}",
+                     "-" if c["cv_recovery"] < 0 else pct(c["cv_recovery"]),
+                     f"not fitted: {c['error']}" if "error" in c else "")
+                    for n, c in f7["cv"].items()))
     lines += ["", "Recovery by maneuver [%]: training "
               + ", ".join(f"{k} {pct(v)}" for k, v in f7["train_recovery_by_maneuver"].items())
               + "; held-out " + ", ".join(f"{k} {pct(v)}" for k, v in
                                           f7["test_recovery_by_maneuver"].items()) + ".", "",
-              "Per condition (held-out, recovery [%]):", "",
-              "| condition | n | learned | random | best constant | oracle |",
-              "|---|---|---|---|---|---|"]
-    for c, r in f7["per_condition"].items():
-        lines.append(f"| {c} | {r['n']} | {pct(r['learned'])} | {pct(r['random'])} | "
-                     f"{pct(r['best_constant'])} | {pct(r['oracle'])} |")
+              "Per condition (held-out, recovery [%]):", ""]
+    lines += table(("condition", "n", "learned", "random", "best constant", "oracle"),
+                   ((c, r["n"], pct(r["learned"]), pct(r["random"]), pct(r["best_constant"]),
+                     pct(r["oracle"])) for c, r in f7["per_condition"].items()))
     fr = doc["fig8"]["flight_recovery"]
     lines += ["", "## Fig. 7(b): recovery in flight", "",
               "Responses flown in the Fig. 8 flights (a response that fails is followed by "
-              "another, as in the paper), 95 % bootstrap CI over forests.", "",
-              "| system | responses | recovered [%] (95 % CI) | paper (flight) |",
-              "|---|---|---|---|"]
-    for n, r in fr.items():
-        paper = {"learned_response": FIG7["flight"]["learned"],
-                 "random_response": FIG7["flight"]["random"]}.get(n)
-        lines.append(f"| {LABELS.get(n, n)} | {r['n']} | {ci(r)} | "
-                     f"{pct(paper) + ' %' if paper is not None else ''} |")
+              "another, as in the paper), 95 % bootstrap CI over forests.", ""]
+    flown = {"learned_response": FIG7["flight"]["learned"],
+             "random_response": FIG7["flight"]["random"]}
+    lines += table(("system", "responses", "recovered [%] (95 % CI)", "paper (flight)"),
+                   ((LABELS.get(n, n), r["n"], ci(r), paper_pct(flown.get(n)))
+                    for n, r in fr.items()))
     return lines + [""]
 
 
@@ -177,25 +178,24 @@ def fig8(doc: dict[str, Any]) -> list[str]:
              "after a flight's last intervention counts, with no intervention), 95 % "
              "percentile bootstrap over forests (inf: resamples without interventions). "
              "Interventions: a crash, closer than the safety distance to a trunk, or 3 "
-             "successive failed responses.", "",
-             "| system | forests | reached the end | distance [m] | interventions (crash / too "
-             "close / failed responses) | alarms | distance per intervention [m] (95 % CI) | "
-             "paper [m] |", "|---|---|---|---|---|---|---|---|"]
-    for n, r in s.items():
-        est = (f"≥ {r['mean']:.0f} (no intervention)" if r["lower_bound"] else ci(r, 1.0, 0))
-        lines.append(f"| {LABELS.get(n, n)} | {r['n']} | {r['completed']} | "
-                     f"{r['distance']:.0f} | {r['interventions']} ({r['crashes']} / "
-                     f"{r['too_close']} / {r['failed_recoveries']}) | {r['alarms']} | {est} | "
-                     f"{paper.get(n, '')} |")
+             "successive failed responses.", ""]
+    lines += table(
+        ("system", "forests", "reached the end", "distance [m]",
+         "interventions (crash / too close / failed responses)", "alarms",
+         "distance per intervention [m] (95 % CI)", "paper [m]"),
+        ((LABELS.get(n, n), r["n"], r["completed"], f"{r['distance']:.0f}",
+          f"{r['interventions']} ({r['crashes']} / {r['too_close']} / "
+          f"{r['failed_recoveries']})", r["alarms"],
+          f"≥ {r['mean']:.0f} (no intervention)" if r["lower_bound"] else ci(r, 1.0, 0),
+          paper.get(n, "")) for n, r in s.items()))
     lines += ["", f"The paper: {FIG8_TEXT}.", ""]
     pr = doc["fig8"]["paired"]
     if pr:
         lines += ["Paired on the same forests: ratio of distance per intervention, learned "
                   "response over each system (distance / (interventions + 1) per system, so "
                   "that a resample without interventions stays finite), 95 % bootstrap CI "
-                  "over forests:", "", "| ratio | mean [95 % CI] |", "|---|---|"]
-        for k, v in pr.items():
-            lines.append(f"| {k} | {ci(v, 1.0, 2)} |")
+                  "over forests:", ""]
+        lines += table(("ratio", "mean [95 % CI]"), ((k, ci(v, 1.0, 2)) for k, v in pr.items()))
         lines.append("")
     order = sorted(s, key=lambda n: -s[n]["mean"])
     lines += ["Ordering by the estimate: " + " > ".join(LABELS.get(n, n) for n in order) + ".",
@@ -211,18 +211,19 @@ def bandits(doc: dict[str, Any]) -> list[str]:
              "LinUCB and linear Thompson sampling on the trigger frame's response features "
              "(standardized, PCA 16, bias), over the training failures then the held-out ones "
              "in random orders; only the pulled maneuver's outcome is observed. Regret counts "
-             "failures the oracle would have recovered and the bandit did not.", "",
-             "| bandit | stream | final regret vs oracle (5-95 %) | regret vs best constant | "
-             "log-log slope | held-out recovery [%] | uniform random's regret |",
-             "|---|---|---|---|---|---|---|"]
+             "failures the oracle would have recovered and the bandit did not.", ""]
     rr = doc["fig7"]["random_regret_per_step"]
+    rows = []
     for n, r in bd.items():
         m = np.asarray(r["regret_oracle_mean"])
         T = len(m)
         slope = regret_exponent(m, start=min(20, T // 4))
-        lines.append(f"| {LABELS.get(n, n)} | {T} | {m[-1]:.1f} ({r['regret_oracle_lo'][-1]:.1f}"
-                     f"-{r['regret_oracle_hi'][-1]:.1f}) | {r['regret_constant_mean'][-1]:.1f} |"
-                     f" {slope:.2f} | {pct(r['heldout_recovery'])} | {rr * T:.1f} |")
+        rows.append((LABELS.get(n, n), T, f"{m[-1]:.1f} ({r['regret_oracle_lo'][-1]:.1f}-"
+                     f"{r['regret_oracle_hi'][-1]:.1f})", f"{r['regret_constant_mean'][-1]:.1f}",
+                     f"{slope:.2f}", pct(r["heldout_recovery"]), f"{rr * T:.1f}"))
+    lines += table(("bandit", "stream", "final regret vs oracle (5-95 %)",
+                    "regret vs best constant", "log-log slope", "held-out recovery [%]",
+                    "uniform random's regret"), rows)
     return lines + ["", "A slope below 1 is sublinear regret; on the synthetic problem of the "
                     "tests both bandits reach < 0.6.", ""]
 
@@ -233,12 +234,11 @@ def dagger(doc: dict[str, Any]) -> list[str]:
              "Image (thumbnail + optical flow) in, heading change out (15 classes); the expert "
              "is the primitive planner on rendered true depth. Iteration 0 is behaviour "
              "cloning; later iterations fly the learner with probability 1 - 0.5^i per frame "
-             f"and the expert labels every frame ({d['seconds'] / 60:.1f} min).", "",
-             "| iteration | beta | frames so far | interventions while collecting | distance [m] |",
-             "|---|---|---|---|---|"]
-    for h in d["history"]:
-        lines.append(f"| {h['iteration']} | {h['beta']:.2f} | {h['frames']} | "
-                     f"{h['interventions']} | {h['distance']:.0f} |")
+             f"and the expert labels every frame ({d['seconds'] / 60:.1f} min).", ""]
+    lines += table(("iteration", "beta", "frames so far", "interventions while collecting",
+                    "distance [m]"),
+                   ((h["iteration"], f"{h['beta']:.2f}", h["frames"], h["interventions"],
+                     f"{h['distance']:.0f}") for h in d["history"]))
     return lines + [""]
 
 
