@@ -157,6 +157,36 @@ def spatial_input(images: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.moveaxis(images, 3, 1), np.float32) / 255.0
 
 
+class MotionStream:
+    """The online form of the network's inputs: push camera frames one at a time, get the
+    newest frame's (spatial, temporal) inputs, the flow stack built as
+    :func:`temporal_input` builds it for consecutive frames of one segment. ``reset()``
+    at a segment's start (no motion history). Shared by :class:`Introspector` and the
+    reactive controller online (:class:`learn.forest.systems.OnlineReactive`)."""
+
+    def __init__(self, cfg: IntrospectionConfig) -> None:
+        self.cfg = cfg
+        self.last: np.ndarray | None = None  # the previous thumbnail of this segment
+        self.flows: deque[np.ndarray] = deque(maxlen=cfg.flow_frames)  # newest first
+
+    def reset(self) -> None:
+        self.last = None
+        self.flows.clear()
+
+    def push(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(rgb (1, 3, h, w), flow (1, 2 * flow_frames, h/2, w/2)) float32 of the newest
+        frame (RGB, any size); missing history is zero flow."""
+        cfg = self.cfg
+        th = thumbnail(image, cfg)
+        h, w = cfg.height // 2, cfg.width // 2
+        if self.last is not None:
+            self.flows.appendleft(flow(self.last, th))
+        self.last = th
+        stack = list(self.flows) + [np.zeros((2, h, w), np.float32)] * cfg.flow_frames
+        flo = (np.concatenate(stack[: cfg.flow_frames])[None] / 4.0).astype(np.float32)
+        return spatial_input(th[None]), flo
+
+
 # -- the network ---------------------------------------------------------------------------
 def _block(cin: int, cout: int, k: int = 3, stride: int = 1, pool: bool = True) -> nn.Sequential:
     layers: list[nn.Module] = [nn.Conv2d(cin, cout, k, stride, k // 2, bias=False),
@@ -354,29 +384,20 @@ class Introspector:
         self.net, self.scores, self.trigger = net.eval(), scores, trigger
         self.meta = meta or {}
         self.cfg = net.config
-        self.history: deque[np.ndarray] = deque(maxlen=self.cfg.flow_frames + 1)
-        self.flows: deque[np.ndarray] = deque(maxlen=self.cfg.flow_frames)
+        self.stream = MotionStream(self.cfg)
         self.last_features = np.zeros(2 * self.cfg.feat, np.float32)
 
     def reset(self) -> None:
-        self.history.clear()
-        self.flows.clear()
+        self.stream.reset()
 
     @torch.inference_mode()
     def push(self, image: np.ndarray) -> dict[str, float]:
         """Scores {label: failure score} for the newest frame (RGB, any size)."""
-        th = thumbnail(image, self.cfg)
-        h, w = self.cfg.height // 2, self.cfg.width // 2
-        if self.history:
-            self.flows.appendleft(flow(self.history[-1], th))
-        self.history.append(th)
-        stack = list(self.flows) + [np.zeros((2, h, w), np.float32)] * self.cfg.flow_frames
-        flo = np.concatenate(stack[: self.cfg.flow_frames])[None] / 4.0
-        rgb = spatial_input(th[None])
+        rgb, flo = self.stream.push(image)
         threads = torch.get_num_threads()
         torch.set_num_threads(1)
         try:
-            _, f = self.net(torch.from_numpy(rgb), torch.from_numpy(flo.astype(np.float32)))
+            _, f = self.net(torch.from_numpy(rgb), torch.from_numpy(flo))
         finally:
             torch.set_num_threads(threads)
         self.last_features = f.numpy()[0]

@@ -29,7 +29,6 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
@@ -39,7 +38,7 @@ import numpy.typing as npt
 import torch
 
 from f2f.errors import InvalidNameError, InvalidParameterError
-from learn.forest.introspection import Frames, flow, spatial_input, thumbnail
+from learn.forest.introspection import Frames, MotionStream, thumbnail
 from learn.forest.reactive import ReactiveConfig, ReactiveNet, fit_reactive, predict_turn
 from sim.forest.constants import MANEUVERS
 
@@ -86,25 +85,13 @@ class OnlineReactive:
     def __init__(self, net: ReactiveNet) -> None:
         self.net = net.eval()
         self.cfg = net.config.net
-        self.history: deque[np.ndarray] = deque(maxlen=1)
-        self.flows: deque[np.ndarray] = deque(maxlen=self.cfg.flow_frames)
+        self.stream = MotionStream(self.cfg)
 
     def reset(self) -> None:
-        self.history.clear()
-        self.flows.clear()
-
-    def inputs(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        th = thumbnail(image, self.cfg)
-        h, w = self.cfg.height // 2, self.cfg.width // 2
-        if self.history:
-            self.flows.appendleft(flow(self.history[-1], th))
-        self.history.append(th)
-        stack = list(self.flows) + [np.zeros((2, h, w), np.float32)] * self.cfg.flow_frames
-        flo = (np.concatenate(stack[: self.cfg.flow_frames])[None] / 4.0).astype(np.float32)
-        return spatial_input(th[None]), flo
+        self.stream.reset()
 
     def push(self, image: np.ndarray) -> float:
-        rgb, flo = self.inputs(image)
+        rgb, flo = self.stream.push(image)
         threads = torch.get_num_threads()
         torch.set_num_threads(1)
         try:
