@@ -109,6 +109,33 @@ def test_reactive_planner_flies_the_nearest_primitive() -> None:
         np.zeros((0, 3)), np.zeros(3), 0.0, 0.0, 1.5).choice  # free space: straight on
 
 
+def test_the_reactive_system_flies_its_command_and_the_expert_its_plan(
+        forest: tuple[int, Any]) -> None:
+    # The wrapper must replace the planner the flight plans with (the navigator's): a
+    # heading command of 40 deg flies the nearest primitive, and with the expert on, the
+    # flight flies the expert's choice and records its heading change.
+    from datagen.forest_frames import make_flight
+    from learn.forest.systems import reactive_flight
+
+    seed, sit = forest
+    fl = make_flight(sit, seed, 10.0)
+    try:
+        fl.place(fl.clear_spot(0.0, 0.0), 0.0)
+        wrap = reactive_flight(fl)
+        assert fl.nav.planner is wrap
+        step = np.diff(wrap.prims.turn).max()
+        wrap.command = math.radians(40.0)
+        for _ in range(3):
+            prim, _ = fl.fly_frame(fl.observe())
+            assert abs(wrap.prims.turn[prim] - wrap.command) <= step
+        wrap.expert, wrap.use_expert = True, True
+        prim, _ = fl.fly_frame(fl.observe())
+        assert wrap.expert_turn == wrap.prims.turn[prim]
+        assert abs(wrap.prims.turn[prim] - wrap.command) > step  # not the command
+    finally:
+        fl.close()
+
+
 def test_dagger_collects_expert_labels_and_refits(forest: tuple[int, Any]) -> None:
     from bench.paper2.pipeline import reactive_config
 

@@ -20,8 +20,8 @@ successive failed recoveries; after one the vehicle is put back on a clear spot 
 * ``random_response`` -- introspection and a uniformly drawn maneuver (Fig. 7b's baseline).
 
 Only public methods of :class:`~sim.forest.flight.ForestFlight` are called, plus the
-post-maneuver resume that ``ForestFlight.step`` does (:func:`_resume`) and the planner
-object, which the reactive system replaces by its network (:class:`ReactivePlanner`).
+post-maneuver resume that ``ForestFlight.step`` does (:func:`_resume`) and the navigator's
+planner, which the reactive system replaces by its network (:func:`reactive_flight`).
 """
 
 from __future__ import annotations
@@ -101,36 +101,62 @@ class OnlineReactive:
 
 
 class ReactivePlanner:
-    """Stands in for the flight's primitive planner: flies the primitive nearest to the
-    heading change ``command`` (set each frame), ignoring obstacle points. With
-    ``expert`` set, the real planner is also asked (on whatever points the flight passes,
-    true depth in the DAgger flights) and its heading change kept in ``expert_turn``;
-    ``use_expert`` then flies the expert's choice instead."""
+    """Stands in for the primitive planner of a flight's navigator (``fl.nav.planner``, the
+    one the flight plans with): flies the primitive nearest to the heading change
+    ``command`` (set each frame), ignoring the obstacle map (no braking: every arc's free
+    run is infinite). With ``expert`` set, the real planner is also asked (on the field the
+    navigator passes, the map of rendered true depth in the DAgger flights) and its heading
+    change kept in ``expert_turn``; ``use_expert`` then flies the expert's choice instead.
+    :func:`reactive_flight` installs it."""
 
     def __init__(self, planner: Any) -> None:
         self.inner = planner
         self.prims = planner.prims
+        self.arc = planner.arc
         self.command = 0.0
         self.expert = False
         self.use_expert = False
         self.expert_turn = 0.0
 
+    def plan_field(self, field: np.ndarray, x0: float, y0: float, res: float,
+                   pos: np.ndarray, heading: float, goal_heading: float,
+                   escape: int = 0) -> Any:
+        """:meth:`sim.forest.planner.PrimitivePlanner.plan_field`'s interface."""
+        return self._choose(lambda: self.inner.plan_field(field, x0, y0, res, pos, heading,
+                                                          goal_heading, escape))
+
     def plan(self, points_world: np.ndarray, pos: np.ndarray, heading: float,
              goal_heading: float, altitude: float) -> Any:
-        n = len(self.prims.turn)
+        """:meth:`sim.forest.planner.PrimitivePlanner.plan`'s interface (obstacle points)."""
+        return self._choose(lambda: self.inner.plan(points_world, pos, heading, goal_heading,
+                                                    altitude))
+
+    def _choose(self, expert: Callable[[], Any]) -> Any:
         if self.expert:
-            p = self.inner.plan(points_world, pos, heading, goal_heading, altitude)
+            p = expert()
             self.expert_turn = float(self.prims.turn[p.choice])
             if self.use_expert:
                 return p
         i = int(np.argmin(np.abs(self.prims.turn - self.command)))
-        return _plan(i, self.prims, n)
+        return _plan(i, self.prims, len(self.prims.turn))
 
 
 def _plan(i: int, prims: Any, n: int) -> Any:
     from sim.forest.planner import Plan
 
-    return Plan(i, float(prims.curvature[i]), np.zeros(n), np.zeros(n))
+    return Plan(i, float(prims.curvature[i]), np.zeros(n), np.zeros(n),
+                free_run=np.full(n, math.inf))
+
+
+def reactive_flight(fl: Any) -> ReactivePlanner:
+    """Make flight ``fl`` fly a :class:`ReactivePlanner` (returned; set its ``command``
+    each frame): it replaces the navigator's planner, and the navigator's cap on the speed
+    into the unobserved cone is off (a reactive controller has no map; the map is still
+    fused, for the expert)."""
+    wrap = ReactivePlanner(fl.nav.planner)
+    fl.nav.planner = wrap
+    fl.nav.cone = False
+    return wrap
 
 
 # -- responses -----------------------------------------------------------------------------
@@ -234,8 +260,7 @@ def fly_system(system: str, situation: Any, seed: int, route: float, max_seconds
     fl = make_flight(situation, seed, route)
     det = parts.detector if system in RESPONDING else None
     ctrl = OnlineReactive(parts.reactive) if system == "reactive" else None  # type: ignore[arg-type]
-    if ctrl is not None:
-        fl.planner = ReactivePlanner(fl.planner)
+    wrap = reactive_flight(fl) if ctrl is not None else None
     choose = _chooser(system, parts)
     responses: list[tuple[str, bool]] = []
     alarms = 0
@@ -260,8 +285,8 @@ def fly_system(system: str, situation: Any, seed: int, route: float, max_seconds
                     det.reset()
                     streak, since = 0, 0
                     continue
-            if ctrl is not None:
-                fl.planner.command = ctrl.push(obs.image)
+            if ctrl is not None and wrap is not None:
+                wrap.command = ctrl.push(obs.image)
             fl.fly_frame(obs)
             event = "crash" if fl.crashed() else "too_close" if fl.too_close() else ""
             if event:
@@ -338,9 +363,8 @@ def dagger_reactive(situations: list[tuple[int, Any]], seconds: float, iteration
             pl = dataclasses.replace(sit.cfg.planner, depth_source="true")
             sit_t = dataclasses.replace(sit, cfg=dataclasses.replace(sit.cfg, planner=pl))
             fl = make_flight(sit_t, s, seconds * sit.cfg.flight.speed + 20.0)
-            wrap = ReactivePlanner(fl.planner)
+            wrap = reactive_flight(fl)
             wrap.expert = True
-            fl.planner = wrap
             try:
                 fl.place(fl.clear_spot(0.0, 0.0), 0.0)
                 if ctrl is not None:
