@@ -14,6 +14,13 @@ alarm on ``trigger_frames`` successive frames (a sample with no alarm within
 (:class:`Detector`: the introspection network, built by the caller, since ``datagen``
 does not import ``learn``); without one the ground-truth label triggers.
 
+With a detector and a planner flying on a depth map (the semidense and stereo sources),
+the flight to the alarm is flown without ground-truth labels (no true-depth render where
+nothing else needs it, no depth-quality label): only the ``window`` frames stored need
+them, and they are made at the alarm from the saved pose and depth map, the same labels
+as a labelled flight's (tested). A sample without an alarm is a whole flight, and most
+of a collection's cost.
+
 Recorded per maneuver: every probe frame from the end of the first hover until recovery or
 the maneuver's end (thumbnails, ground-truth labels, detector features), whether and when
 it recovered, and a mask of the frames kept by greedy L1 thinning (Eq. 1, 10 %) in the
@@ -33,7 +40,7 @@ import numpy as np
 
 from datagen import forest_layout as FL
 from datagen.forest_conditions import draw
-from datagen.forest_frames import labels_of, make_flight, thumbnail
+from datagen.forest_frames import label_row, labels_of, make_flight, thumbnail
 from datagen.forest_layout import LABELS, FailuresConfig, probes_per_maneuver
 from sim.forest.config import SimConfig
 from sim.forest.constants import MANEUVERS
@@ -113,10 +120,13 @@ class _GroundTruth:
 
 
 def collect_failure(seed: int, index: int, fc: FailuresConfig, base: SimConfig,
-                    detector: Detector | None = None) -> dict[str, Any]:
+                    detector: Detector | None = None,
+                    label_later: bool = True) -> dict[str, Any]:
     """The row of one failure (module doc). Streams of ``seed``: situation
     ``default_rng([seed, 5])``, start and delay ``[seed, 6]``, executed maneuver
-    ``[seed, 7]``; forest and flight ``seed``."""
+    ``[seed, 7]``; forest and flight ``seed``. ``label_later`` False labels every flight
+    frame as it is flown (the same row; 61 instead of 43 ms CPU per flight frame, measured
+    in docs/paper2.md; for the test that says so)."""
     t0 = time.perf_counter()
     sit = draw(fc.mixture, np.random.default_rng([seed, 5]), base)
     cfg = sit.cfg
@@ -145,18 +155,23 @@ def collect_failure(seed: int, index: int, fc: FailuresConfig, base: SimConfig,
         FL.FLIGHT_S: np.float32(0.0), FL.TRIGGER_POSE: np.zeros(4, np.float32),
         FL.SEED: np.int64(seed), FL.SAMPLE_INDEX: np.int64(index),
     }
-    fl = make_flight(sit, seed, start_x + fc.route)
+    # Flown label-free to the alarm when a detector triggers and the planner's depth is a
+    # map (semidense, stereo): only the window's frames need labels, made at the alarm
+    # (_WindowLabels), bit-identical to labelling every frame.
+    later = label_later and not gt and cfg.planner.depth_source in ("semidense", "stereo")
+    fl = make_flight(sit, seed, start_x + fc.route, depth_label=not later)
     try:
         fl.place(fl.clear_spot(start_x, 0.0), 0.0)
         det.reset()
-        window: deque[tuple[np.ndarray, float, np.ndarray, np.ndarray]] = deque(maxlen=W)
+        window: deque[tuple[np.ndarray, float, Any, np.ndarray]] = deque(maxlen=W)
+        labeller = _WindowLabels(fl) if later else None
         eligible = cfg.flight.warmup_frames + int(round(delay * cfg.camera.fps))
         streak, since, found = 0, 0, False
         frames = int(round(fc.max_seconds * cfg.camera.fps))
         for k in range(frames):
             obs = fl.observe()
             fl.monitor(obs.label)
-            lab = labels_of(obs)
+            lab: Any = labels_of(obs) if labeller is None else labeller.keep(fl, obs)
             if gt:
                 det.label = float(lab[0])
             score = float(det.push(obs.image))
@@ -177,11 +192,50 @@ def collect_failure(seed: int, index: int, fc: FailuresConfig, base: SimConfig,
                 window.clear()
                 streak, since = 0, 0
         if found:
+            if labeller is not None:
+                window = deque(((th, sc, labeller.label(lab), f) for th, sc, lab, f in window),
+                               maxlen=W)
             _fill_failure(row, fl, det, window, fc, P)
     finally:
         fl.close()
     row[FL.TIME_SAMPLE] = np.float64(time.perf_counter() - t0)
     return row
+
+
+class _WindowLabels:
+    """Ground-truth labels of a label-free flight's frames, made only for the frames kept.
+
+    :meth:`keep` saves what a frame's depth-quality label needs (the vehicle's pose, the
+    planner's depth map, the rendered true depth if the frame had it, e.g. for glare);
+    :meth:`label` renders the true depth at that pose in a scratch ``MjData`` when the
+    frame did not and labels the map as :func:`sim.forest.observation.observe` would
+    have (:func:`sim.forest.observation.map_label`, the same function): rendering is a
+    pure function of the pose, so the labels are the ones of a labelled flight."""
+
+    def __init__(self, fl: Any) -> None:
+        from sim._mujoco import mujoco
+
+        self.fl = fl
+        self.scratch = mujoco.MjData(fl.model)
+
+    def keep(self, fl: Any, obs: Any) -> tuple[np.ndarray, np.ndarray, Any, np.ndarray | None]:
+        depth = obs.depth if obs.depth.size else None
+        return fl.data.qpos.copy(), obs.est_depth, obs.pose, depth
+
+    def label(self, kept: tuple[np.ndarray, np.ndarray, Any, np.ndarray | None]) -> np.ndarray:
+        from sim._mujoco import mujoco
+        from sim.forest.observation import map_label
+
+        qpos, est_depth, pose, depth = kept
+        fl = self.fl
+        if depth is None:
+            d = self.scratch
+            d.qpos[:] = qpos
+            mujoco.mj_kinematics(fl.model, d)
+            mujoco.mj_camlight(fl.model, d)
+            _, depth, _, _ = fl.images.render(d, rgb=False, depth=True)
+        _, lab = map_label(est_depth, depth, pose, fl.images.camera.K, fl.cfg.failure)
+        return label_row(lab)
 
 
 def _fill_failure(row: dict[str, Any], fl: Any, det: Any, window: deque[Any],

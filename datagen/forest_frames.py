@@ -9,6 +9,7 @@ segment starts after each intervention: no motion history across a reset).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from typing import Any
@@ -24,7 +25,12 @@ from sim.forest.config import SimConfig
 
 def labels_of(obs: Any) -> np.ndarray:
     """(len(LABELS),) int8 ground-truth failure labels of one observation (1 failed)."""
-    return np.array([int(bool(obs.label.failed))], np.int8)
+    return label_row(obs.label)
+
+
+def label_row(depth_label: Any) -> np.ndarray:
+    """(len(LABELS),) int8 row of a frame's depth-quality label (1 failed)."""
+    return np.array([int(bool(depth_label.failed))], np.int8)
 
 
 def thumbnail(image: np.ndarray, height: int, width: int) -> np.ndarray:
@@ -32,10 +38,27 @@ def thumbnail(image: np.ndarray, height: int, width: int) -> np.ndarray:
     return cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA)
 
 
-def make_flight(situation: Situation, seed: int, distance: float) -> Any:
+def measured(cfg: SimConfig, depth_label: bool = True) -> SimConfig:
+    """``cfg`` measuring only what the forest datasets store: the band depth quality is
+    never stored and the trajectory label only when it is one of :data:`LABELS`, so both
+    are switched off (they only measure: the flight is the same frame for frame, cheaper:
+    no second obstacle map fused and planned on, no band mask). ``depth_label`` False
+    switches the depth-quality label off too (and the depth render where nothing else
+    needs it); a collector that does so labels the frames it stores afterwards
+    (:func:`datagen.forest_failures.collect_failure`)."""
+    fc = dataclasses.replace(cfg.failure, band_quality=False,
+                             trajectory_label="trajectory" in LABELS,
+                             depth_label=cfg.failure.depth_label and depth_label)
+    return dataclasses.replace(cfg, failure=fc)
+
+
+def make_flight(situation: Situation, seed: int, distance: float,
+                depth_label: bool = True) -> Any:
+    """The flight of ``situation`` in forest ``seed``, measuring what the datasets store
+    (:func:`measured`)."""
     from sim.forest.flight import ForestFlight
 
-    return ForestFlight(situation.cfg, seed=seed, distance=distance,
+    return ForestFlight(measured(situation.cfg, depth_label), seed=seed, distance=distance,
                         frame_transform=situation.frame_transform(seed))
 
 

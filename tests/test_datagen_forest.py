@@ -102,6 +102,48 @@ def test_failure_sample_row_matches_its_columns_and_reproduces() -> None:
             assert np.array_equal(np.asarray(row[c.name]), np.asarray(again[c.name])), c.name
 
 
+class _AlarmAfter:
+    """A deterministic detector (the Detector protocol): alarms from the 2nd frame of a
+    segment on; features from the image, so the rows carry what it saw."""
+
+    feature_dim, response_dim = 2, 3
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.last_features = np.zeros(2, np.float32)
+
+    def reset(self) -> None:
+        self.n = 0
+
+    def push(self, image: np.ndarray) -> float:
+        self.n += 1
+        self.last_features = np.array([image.mean(), self.n], np.float32)
+        return float(image.mean()) / 255.0
+
+    def alarm(self, score: float) -> bool:
+        return self.n >= 2
+
+    def response_features(self, th: np.ndarray) -> np.ndarray:
+        return th.reshape(len(th), -1)[:, :3].astype(np.float32)
+
+
+@pytest.mark.parametrize("family", ["glare", "textureless"])
+def test_a_label_free_flight_to_the_alarm_stores_the_labels_of_a_labelled_one(family) -> None:
+    # The collector flies to the alarm without labels and labels the stored window at the
+    # alarm (re-rendering true depth unless the frame had it, as glare frames do): every
+    # stored byte equals the row of a flight labelled frame by frame.
+    base = dataclasses.replace(BASE, planner=PlannerConfig(depth_source="semidense"))
+    fc = FailuresConfig(max_seconds=3.0, delay=(0.4, 0.6), route=40.0)
+    seed = next(s for s in range(100)
+                if draw(fc.mixture, np.random.default_rng([s, 5]), base).family == family)
+    later = collect_failure(seed, 0, fc, base, _AlarmAfter())
+    every = collect_failure(seed, 0, fc, base, _AlarmAfter(), label_later=False)
+    assert later["has_failure"] and later["trigger_valid"].all()
+    for c in failure_columns(fc, base, 2, 3):
+        if c.deterministic:
+            assert np.array_equal(np.asarray(later[c.name]), np.asarray(every[c.name])), c.name
+
+
 def test_frame_row_rounds_and_leaves_cells_empty_where_a_field_does_not_apply() -> None:
     from datagen.forest import FRAME_COLUMNS, frame_row
     from sim.forest.failure import FailureLabel

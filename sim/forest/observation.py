@@ -57,6 +57,15 @@ def render_needs(cfg: SimConfig, nav: Navigator | None, video: bool = False) -> 
 UNLABELLED = F.FailureLabel(False, float("nan"), float("nan"), 0, "")  # depth_label off
 
 
+def map_label(est_depth: np.ndarray, depth: np.ndarray, pose: CameraPose, K: np.ndarray,
+              cfg: FailureConfig) -> tuple[DepthEstimate, F.FailureLabel]:
+    """The depth-quality label of a dense depth map (the semidense and stereo sources'
+    estimate, (h, w) [m], NaN where none) against the true z-depth ``depth`` seen from
+    ``pose``: (the map as an estimate, its label), as :func:`observe` labels a frame."""
+    est = map_as_estimate(est_depth, pose, K)
+    return est, F.label(est, depth, cfg)
+
+
 def observe(
     model: mujoco.MjModel,
     data: mujoco.MjData,
@@ -110,8 +119,7 @@ def observe(
         lab = F.label(est, depth, cfg)
     else:
         assert est_depth is not None
-        est = map_as_estimate(est_depth, pose, images.camera.K)
-        lab = F.label(est, depth, cfg)
+        est, lab = map_label(est_depth, depth, pose, images.camera.K, cfg)
     q = None
     if cfg.band_quality:
         if nav.source == "true":
