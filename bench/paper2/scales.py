@@ -2,10 +2,15 @@
 
 - ``small``: a smoke run, <= 15 min on 2 CPU cores: every step of the pipeline on a few
   forests with short maneuvers; its numbers say nothing about the methods.
-- ``full``: the issue's protocol: >= 1,000 counterfactual failures (training and held-out
-  forests disjoint), the paper's maneuvers (1 s hover, 5 s, 1 s hover; recovery judged every
-  4th frame), Fig. 8 on 24 held-out forests of 150 m. Hours on 2 CPU cores
-  (docs/forest.md gives the run time); resumable, every dataset reused by its job key.
+- ``full``: the issue's protocol: 1,200 failure samples for >= 1,000 counterfactual
+  failures (training and held-out forests disjoint), the paper's maneuvers (1 s hover, 5 s,
+  1 s hover; recovery judged every 4th frame), Fig. 8 on 24 held-out forests of 150 m;
+  resumable, every dataset reused by its job key. Cost, from CPU time measured per unit on
+  this 2-core machine (docs/paper2.md, 2026-12-24): ~48,000 CPU-s (~6.7 h on 2 quiet
+  cores) if the trained introspection model alarms in half the samples, ~38,000 at 90 %;
+  half of it the failures (an alarmed sample ~9 s, a sample without an alarm 31 s: it flies
+  all of ``fail_max_seconds``), half Fig. 8's flights (~21,000 s). The 1,200 samples give
+  >= 1,000 failures only if >= 83 % alarm; the alarm rate is not measured yet.
 
 Job seeds (never tuned on): introspection frames 1601 (training) / 1602 (held out);
 failures ``1610 + j`` (training chunk j) / ``1660 + j`` (held-out chunk j); DAgger's forests
