@@ -6,11 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import faults
 from sim.config import apply_overrides
 from sim.panda.appearance import active
 from sim.panda.config import PandaConfig, profile_overrides
 from sim.panda.episode import PandaSim
-from sim.panda.perception import detect
+from sim.panda.perception import PerceptionResult, detect
+from sim.panda.scene import Layout
 
 
 @pytest.fixture(scope="module")
@@ -74,3 +76,47 @@ def test_contours_find_every_object_on_clean_images(paper: PandaSim) -> None:
 def test_grip_force_sets_the_finger_servos() -> None:
     sim = PandaSim(apply_overrides(PandaConfig(), ("executor.grip_force=7.5",)))
     assert np.allclose(sim.model.actuator_forcerange[sim.executor.finger_act], [-7.5, 7.5])
+
+
+def _detect(sim: PandaSim, seed: int, cfg: PandaConfig, k: int = 0,
+            ) -> tuple[Layout, PerceptionResult]:
+    lay, target = sim.reset(seed)
+    d = sim.data
+    img = sim.appearance.sensor(sim.cameras.wrist_rgb(d), sim._look)
+    if k:
+        img = faults.make_transform("blur", k=k)(img, np.random.default_rng([seed, 1]))
+    res = detect(img, sim.cameras.wrist_depth(d), sim.cameras.K, sim.cameras.wrist_pose(d),
+                 cfg.perception, cfg.scene)
+    return lay, res
+
+
+def test_retry_keeps_a_blurred_cube_at_a_lower_saturation_bound(paper: PandaSim) -> None:
+    # Seed 0, K 70: the blue cube's saturation (~120 at its centre) is under s_min 140, so
+    # the first pass misses it; the retry at s >= 100 finds it, centred, as a rounded blob.
+    off = paper.config
+    on = apply_overrides(off, ("perception.retry_s_min=100",))
+    lay, res_off = _detect(paper, 0, off, k=70)
+    _, res_on = _detect(paper, 0, on, k=70)
+    j = lay.colors.index("blue")
+    det_off, det_on = res_off.detections["blue"], res_on.detections["blue"]
+    assert det_off is not None and not np.all(np.isfinite(det_off.cube_xyz))
+    assert det_on is not None and np.all(np.isfinite(det_on.cube_xyz))
+    assert np.linalg.norm(det_on.cube_xyz[:2] - lay.cube_xy[j]) < 0.008
+    assert np.allclose(det_on.cylinder_xyz, det_off.cylinder_xyz)  # the kept role is kept
+    assert "low confidence" in res_on.reasons["blue_cube"]
+    # The retry's blob joins the color's mask (the masked image shows what was used).
+    assert res_on.color_masks["blue"].sum() > res_off.color_masks["blue"].sum()
+    assert np.all(res_on.color_masks["blue"] >= res_off.color_masks["blue"])
+
+
+def test_retry_changes_nothing_when_every_role_is_found(paper: PandaSim) -> None:
+    on = apply_overrides(paper.config, ("perception.retry_s_min=100",))
+    for seed in range(3):
+        _, a = _detect(paper, seed, paper.config)
+        _, b = _detect(paper, seed, on)
+        for color, det in a.detections.items():
+            other = b.detections[color]
+            assert det is not None and other is not None
+            assert np.array_equal(det.cube_xyz, other.cube_xyz), (seed, color)
+            assert np.array_equal(det.cylinder_xyz, other.cylinder_xyz), (seed, color)
+            assert np.array_equal(a.color_masks[color], b.color_masks[color])

@@ -173,10 +173,19 @@ class PerceptionConfig(Checked):
     # [px] blob_centroid: smallest connected blob that counts as an object
     min_blob_px: int = 30
     blob_connectivity: int = 8  # [-] blob_centroid: pixel connectivity of blobs (4 or 8)
+    # [0..255] contours: a color whose cube or cylinder the mask at s_min misses is searched
+    # again, once, in its mask at this lower saturation bound (the same contour and role
+    # rule); the retry fills only the missed roles, and its contour's pixels join the color's
+    # mask. A low-confidence estimate as a detector that relaxes its thresholds before giving
+    # up keeps it: a blurred cube whose saturation fell under s_min is found, enlarged and
+    # rounded, at a lower bound. 0: off; no retry either unless retry_s_min < s_min (it is
+    # not checked against s_min, so overrides may set the two in either order).
+    retry_s_min: int = 0
 
     RANGES: ClassVar[dict[str, Range]] = {
         "hue": between(0, 179, "(OpenCV hue)"), "s_min": between(0, 255),
         "v_min": between(0, 255), "median_px": between(0, 255, "px"),
+        "retry_s_min": between(0, 255),
         "height_tol": positive("m"), "min_fill": FRACTION, "max_aspect": at_least(1.0),
     }
 

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -152,6 +152,7 @@ class _Frame:
     cfg: PerceptionConfig
     scene: SceneConfig
     faces: Callable[[], np.ndarray]  # components of the cube-height band (lazy)
+    hsv: np.ndarray  # (H, W, 3) uint8 HSV of the detection image (after the median, if any)
 
     def backproject(self, px: np.ndarray) -> np.ndarray:
         """World points (n, 3) [m] of pixels (n, 2) [(u, v)] at the clean depth."""
@@ -221,15 +222,18 @@ def _detect_blob_centroid(
     )
 
 
-def _detect_contours(
+_Cand = tuple[np.ndarray, np.ndarray, np.ndarray, float, int]  # contour, uv, xyz, extent, area
+
+
+def _contour_roles(
     on: np.ndarray, fr: _Frame, color: str, reasons: dict[str, str]
-) -> Detection | None:
-    """The paper's detector for one color mask (``method="contours"``, see the config)."""
+) -> tuple[_Cand | None, _Cand | None]:
+    """The contours of one color mask taken for its cube and its cylinder (None: missed)."""
     cfg, scene, depth = fr.cfg, fr.scene, fr.depth
     found, _ = cv2.findContours(on.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     h_img, w_img = on.shape
     f = float(fr.K[0, 0])
-    cands: list[tuple[np.ndarray, np.ndarray, np.ndarray, float, int]] = []
+    cands: list[_Cand] = []
     for c in found:
         area = cv2.contourArea(c)
         m = cv2.moments(c)
@@ -245,38 +249,95 @@ def _detect_contours(
     if not cands:
         why = f"no contour of >= {cfg.min_blob_px} px in the color mask"
         reasons[f"{color}_cube"] = reasons[f"{color}_cylinder"] = why
-        return None
+        return None, None
     ext = np.array([x[3] for x in cands])
     fit_cube = np.abs(np.log(np.maximum(ext, 1e-4) / scene.cube_size))
     fit_cyl = np.abs(np.log(np.maximum(ext, 1e-4) / (2 * scene.cylinder_radius)))
-    i_cube = i_cyl = -1
     if len(cands) == 1:
         if fit_cube[0] <= fit_cyl[0]:
-            i_cube = 0
             reasons[f"{color}_cylinder"] = "one contour, cube-sized: no cylinder"
-        else:
-            i_cyl = 0
-            reasons[f"{color}_cube"] = "one contour, cylinder-sized: no cube"
-    else:
-        cost = fit_cube[:, None] + fit_cyl[None, :]
-        np.fill_diagonal(cost, np.inf)
-        i_cube, i_cyl = (int(v) for v in np.unravel_index(int(np.argmin(cost)), cost.shape))
+            return cands[0], None
+        reasons[f"{color}_cube"] = "one contour, cylinder-sized: no cube"
+        return None, cands[0]
+    cost = fit_cube[:, None] + fit_cyl[None, :]
+    np.fill_diagonal(cost, np.inf)
+    i_cube, i_cyl = (int(v) for v in np.unravel_index(int(np.argmin(cost)), cost.shape))
+    return cands[i_cube], cands[i_cyl]
+
+
+def _contour_detection(
+    on: np.ndarray, fr: _Frame, color: str, cube: _Cand | None, cyl: _Cand | None
+) -> Detection | None:
+    """The Detection of a color from the contours taken for its cube and cylinder."""
+    if cube is None and cyl is None:
+        return None
     cube_px, cube_xyz, cube_yaw, cube_area = _NAN2.copy(), _NAN3.copy(), float("nan"), 0
     cyl_px, cyl_xyz, cyl_area = _NAN2.copy(), _NAN3.copy(), 0
-    if i_cube >= 0:
-        c, cube_px, cube_xyz, _, cube_area = cands[i_cube]
+    if cube is not None:
+        c, cube_px, cube_xyz, _, cube_area = cube
         blob_mask = np.zeros(on.shape, np.uint8)
         cv2.drawContours(blob_mask, [c], -1, 1, thickness=-1)
         vs, us = np.nonzero(blob_mask & on.astype(np.uint8))
         blob = np.stack([us, vs], axis=1)
         cube_yaw = fr.cube_yaw(blob, fr.backproject(blob))
-    if i_cyl >= 0:
-        _, cyl_px, cyl_xyz, _, cyl_area = cands[i_cyl]
+    if cyl is not None:
+        _, cyl_px, cyl_xyz, _, cyl_area = cyl
     return Detection(
         color=color, cube_px=np.asarray(cube_px, dtype=np.float64), cube_xyz=cube_xyz,
         cube_yaw=cube_yaw, cylinder_px=np.asarray(cyl_px, dtype=np.float64),
         cylinder_xyz=cyl_xyz, cube_area_px=cube_area, cylinder_area_px=cyl_area,
     )
+
+
+def _inside(cand: _Cand, other: _Cand | None) -> bool:
+    """True when ``other``'s image point lies in or on ``cand``'s contour."""
+    if other is None:
+        return False
+    u, v = (float(x) for x in other[1])
+    return cv2.pointPolygonTest(cand[0], (u, v), False) >= 0
+
+
+def _detect_contours(
+    on: np.ndarray, fr: _Frame, color: str, reasons: dict[str, str]
+) -> tuple[Detection | None, np.ndarray]:
+    """The paper's detector for one color mask (``method="contours"``, see the config).
+
+    Contours at ``s_min``; with ``retry_s_min`` a missed role is retried once below it.
+
+    The retry runs the same contour and role rule on the color's mask at the lower bound
+    and fills only the roles the first pass missed; a filled contour that contains the kept
+    role's image point (the same object, grown) is refused. Returns the detection and the
+    color's mask: the first pass's, with the filled contour's retry pixels added.
+    """
+    cfg = fr.cfg
+    cube, cyl = _contour_roles(on, fr, color, reasons)
+    if (cube is not None and cyl is not None) or not 0 < cfg.retry_s_min < cfg.s_min:
+        return _contour_detection(on, fr, color, cube, cyl), on
+    low = hsv_mask(fr.hsv, dict(cfg.hue)[color], replace(cfg, s_min=cfg.retry_s_min)) > 0
+    low_reasons: dict[str, str] = {}
+    r_cube, r_cyl = _contour_roles(low, fr, color, low_reasons)
+    out = on.copy()
+    filled: list[tuple[str, _Cand]] = []
+    if cube is None and r_cube is not None and not _inside(r_cube, cyl):
+        cube = r_cube
+        filled.append(("cube", r_cube))
+    if cyl is None and r_cyl is not None and not _inside(r_cyl, cube):
+        cyl = r_cyl
+        filled.append(("cylinder", r_cyl))
+    for role, cand in filled:
+        region = np.zeros(on.shape, np.uint8)
+        cv2.drawContours(region, [cand[0]], -1, 1, thickness=-1)
+        out |= (region > 0) & low
+        reasons[f"{color}_{role}"] = (
+            f"missed at s >= {cfg.s_min}; found at the retry's s >= {cfg.retry_s_min} "
+            "(low confidence)"
+        )
+    for role in ("cube", "cylinder"):
+        key = f"{color}_{role}"
+        if (cube if role == "cube" else cyl) is None and key in low_reasons:
+            reasons[key] = f"{reasons.get(key, '')}; retry at s >= {cfg.retry_s_min}: " \
+                f"{low_reasons[key]}".lstrip("; ")
+    return _contour_detection(out, fr, color, cube, cyl), out
 
 
 def detect(
@@ -298,8 +359,8 @@ def detect(
     def faces() -> np.ndarray:  # components of the cube-height band, computed on first use
         return np.asarray(cv2.connectedComponents(cube_band.astype(np.uint8), connectivity=8)[1])
 
-    fr = _Frame(depth, height, K, world_T_cam, cfg, scene, faces)
-    per_color = {"blob_centroid": _detect_blob_centroid, "contours": _detect_contours}
+    fr = _Frame(depth, height, K, world_T_cam, cfg, scene, faces, hsv)
+    per_color = {"blob_centroid": _detect_blob_centroid}
     masks: dict[str, np.ndarray] = {}
     dets: dict[str, Detection | None] = {}
     reasons: dict[str, str] = {}
@@ -307,6 +368,9 @@ def detect(
         m = hsv_mask(hsv, hue, cfg)
         on = m > 0
         masks[color] = on
+        if cfg.method == "contours":
+            dets[color], masks[color] = _detect_contours(on, fr, color, reasons)
+            continue
         if cfg.method in per_color:
             dets[color] = per_color[cfg.method](on, fr, color, reasons)
             continue
