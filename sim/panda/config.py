@@ -373,6 +373,11 @@ PROFILES: dict[str, tuple[str, ...]] = {
         "executor.noslip_iterations=5",
     ),
 }
+# "paper" whose contour detector retries a color it missed at s >= 100 (issue 12: does a
+# blurred cube that a detector keeps fail downstream? On calibration seeds it is found
+# within a few mm and picked; docs/dataset.md, "A detector that keeps a low-confidence
+# cube"). For comparison, not a default.
+PROFILES["paper_retry"] = (*PROFILES["paper"], "perception.retry_s_min=100")
 
 
 def profile_overrides(name: str) -> tuple[str, ...]:
