@@ -146,9 +146,10 @@ class ForestFlight:
         self.on_frame: Callable[[Observation, FrameRecord], None] | None = None
         self.reference = ReferencePath(np.zeros(3), 0.0)
         half = fcfg.width / 2.0 + 2.0
+        # (x range, y range) [m] of the obstacle maps: the whole forest and a margin
+        self.map_extent = ((-5.0, fcfg.length + 10.0), (-half, half))
         self.nav = Navigator(cfg, self.camera.K, (cfg.camera.height, cfg.camera.width),
-                             (-5.0, fcfg.length + 10.0), (-half, half),
-                             truth_map=cfg.failure.trajectory_label)
+                             *self.map_extent, truth_map=cfg.failure.trajectory_label)
         self.tip_radius = S.rotor_tip_radius(self.model)
         self.safety_distance = self.tip_radius + cfg.flight.tip_clearance  # body centre [m]
         self.last_traj: TrajectoryLabel | None = None
@@ -310,15 +311,23 @@ class ForestFlight:
         if self.on_frame is not None:
             self.on_frame(obs, rec)
 
+    def plan_heading(self) -> float:
+        """The goal heading the next plan is made for [rad], from the reference position,
+        which is re-anchored on the vehicle first when it was knocked more than 1 m off
+        (:meth:`fly_frame` plans from ``ref_pos``, ``ref_heading`` and this; calling it
+        again before the plan changes nothing)."""
+        p = self.pos()
+        if np.linalg.norm(self.ref_pos[:2] - p[:2]) > 1.0:  # knocked off: re-anchor
+            self.ref_pos = p.copy()
+        goal = np.array([self.route + 50.0, 0.0])
+        return math.atan2(goal[1] - self.ref_pos[1], goal[0] - self.ref_pos[0])
+
     def fly_frame(self, obs: Observation) -> tuple[int, float]:
         """Plan with this frame's observation and track the chosen primitive for one frame."""
         fl = self.cfg.flight
         pc = self.cfg.planner
         p = self.pos()
-        if np.linalg.norm(self.ref_pos[:2] - p[:2]) > 1.0:  # knocked off: re-anchor
-            self.ref_pos = p.copy()
-        goal = np.array([self.route + 50.0, 0.0])
-        goal_heading = math.atan2(goal[1] - self.ref_pos[1], goal[0] - self.ref_pos[0])
+        goal_heading = self.plan_heading()
         t0 = time.perf_counter()
         plan, self.last_traj = self.nav.plan(self.ref_pos, self.ref_heading, goal_heading,
                                              obs.pose)

@@ -209,10 +209,23 @@ class Navigator:
             self.escape = 0
         if self.truth is None:
             return plan, None
-        run = self.cone_run
-        ptrue = self._plan(self.truth, False, pos, heading, goal_heading, cam)
-        self.cone_run = run
+        ptrue = self.truth_plan(pos, heading, goal_heading, cam)
+        assert ptrue is not None
         return plan, trajectory_label(plan, ptrue)
+
+    def truth_plan(
+        self, pos: np.ndarray, heading: float, goal_heading: float, cam: CameraPose
+    ) -> Plan | None:
+        """The plan :func:`trajectory_label` judges against: the best primitive on the map
+        fused from rendered depth alone (the truth map; the own map when flying on rendered
+        depth), without the unobserved cone or the escape hysteresis. None without one."""
+        m = self.map if self.source == "true" else self.truth
+        if m is None:
+            return None
+        run = self.cone_run
+        ptrue = self._plan(m, False, pos, heading, goal_heading, cam)
+        self.cone_run = run
+        return ptrue
 
 
 def trajectory_label(est: Plan, true: Plan, threshold: float = 0.5) -> TrajectoryLabel:

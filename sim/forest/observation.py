@@ -66,6 +66,38 @@ def map_label(est_depth: np.ndarray, depth: np.ndarray, pose: CameraPose, K: np.
     return est, F.label(est, depth, cfg)
 
 
+class Rendered(NamedTuple):
+    """One state's render, before the camera's post-processing (:func:`perceive`'s input)."""
+
+    rgb: np.ndarray  # (h, w, 3) uint8 colour render, or (0, 0, 3) when not rendered
+    depth: np.ndarray  # (h, w) float32 true z-depth [m], or (0, 0) when not rendered
+    pose: CameraPose
+    gyro: np.ndarray  # (3,) body angular velocity [rad/s] (the motion blur's)
+    t: float  # stream time [s] (the camera fault's)
+    rgb_right: np.ndarray | None  # the stereo right camera's colour render (else None)
+    render_ms: float
+
+
+def render(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    quad: Quadrotor,
+    images: ImagePipeline,
+    right: bool = False,
+    needs: tuple[bool, bool] = (True, True),
+) -> Rendered:
+    """Render the state ``data``: the passes ``needs`` (colour, depth) and, with ``right``,
+    the stereo right camera's colour."""
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_camlight(model, data)
+    rgb, depth, pose, render_ms = images.render(data, rgb=needs[0], depth=needs[1])
+    rgb_r = None
+    if right:
+        rgb_r, ms = images.render_right(data)
+        render_ms += ms
+    return Rendered(rgb, depth, pose, quad.state(data)[3], float(data.time), rgb_r, render_ms)
+
+
 def observe(
     model: mujoco.MjModel,
     data: mujoco.MjData,
@@ -77,7 +109,22 @@ def observe(
     nav: Navigator | None = None,
     needs: tuple[bool, bool] = (True, True),
 ) -> Observation:
-    """Render, post-process, estimate depth and label failure at the state ``data``.
+    """Render, post-process, estimate depth and label failure at the state ``data``:
+    :func:`render`, then :func:`perceive`."""
+    r = render(model, data, quad, images, nav is not None and nav.needs_right, needs)
+    return perceive(r, images, perception, rng, cfg, nav, needs)
+
+
+def perceive(
+    r: Rendered,
+    images: ImagePipeline,
+    perception: DepthFromMotion,
+    rng: np.random.Generator,
+    cfg: FailureConfig,
+    nav: Navigator | None = None,
+    needs: tuple[bool, bool] = (True, True),
+) -> Observation:
+    """Post-process a render, estimate depth and label failure.
 
     With a :class:`~sim.forest.navigation.Navigator`, its depth source estimates this
     frame's depth (the sparse estimator runs only for the ``sparse`` and ``true`` sources),
@@ -86,18 +133,16 @@ def observe(
     measured in the planner's band (:mod:`sim.forest.depth_quality`). ``needs``: (colour,
     depth) to render (:func:`render_needs`); a pass not rendered leaves an empty array in
     ``image`` or ``depth``, and with ``cfg.depth_label`` off the label is ``UNLABELLED`` and
-    ``estimate`` empty (the true source's sparse estimator does not run)."""
-    mujoco.mj_kinematics(model, data)
-    mujoco.mj_camlight(model, data)
-    rgb, depth, pose, render_ms = images.render(data, rgb=needs[0], depth=needs[1])
-    gyro = quad.state(data)[3]
-    t = float(data.time)
+    ``estimate`` empty (the true source's sparse estimator does not run). ``images`` gives
+    the illumination and the fault; the render may come from another pipeline's scene (the
+    paired label table judges every condition's perception on one shared render)."""
+    rgb, depth, pose, gyro, t = r.rgb, r.depth, r.pose, r.gyro, r.t
+    render_ms = r.render_ms
     img = images.frame(rgb, depth, pose, gyro, t) if needs[0] else rgb
     gray_r = None
     if nav is not None and nav.needs_right:
-        rgb_r, ms = images.render_right(data)
-        render_ms += ms
-        gray_r = cv2.cvtColor(images.frame(rgb_r, depth, pose, gyro, t, fault=False),
+        assert r.rgb_right is not None, "the stereo source needs the right camera's render"
+        gray_r = cv2.cvtColor(images.frame(r.rgb_right, depth, pose, gyro, t, fault=False),
                               cv2.COLOR_RGB2GRAY)
     t0 = time.perf_counter()
     gray = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) if needs[0] else img
