@@ -34,6 +34,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--label-table", action="store_true",
                         help="per condition: depth-quality vs trajectory label rates, band "
                         "coverage and error, flying on --depth")
+    parser.add_argument("--paired-label-table", action="store_true",
+                        help="the trajectory label of every condition on one shared route "
+                        "(planner on rendered depth, each condition's --depth perception "
+                        "in shadow): rates, rates with a trunk in reach, paired CIs")
     parser.add_argument("--depth-table", action="store_true",
                         help="every depth variant on the same frames: band coverage, error")
     parser.add_argument("--picture", default="", help="--depth-table: PNG of one frame")
@@ -316,6 +320,25 @@ def main(args: argparse.Namespace) -> int:
                                for v in ("semidense", "stereo", "sparse"))
             print(f"| {name} | {cells} | {byv['stereo']['frames']} |")
         _write_json(args.json, dv)
+        return 0
+    if args.paired_label_table:
+        import os
+
+        from bench.forest_paired import paired_labels, summarize, table
+
+        conds = args.conditions or [*CONDITIONS, "fault:motion_blur"]
+        la = os.getloadavg()
+        t0 = time.perf_counter()
+        raw = paired_labels(conds, args.seeds, args.seconds, args.skip, args.depth, args.set)
+        wall = time.perf_counter() - t0
+        summ = summarize(raw)
+        print(f"paired, depth source {args.depth}, seeds {args.seeds}, {raw['frames']} frames "
+              f"per forest after {args.skip}, {raw['interventions']} interventions on the "
+              f"routes; {raw['cpu_s']:.0f} s CPU, {wall:.0f} s wall, load "
+              f"{la[0]:.1f} -> {os.getloadavg()[0]:.1f}")
+        print("\n".join(table(summ)))
+        _write_json(args.json, dict(summary=summ, raw=raw, wall_s=wall, seeds=args.seeds,
+                                    depth=args.depth, sets=args.set))
         return 0
     if args.label_table:
         conds = args.conditions or list(CONDITIONS)

@@ -358,3 +358,42 @@ def test_bench_compare_flies_each_source_with_labels_on_and_off():
     # labels off: no sparse estimator, no colour render
     assert rows[1]["perception_ms"] < 0.05 < rows[0]["perception_ms"]
     assert all(r["frames"] == 8 and r["km_per_cpu_hour"] > 0 for r in rows)
+
+
+SMALL_DENSE = ["forest.length=20", "forest.width=12", "forest.density=0.4",
+               "forest.clear_radius=1.0"]  # seed 3: a trunk within reach from frame ~4
+
+
+def test_paired_label_table_judges_each_condition_on_the_shared_route():
+    """The paired table: a condition's perception in shadow of the route is its own (alone
+    or beside others, every per-frame figure the same), and an estimate that *is* rendered
+    depth never mislabels a trajectory, even on frames with a trunk within reach (so the
+    shadow plans from the route's pose on the route's frames)."""
+    from bench.forest_paired import paired_labels, summarize
+
+    alone = paired_labels(["good"], [3], 1.0, 4, "semidense", SMALL_DENSE, progress=False)
+    many = paired_labels(["glare", "good", "fault:motion_blur"], [3], 1.0, 4, "semidense",
+                         SMALL_DENSE, progress=False)
+    g1, g2 = alone["conditions"]["good"], many["conditions"]["good"]
+    assert len(g1["coverage"]) == 16
+    for key in ("traj", "reason", "depth_failed", "coverage"):
+        assert np.array_equal(np.asarray(g1[key]), np.asarray(g2[key])), key
+    assert alone["routes"] == {"main": many["routes"]["main"]}
+    # another scene (glare's sun) and another image stream: different figures
+    assert many["conditions"]["glare"]["coverage"] != g2["coverage"]
+
+    true = paired_labels(["good", "textureless"], [3], 1.0, 4, "true", SMALL_DENSE,
+                         progress=False)
+    s = summarize(true, n_boot=50)
+    assert s["good"]["at_risk_frames"] > 0  # a trunk within reach: labelling could fail
+    assert all(r["trajectory_rate"] == 0.0 for r in s.values())
+    assert s["good"]["frames"] == s["textureless"]["frames"] == 16
+
+
+def test_paired_label_table_puts_fast_yaw_on_its_own_route_with_a_good_reference():
+    from bench.forest_paired import _route_conditions
+
+    routes = _route_conditions(["good", "gain", "fast_yaw"], SimConfig())
+    assert [names for _, names in routes] == [["good", "gain"],
+                                             ["good [fast_yaw route]", "fast_yaw"]]
+    assert routes[1][0].yaw_weave_deg > 0 == routes[0][0].yaw_weave_deg
