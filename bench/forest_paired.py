@@ -94,9 +94,9 @@ def paired_labels(
 
     Returns ``{"conditions": {name: {"route", "traj", "reason", "depth_failed",
     "coverage"}}, "routes": {route: {"seed", "at_risk"}}, "interventions", "cpu_s",
-    "frames"}``: per-frame lists over the counted frames of every seed, in order
-    (``seed`` and ``at_risk``: a trunk within the arcs' reach on rendered depth, per frame
-    of the route)."""
+    "stage_cpu_s", "frames", "route_frames"}``: per-frame lists over the counted frames of
+    every seed, in order (``seed`` and ``at_risk``: a trunk within the arcs' reach on
+    rendered depth, per frame of the route)."""
     import time
 
     from tqdm import tqdm
@@ -124,6 +124,9 @@ def paired_labels(
     routes = _route_conditions(conditions, base)
     n_frames = int(seconds * base.camera.fps)
     out: dict[str, Any] = dict(conditions={}, routes={}, interventions=0, frames=n_frames)
+    stage = dict(route=0.0, renders=0.0, shadows=0.0)  # CPU [s] (process time: render
+    # threads included) of the route (its depth render, map, plans, physics), the colour
+    # renders of the scenes, and the conditions' perception, maps and plans
     cpu0 = time.process_time()
     total = len(seeds) * len(routes) * (skip + n_frames)
     bar = tqdm(total=total, desc="paired frames", leave=False, disable=not progress)
@@ -160,11 +163,13 @@ def paired_labels(
                                                             depth_failed=[], coverage=[]))
                 right = any(s.nav.needs_right for s in shadows)
                 for k in range(skip + n_frames):
+                    c0 = time.process_time()
                     obs = driver.observe()  # rendered depth; the route's map fuses it
                     goal = driver.plan_heading()
                     pos, heading = driver.ref_pos.copy(), driver.ref_heading
                     truth = driver.nav.truth_plan(pos, heading, goal, obs.pose)
                     assert truth is not None
+                    c1 = time.process_time()
                     renders = {}
                     for key, sc in scenes.items():
                         sc.data.qpos[:] = driver.data.qpos
@@ -173,6 +178,7 @@ def paired_labels(
                         r = render(sc.model, sc.data, sc.quad, sc.images, right, (True, False))
                         r.rgb.flags.writeable = False  # shared: post-processing copies it
                         renders[key] = r._replace(depth=obs.depth, pose=obs.pose)
+                    c2 = time.process_time()
                     for s in shadows:
                         o = perceive(renders[s.scene], s.images, s.perception, s.rng,
                                      s.cfg.failure, s.nav)
@@ -184,6 +190,7 @@ def paired_labels(
                             s.depth_failed.append(bool(o.label.failed))
                             s.coverage.append(np.nan if o.quality is None
                                               else float(o.quality.coverage))
+                    c3 = time.process_time()
                     if k >= skip:
                         rrec["seed"].append(seed)
                         rrec["at_risk"].append(bool((truth.p_collision > REACH_P).any()))
@@ -196,6 +203,10 @@ def paired_labels(
                         for s in shadows:
                             s.perception.reset()
                             s.nav.reset_perception()
+                    c4 = time.process_time()
+                    stage["route"] += (c1 - c0) + (c4 - c3)
+                    stage["renders"] += c2 - c1
+                    stage["shadows"] += c3 - c2
                     bar.update(1)
             finally:
                 driver.close()
@@ -207,6 +218,8 @@ def paired_labels(
                     rec[key].extend(getattr(s, key))
     bar.close()
     out["cpu_s"] = time.process_time() - cpu0
+    out["stage_cpu_s"] = stage
+    out["route_frames"] = total
     return out
 
 
