@@ -245,13 +245,14 @@ def fly(
         safety_distance_from_centre=flight.safety_distance,
     )
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    rate = summary["failure_rate"]
     log.info(
-        "flew %.1f m, %d interventions, %d/%d maneuvers recovered, failure rate %.2f",
+        "flew %.1f m, %d interventions, %d/%d maneuvers recovered, failure rate %s",
         flight.stats.distance,
         flight.stats.interventions,
         flight.stats.recovered,
         flight.stats.maneuvers,
-        summary["failure_rate"],
+        "not measured (labels off)" if rate is None else f"{rate:.2f}",
     )
     flight.close()
     return summary

@@ -42,6 +42,9 @@ def test_fly_applies_the_condition_then_set(tmp_path: Path) -> None:
                  "--max-frames", "1", "--no-video", "--policy", "none", "--out", str(out)]) == 0
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["forest"]["sun_elevation"] == 20.0  # glare alone flies at 12 deg
+    s = json.loads((out / "summary.json").read_text())  # labels on: both rates measured
+    assert s["depth_labelled"] and 0 <= s["failure_rate"] <= 1
+    assert 0 <= s["trajectory_failure_rate"] <= 1
 
 
 def test_fly_no_labels_switches_every_label_off_and_set_still_wins(tmp_path: Path) -> None:
@@ -53,6 +56,10 @@ def test_fly_no_labels_switches_every_label_off_and_set_still_wins(tmp_path: Pat
                  "--max-frames", "1", "--no-video", "--policy", "none", "--out", str(out)]) == 0
     f = json.loads((out / "config.json").read_text())["failure"]
     assert (f["depth_label"], f["trajectory_label"], f["band_quality"]) == (False, False, True)
+    # the labels' rates are not measured, not 0
+    s = json.loads((out / "summary.json").read_text())
+    assert (s["failure_rate"], s["trajectory_failure_rate"], s["depth_labelled"]) == (
+        None, None, False)
 
 
 

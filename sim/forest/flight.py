@@ -141,7 +141,7 @@ class ForestFlight:
         )
         self.state_size = mujoco.mj_stateSize(self.model, STATE_SPEC)
         self.frame = 0
-        self.stats = FlightStats()
+        self.stats = FlightStats(depth_labelled=cfg.failure.depth_label)
         self.log: list[FrameRecord] = []
         self.on_frame: Callable[[Observation, FrameRecord], None] | None = None
         self.reference = ReferencePath(np.zeros(3), 0.0)

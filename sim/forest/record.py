@@ -52,6 +52,9 @@ class FlightStats:
     too_close: int = 0
     failed_recoveries: int = 0  # interventions from successive failed recoveries
     stuck: int = 0  # interventions for no progress (flight.stall_s)
+    # the depth-quality label ran (failure.depth_label): without it failure_rate is not
+    # measured (None in as_dict), not 0
+    depth_labelled: bool = True
     traj_frames: int = 0  # flight frames with the paper's trajectory label
     traj_failed_frames: int = 0  # ... where perception mislabelled the trajectories
     wall_s: float = 0.0
@@ -63,14 +66,17 @@ class FlightStats:
     # trajectory label)
     physics_ms: float = 0.0  # 25 physics steps with the controller
 
-    def as_dict(self) -> dict[str, float]:
+    def as_dict(self) -> dict[str, float | None]:
         d = dataclasses.asdict(self)
         # this run alone: distance / interventions, inf without one (a censored run; pool
         # runs with sim.forest.metrics.distance_between_interventions)
         d["distance_between_interventions"] = (
             self.distance / self.interventions if self.interventions else float("inf")
         )
-        d["trajectory_failure_rate"] = self.traj_failed_frames / max(self.traj_frames, 1)
-        d["failure_rate"] = self.failed_frames / max(self.frames, 1)
+        # None: not measured (that label was off, or no frame was labelled), never 0
+        d["trajectory_failure_rate"] = (self.traj_failed_frames / self.traj_frames
+                                        if self.traj_frames else None)
+        d["failure_rate"] = (self.failed_frames / max(self.frames, 1)
+                             if self.depth_labelled else None)
         d["recovery_rate"] = self.recovered / max(self.maneuvers, 1)
         return d
