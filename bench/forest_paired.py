@@ -44,6 +44,9 @@ from sim.forest.config import FaultConfig, SimConfig
 # trajectory_label's "colliding" threshold (its default): a frame has a trunk within the
 # primitives' reach when some arc's P(collision) on rendered depth is above it
 REACH_P = 0.5
+# per-frame lists kept per condition (trajectory label, its reason, arcs mislabelled each
+# way, depth-quality label, band coverage)
+KEYS = ("traj", "reason", "missed", "false_alarm", "depth_failed", "coverage")
 
 
 @dataclass
@@ -59,6 +62,8 @@ class _Shadow:
     nav: Any
     traj: list[bool] = field(default_factory=list)
     reason: list[str] = field(default_factory=list)
+    missed: list[int] = field(default_factory=list)  # arcs colliding on truth, free here
+    false_alarm: list[int] = field(default_factory=list)  # arcs free on truth, colliding here
     depth_failed: list[bool] = field(default_factory=list)
     coverage: list[float] = field(default_factory=list)
 
@@ -93,7 +98,8 @@ def paired_labels(
     """Per-frame labels of every condition on shared routes (module docstring).
 
     Returns ``{"conditions": {name: {"route", "traj", "reason", "depth_failed",
-    "coverage"}}, "routes": {route: {"seed", "at_risk"}}, "interventions", "cpu_s",
+    "coverage", "missed", "false_alarm"}}, "routes": {route: {"seed", "at_risk",
+    "colliding"}}, "arcs", "interventions", "cpu_s",
     "stage_cpu_s", "frames", "route_frames"}``: per-frame lists over the counted frames of
     every seed, in order (``seed`` and ``at_risk``: a trunk within the arcs' reach on
     rendered depth, per frame of the route)."""
@@ -123,7 +129,8 @@ def paired_labels(
     base = apply_overrides(SimConfig(), list(sets or []))
     routes = _route_conditions(conditions, base)
     n_frames = int(seconds * base.camera.fps)
-    out: dict[str, Any] = dict(conditions={}, routes={}, interventions=0, frames=n_frames)
+    out: dict[str, Any] = dict(conditions={}, routes={}, interventions=0, frames=n_frames,
+                               arcs=base.planner.n_primitives)
     stage = dict(route=0.0, renders=0.0, shadows=0.0)  # CPU [s] (process time: render
     # threads included) of the route (its depth render, map, plans, physics), the colour
     # renders of the scenes, and the conditions' perception, maps and plans
@@ -132,7 +139,7 @@ def paired_labels(
     bar = tqdm(total=total, desc="paired frames", leave=False, disable=not progress)
     for ri, (flight_cfg, names) in enumerate(routes):
         rkey = "main" if ri == 0 else names[1]
-        rrec = out["routes"].setdefault(rkey, dict(seed=[], at_risk=[]))
+        rrec = out["routes"].setdefault(rkey, dict(seed=[], at_risk=[], colliding=[]))
         for seed in seeds:
             dcfg = apply_overrides(dataclasses.replace(base, flight=flight_cfg),
                                    ["planner.depth_source=true", *NO_LABELS])
@@ -159,8 +166,7 @@ def paired_labels(
                     shadows.append(_Shadow(name, cfg, cfg.forest, images,
                                            DepthFromMotion(cfg.perception, sc.camera.K),
                                            rng, nav))
-                    out["conditions"].setdefault(name, dict(route=rkey, traj=[], reason=[],
-                                                            depth_failed=[], coverage=[]))
+                    out["conditions"].setdefault(name, dict(route=rkey, **{k: [] for k in KEYS}))
                 right = any(s.nav.needs_right for s in shadows)
                 for k in range(skip + n_frames):
                     c0 = time.process_time()
@@ -187,6 +193,10 @@ def paired_labels(
                             tl = trajectory_label(plan, truth)
                             s.traj.append(tl.failed)
                             s.reason.append(tl.reason)
+                            hit_t = truth.p_collision > REACH_P
+                            hit_e = plan.p_collision > REACH_P
+                            s.missed.append(int((hit_t & ~hit_e).sum()))
+                            s.false_alarm.append(int((hit_e & ~hit_t).sum()))
                             s.depth_failed.append(bool(o.label.failed))
                             s.coverage.append(np.nan if o.quality is None
                                               else float(o.quality.coverage))
@@ -194,6 +204,7 @@ def paired_labels(
                     if k >= skip:
                         rrec["seed"].append(seed)
                         rrec["at_risk"].append(bool((truth.p_collision > REACH_P).any()))
+                        rrec["colliding"].append(int((truth.p_collision > REACH_P).sum()))
                     driver.fly_frame(obs)
                     event = ("crash" if driver.crashed() else "too_close"
                              if driver.too_close() else "stuck" if driver.stuck() else "")
@@ -214,7 +225,7 @@ def paired_labels(
                     sc.close()
             for s in shadows:
                 rec = out["conditions"][s.name]
-                for key in ("traj", "reason", "depth_failed", "coverage"):
+                for key in KEYS:
                     rec[key].extend(getattr(s, key))
     bar.close()
     out["cpu_s"] = time.process_time() - cpu0
@@ -267,6 +278,8 @@ def summarize(res: dict[str, Any], n_boot: int = 10000) -> dict[str, dict[str, A
         rlo, rhi = _ci(ratio((tr & risk) * 1.0, risk * 1.0))
         dlo, dhi = _ci(ratio(tr * 1.0, one) - ratio(ref * 1.0, one))
         n_risk = int(risk.sum())
+        colliding = np.asarray(route["colliding"], float)
+        n_arcs = res.get("arcs", 78)
         cov = np.asarray(c["coverage"], float)
         out[name] = dict(
             route=c["route"], reference=refs[c["route"]], frames=len(tr), forests=len(forests),
@@ -276,6 +289,12 @@ def summarize(res: dict[str, Any], n_boot: int = 10000) -> dict[str, dict[str, A
             rate_at_risk=float(tr[risk].mean()) if n_risk else float("nan"),
             risk_ci_low=rlo, risk_ci_high=rhi,
             failed_off_reach=int((tr & ~risk).sum()),
+            # the 78 arcs' labels: of those colliding on rendered depth, the share the
+            # estimate calls free; of those free, the share it calls colliding
+            arc_miss=float(np.sum(c["missed"]) / colliding.sum()) if colliding.sum()
+            else float("nan"),
+            arc_false_alarm=float(np.sum(c["false_alarm"]) / max(
+                n_arcs * len(tr) - colliding.sum(), 1.0)),
             depth_label_rate=float(np.mean(c["depth_failed"])),
             band_coverage=float(np.nanmean(cov)) if np.isfinite(cov).any() else float("nan"),
             diff_vs_good=float(tr.mean() - ref.mean()), diff_ci_low=dlo, diff_ci_high=dhi,
@@ -292,8 +311,9 @@ def table(summary: dict[str, dict[str, float]]) -> list[str]:
         "| condition | route | trajectory label (95 % CI over forests) | chosen / best | "
         "frames with a trunk in reach | rate there (95 % CI) | failed off reach | "
         "minus good, same frames (95 % CI) | only this / only good | forests above good | "
+        "colliding arcs called free | free arcs called colliding | "
         "depth-quality label | band coverage | frames |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in summary.items():
         lines.append(
@@ -302,6 +322,7 @@ def table(summary: dict[str, dict[str, float]]) -> list[str]:
             f"{r['rate_at_risk']:.3f} ({r['risk_ci_low']:.3f}-{r['risk_ci_high']:.3f}) | "
             f"{r['failed_off_reach']} | {r['diff_vs_good']:+.3f} ({r['diff_ci_low']:+.3f} to "
             f"{r['diff_ci_high']:+.3f}) | {r['only_this']} / {r['only_good']} | "
-            f"{r['forests_above_good']} of {r['forests']} | {r['depth_label_rate']:.2f} | "
+            f"{r['forests_above_good']} of {r['forests']} | {r['arc_miss']:.2f} | "
+            f"{r['arc_false_alarm']:.3f} | {r['depth_label_rate']:.2f} | "
             f"{r['band_coverage']:.2f} | {r['frames']} |")
     return lines

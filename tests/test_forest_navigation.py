@@ -376,7 +376,7 @@ def test_paired_label_table_judges_each_condition_on_the_shared_route():
                          SMALL_DENSE, progress=False)
     g1, g2 = alone["conditions"]["good"], many["conditions"]["good"]
     assert len(g1["coverage"]) == 16
-    for key in ("traj", "reason", "depth_failed", "coverage"):
+    for key in ("traj", "reason", "missed", "false_alarm", "depth_failed", "coverage"):
         assert np.array_equal(np.asarray(g1[key]), np.asarray(g2[key])), key
     assert alone["routes"] == {"main": many["routes"]["main"]}
     # another scene (glare's sun) and another image stream: different figures
@@ -387,6 +387,7 @@ def test_paired_label_table_judges_each_condition_on_the_shared_route():
     s = summarize(true, n_boot=50)
     assert s["good"]["at_risk_frames"] > 0  # a trunk within reach: labelling could fail
     assert all(r["trajectory_rate"] == 0.0 for r in s.values())
+    assert all(r["arc_miss"] == r["arc_false_alarm"] == 0.0 for r in s.values())
     assert s["good"]["frames"] == s["textureless"]["frames"] == 16
 
 
