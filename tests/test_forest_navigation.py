@@ -250,28 +250,14 @@ def test_no_standstill_at_exactly_stop_at():
 
 
 def _integrate_full_map(m: ObstacleMap, P: np.ndarray, origin: np.ndarray) -> np.ndarray:
-    """The first version's fusion (counts over the whole map), as a reference."""
+    """The first version's fusion (counts over the whole map), as a reference for the
+    touched-cell counting; the rays' cells come from the map's own ``ray_cells``."""
     cfg = m.cfg
-    dirs = P - origin
     n = m.shape[0] * m.shape[1]
-    inb = (P[:, 2] > m.lo) & (P[:, 2] < m.hi)
-    hit_idx, _ = m._cells(P[inb, 0], P[inb, 1])
+    hit_idx, free_idx, scale = m.ray_cells(P, origin)
     n_hit = np.bincount(hit_idx, minlength=n).astype(np.float32)
-    rng = np.linalg.norm(dirs, axis=1)
-    unit = dirs / np.maximum(rng, 1e-9)[:, None]
-    stop = np.minimum(rng - cfg.free_margin, cfg.max_free_range)
-    steps = np.arange(0.0, cfg.max_free_range, m.res)
-    use = stop > 0
-    idx = np.flatnonzero(use)
-    if len(idx) > cfg.max_free_rays:
-        use[:] = False
-        use[idx[:: int(math.ceil(len(idx) / cfg.max_free_rays))]] = True
-    S = steps[None, :]
-    Q = origin[None, None, :] + unit[use, None, :] * S[..., None]
-    mk = (S < stop[use, None]) & (Q[..., 2] > m.lo) & (Q[..., 2] < m.hi)
-    free_idx, _ = m._cells(Q[..., 0][mk], Q[..., 1][mk])
     n_free = np.bincount(free_idx, minlength=n).astype(np.float32)
-    n_free *= len(P) / max(int(use.sum()), 1)
+    n_free *= scale
     hits = (n_hit > 0) & (n_hit >= cfg.free_vote * n_free)
     free = (n_free > 0) & ~hits
     L = m.L.copy().ravel()

@@ -111,12 +111,32 @@ class ObstacleMap:
         P = np.asarray(P, float).reshape(-1, 3)
         if len(P) == 0:
             return
-        origin = np.asarray(origin, float)
+        hit_idx, free_idx, scale = self.ray_cells(P, np.asarray(origin, float))
+        # Counts over the touched cells only (np.unique): the work scales with the rays,
+        # not with the map (a 500 m route's map has ~1.5 M cells).
+        cells, inv = np.unique(np.concatenate([hit_idx, free_idx]), return_inverse=True)
+        n_hit = np.bincount(inv[: len(hit_idx)], minlength=len(cells)).astype(np.float32)
+        # rays through a cell vote against the points in it (scaled to all rays when only
+        # a subset carved): a false match in front of a far surface (SGBM's near patches)
+        # is outvoted by the rays that see past it, a trunk's face is not (its rays stop)
+        n_free = np.bincount(inv[len(hit_idx) :], minlength=len(cells)).astype(np.float32)
+        n_free *= scale
+        hits = (n_hit > 0) & (n_hit >= cfg.free_vote * n_free)
+        free = (n_free > 0) & ~hits
+        L = self.L.ravel()  # a view: updated in place
+        upd = L[cells]
+        upd[free] -= cfg.free
+        upd[hits] += cfg.hit
+        L[cells] = np.clip(upd, -cfg.clamp, cfg.clamp)
+
+    def ray_cells(self, P: np.ndarray, origin: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """The cells of one fusion: flat indices of the points in the slab (hits), of the
+        free-space samples along each ray short of its point (an even subset of at most
+        ``max_free_rays`` rays), and the factor that scales the subset's votes to all rays."""
+        cfg = self.cfg
         dirs = P - origin
-        # hits
         inb = (P[:, 2] > self.lo) & (P[:, 2] < self.hi)
         hit_idx, _ = self._cells(P[inb, 0], P[inb, 1])
-        # free space along each ray, in the slab, short of the point
         rng = np.linalg.norm(dirs, axis=1)
         unit = dirs / np.maximum(rng, 1e-9)[:, None]
         stop = np.minimum(rng - cfg.free_margin, cfg.max_free_range)
@@ -130,22 +150,7 @@ class ObstacleMap:
         Q = origin[None, None, :] + unit[use, None, :] * S[..., None]  # (m, k, 3)
         m = (S < stop[use, None]) & (Q[..., 2] > self.lo) & (Q[..., 2] < self.hi)
         free_idx, _ = self._cells(Q[..., 0][m], Q[..., 1][m])
-        # Counts over the touched cells only (np.unique): the work scales with the rays,
-        # not with the map (a 500 m route's map has ~1.5 M cells).
-        cells, inv = np.unique(np.concatenate([hit_idx, free_idx]), return_inverse=True)
-        n_hit = np.bincount(inv[: len(hit_idx)], minlength=len(cells)).astype(np.float32)
-        # rays through a cell vote against the points in it (scaled to all rays when only
-        # a subset carved): a false match in front of a far surface (SGBM's near patches)
-        # is outvoted by the rays that see past it, a trunk's face is not (its rays stop)
-        n_free = np.bincount(inv[len(hit_idx) :], minlength=len(cells)).astype(np.float32)
-        n_free *= len(P) / max(int(use.sum()), 1)
-        hits = (n_hit > 0) & (n_hit >= cfg.free_vote * n_free)
-        free = (n_free > 0) & ~hits
-        L = self.L.ravel()  # a view: updated in place
-        upd = L[cells]
-        upd[free] -= cfg.free
-        upd[hits] += cfg.hit
-        L[cells] = np.clip(upd, -cfg.clamp, cfg.clamp)
+        return hit_idx, free_idx, len(P) / max(int(use.sum()), 1)
 
     # -- queries -------------------------------------------------------------------------
     def local(self, center: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray, float, float]:
