@@ -223,17 +223,13 @@ class _WindowLabels:
         return fl.data.qpos.copy(), obs.est_depth, obs.pose, depth
 
     def label(self, kept: tuple[np.ndarray, np.ndarray, Any, np.ndarray | None]) -> np.ndarray:
-        from sim._mujoco import mujoco
-        from sim.forest.observation import map_label
+        from sim.forest.observation import map_label, render
 
         qpos, est_depth, pose, depth = kept
         fl = self.fl
         if depth is None:
-            d = self.scratch
-            d.qpos[:] = qpos
-            mujoco.mj_kinematics(fl.model, d)
-            mujoco.mj_camlight(fl.model, d)
-            _, depth, _, _ = fl.images.render(d, rgb=False, depth=True)
+            self.scratch.qpos[:] = qpos
+            depth = render(fl.model, self.scratch, fl.quad, fl.images, needs=(False, True)).depth
         _, lab = map_label(est_depth, depth, pose, fl.images.camera.K, fl.cfg.failure)
         return label_row(lab)
 

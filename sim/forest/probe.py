@@ -19,7 +19,7 @@ from sim._mujoco import mujoco
 from sim.forest import failure as F
 from sim.forest.config import FailureConfig
 from sim.forest.imaging import ImagePipeline
-from sim.forest.observation import Observation
+from sim.forest.observation import Observation, render
 from sim.forest.perception import DepthFromMotion
 from sim.forest.quadrotor import Quadrotor, yaw_of
 
@@ -41,19 +41,16 @@ def probe(
     ``baseline`` [m]: how far ahead the second view is; ``speed`` [m/s]: the flight speed
     that puts it ``baseline / speed`` later in the fault stream.
     """
-    mujoco.mj_kinematics(model, data)
-    mujoco.mj_camlight(model, data)
-    rgb, depth, pose, render_ms = images.render(data)
+    r = render(model, data, quad, images)
+    rgb, depth, pose, render_ms, gyro = r.rgb, r.depth, r.pose, r.render_ms, r.gyro
     state = quad.state(data)
-    gyro = state[3]
     img = images.frame(rgb, depth, pose, gyro, float(data.time))
     pd = probe_data
     pd.qpos[:] = data.qpos
     yaw = yaw_of(state[2])
     pd.qpos[quad.qadr : quad.qadr + 2] += baseline * np.array([math.cos(yaw), math.sin(yaw)])
-    mujoco.mj_kinematics(model, pd)
-    mujoco.mj_camlight(model, pd)
-    rgb2, depth2, pose2, _ = images.render(pd)
+    r2 = render(model, pd, quad, images)
+    rgb2, depth2, pose2 = r2.rgb, r2.depth, r2.pose
     img2 = images.frame(rgb2, depth2, pose2, gyro, float(data.time) + baseline / speed)
     t0 = time.perf_counter()
     g1 = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
