@@ -110,7 +110,7 @@ def paired_labels(
     from bench.commands.fly import NO_LABELS
     from datagen.forest import fault_stream
     from sim.config import apply_overrides
-    from sim.forest.flight import ForestFlight
+    from sim.forest.flight import ForestFlight, flight_streams
     from sim.forest.forest import sun_direction
     from sim.forest.imaging import ImagePipeline
     from sim.forest.navigation import Navigator, trajectory_label
@@ -157,7 +157,7 @@ def paired_labels(
                     sc = scenes[cfg.forest]
                     if not np.array_equal(sc.forest.trunks, driver.forest.trunks):
                         raise AssertionError(f"{name}: the scene's forest is not the route's")
-                    rng = np.random.default_rng(seed).spawn(3)[1]  # the flight's image stream
+                    rng = flight_streams(seed)[1]  # the flight's image stream
                     to_sun = -sun_direction(cfg.forest.sun_azimuth, cfg.forest.sun_elevation)
                     images = ImagePipeline(sc.camera, cfg.illumination, to_sun, sc.far, rng,
                                            fault_stream(cfg, seed))

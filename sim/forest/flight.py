@@ -95,6 +95,13 @@ def check_policy(cfg: SimConfig, policy: Policy | None) -> None:
         )
 
 
+def flight_streams(seed: int) -> tuple[np.random.Generator, np.random.Generator,
+                                       np.random.Generator]:
+    """A flight's random streams of ``seed``: (forest, images and perception, policy)."""
+    forest_rng, image_rng, policy_rng = np.random.default_rng(seed).spawn(3)
+    return forest_rng, image_rng, policy_rng
+
+
 class ForestFlight:
     """One forest, one quadrotor, one camera pipeline (see module docstring)."""
 
@@ -118,8 +125,7 @@ class ForestFlight:
         self.cfg = cfg
         self.seed = seed
         self.route = float(distance)
-        root = np.random.default_rng(seed)
-        forest_rng, self.rng, self.policy_rng = root.spawn(3)
+        forest_rng, self.rng, self.policy_rng = flight_streams(seed)
         fcfg = dataclasses.replace(cfg.forest, length=max(cfg.forest.length, distance + 15.0))
         self.forest: Forest = build_forest(fcfg, forest_rng)
         self.model = self.forest.model
