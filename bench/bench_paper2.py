@@ -39,7 +39,7 @@ OUTPUT_DIRS = ("out",)  # a run directory: a rerun into it resumes
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scale", default="small", choices=("small", "full"))
+    parser.add_argument("--scale", default="small", choices=("small", "medium", "full"))
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     parser.add_argument("--data-dir", type=Path, default=None,
                         help="where datasets and models are made and reused (default OUT/data)")

@@ -10,7 +10,12 @@
   cores) if the trained introspection model alarms in half the samples, ~38,000 at 90 %;
   half of it the failures (an alarmed sample ~9 s, a sample without an alarm 31 s: it flies
   all of ``fail_max_seconds``), half Fig. 8's flights (~21,000 s). The 1,200 samples give
-  >= 1,000 failures only if >= 83 % alarm; the alarm rate is not measured yet.
+  >= 1,000 failures only if >= 83 % alarm; measured 2026-12-24 on the first 250 samples:
+  98 % alarm.
+- ``medium``: ``full``'s data (the same recorded flights, introspection net, maneuvers and
+  failure chunks, so its files are ``full``'s first 14 + 7 chunks and a later ``full`` run
+  reuses them), 1,050 failure samples (>= 1,000 failures at >= 96 % alarms), with a smaller
+  DAgger and Fig. 8 (6 held-out forests x 60 m) so that it fits ~4 h of 2 cores.
 
 Job seeds (never tuned on): introspection frames 1601 (training) / 1602 (held out);
 failures ``1610 + j`` (training chunk j) / ``1660 + j`` (held-out chunk j); DAgger's forests
@@ -92,6 +97,9 @@ SCALES: dict[str, Scale] = {
         dagger_forests=6, dagger_seconds=30.0, dagger_iterations=4, reactive_epochs=6,
         fig8_forests=24, route=150.0, max_seconds=400.0),
 }
+SCALES["medium"] = dataclasses.replace(
+    SCALES["full"], name="medium", train_chunks=14, test_chunks=7, dagger_forests=4,
+    dagger_seconds=20.0, dagger_iterations=3, fig8_forests=6, route=60.0, max_seconds=200.0)
 
 
 def get_scale(name: str) -> Scale:
