@@ -38,37 +38,73 @@ def thumbnail(image: np.ndarray, height: int, width: int) -> np.ndarray:
     return cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA)
 
 
-def measured(cfg: SimConfig, depth_label: bool = True) -> SimConfig:
+def measured(cfg: SimConfig, depth_label: bool = True, trajectory_label: bool = False
+             ) -> SimConfig:
     """``cfg`` measuring only what the forest datasets store: the band depth quality is
     never stored and the trajectory label only when it is one of :data:`LABELS`, so both
     are switched off (they only measure: the flight is the same frame for frame, cheaper:
     no second obstacle map fused and planned on, no band mask). ``depth_label`` False
     switches the depth-quality label off too (and the depth render where nothing else
     needs it); a collector that does so labels the frames it stores afterwards
-    (:func:`datagen.forest_failures.collect_failure`)."""
+    (:func:`datagen.forest_failures.collect_failure`). ``trajectory_label`` True measures
+    the trajectory label as well (:func:`trajectory_labels`)."""
     fc = dataclasses.replace(cfg.failure, band_quality=False,
-                             trajectory_label="trajectory" in LABELS,
+                             trajectory_label="trajectory" in LABELS or trajectory_label,
                              depth_label=cfg.failure.depth_label and depth_label)
     return dataclasses.replace(cfg, failure=fc)
 
 
 def make_flight(situation: Situation, seed: int, distance: float,
-                depth_label: bool = True) -> Any:
+                depth_label: bool = True, trajectory_label: bool = False) -> Any:
     """The flight of ``situation`` in forest ``seed``, measuring what the datasets store
     (:func:`measured`)."""
     from sim.forest.flight import ForestFlight
 
-    return ForestFlight(measured(situation.cfg, depth_label), seed=seed, distance=distance,
-                        frame_transform=situation.frame_transform(seed))
+    return ForestFlight(measured(situation.cfg, depth_label, trajectory_label), seed=seed,
+                        distance=distance, frame_transform=situation.frame_transform(seed))
+
+
+def recorded_flight(seed: int, fc: FramesConfig, base: SimConfig,
+                    trajectory_label: bool = False) -> tuple[Any, Situation, int]:
+    """(flight, situation, frame count) of the recorded flight of forest ``seed``
+    (:func:`fly_frames`). Situation: ``default_rng([seed, 5])``; forest and flight: ``seed``."""
+    sit = draw(fc.mixture, np.random.default_rng([seed, 5]), base)
+    fl = make_flight(sit, seed, fc.seconds * sit.cfg.flight.speed + 20.0,
+                     trajectory_label=trajectory_label)
+    return fl, sit, fc.frames(sit.cfg.camera.fps)
+
+
+def trajectory_labels(seed: int, fc: FramesConfig, base: SimConfig,
+                      images: np.ndarray | None = None) -> np.ndarray:
+    """(frames,) float32 trajectory label of the recorded flight of forest ``seed`` (1: the
+    chosen or the best primitive misjudged, :func:`sim.forest.navigation.trajectory_label`;
+    0 ok; NaN on a frame that planned nothing), from the flight flown again with that label
+    on. The label only measures, so the flight is the same frame for frame; with the file's
+    stored thumbnails ``images`` every frame is checked to be byte-identical to them."""
+    from datagen.errors import DatasetError
+
+    fl, _, n = recorded_flight(seed, fc, base, trajectory_label=True)
+    out = np.full(n, np.nan, np.float32)
+    try:
+        for k in range(n):
+            fl.last_traj = None
+            obs = fl.step(None, record=False)
+            if images is not None and not np.array_equal(
+                    thumbnail(obs.image, fc.height, fc.width), images[k]):
+                raise DatasetError(f"forest {seed}: frame {k} flown again differs from the "
+                                   "stored one (the file was made by other code); regenerate "
+                                   "the recorded flights with this version")
+            if fl.last_traj is not None:
+                out[k] = float(fl.last_traj.failed)
+    finally:
+        fl.close()
+    return out
 
 
 def fly_frames(seed: int, index: int, fc: FramesConfig, base: SimConfig) -> dict[str, Any]:
-    """The row of one recorded flight (module doc). Situation: ``default_rng([seed, 5])``;
-    forest and flight: ``seed``."""
+    """The row of one recorded flight (module doc)."""
     t0 = time.perf_counter()
-    sit = draw(fc.mixture, np.random.default_rng([seed, 5]), base)
-    fl = make_flight(sit, seed, fc.seconds * sit.cfg.flight.speed + 20.0)
-    n = fc.frames(sit.cfg.camera.fps)
+    fl, sit, n = recorded_flight(seed, fc, base)
     images = np.zeros((n, fc.height, fc.width, 3), np.uint8)
     labels = np.zeros((n, len(LABELS)), np.int8)
     segment = np.zeros(n, np.int16)

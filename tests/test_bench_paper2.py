@@ -169,7 +169,11 @@ def test_chunks_interleave_training_and_held_out() -> None:
     a, b = (D.file_for(Path("/d"), s) for s in specs.values())
     assert a != b and "s1601" in a.name and "s1602" in b.name
     with pytest.raises(InvalidNameError, match="unknown scale"):
-        get_scale("medium")
+        get_scale("huge")
+    med = SCALES["medium"]  # full's data: its files are full's first chunks
+    assert D.frames_specs(med) == specs
+    assert D.chunk_order(med) == [c for c in order if c in D.chunk_order(med)]
+    assert len(D.chunk_order(med)) * med.chunk >= 1050
 
 
 def _synthetic_doc(tmp_path: Path) -> dict[str, Any]:
@@ -243,5 +247,15 @@ def test_report_and_figures_from_the_analysis(tmp_path: Path) -> None:
     assert "learned-random" in text and "69.0 %" in text  # the paper's hand-flown rate
     assert ">= 1,000 counterfactual failures on disjoint training / held-out forests: does " \
            "not hold (200" in text
-    assert "no trajectory label yet" in text
+    assert "trajectory label: not measured in this run" in text
+    # with the trajectory label measured: its rows, and the check reads the fc7 SVM's
+    traj = {"depth": doc["introspection"]["eval"]["depth"]}
+    svm = {**traj["depth"], "overall": {**traj["depth"]["overall"], "roc_auc": 0.7}}
+    doc["introspection"]["trajectory"] = {"trigger": {**traj["depth"], "failure_rate": 0.05},
+                                          "svm": svm, "train_failure_rate": 0.04,
+                                          "flown_again": {"flights": 3}}
+    text = report.render(doc)
+    assert "| trajectory (failure score) |" in text and "| trajectory (fc7 SVM) |" in text
+    assert "fires on 5.0 % of held-out and 4.0 % of training frames" in text
+    assert "for the trajectory label: does not hold (ROC-AUC 0.700" in text
     assert "all four systems on the same held-out forests with CIs: holds" in text

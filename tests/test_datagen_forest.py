@@ -10,7 +10,7 @@ import pytest
 
 from datagen.forest_conditions import MIXTURES, draw
 from datagen.forest_failures import collect_failure, counterfactual_frames, l1_thin_mask
-from datagen.forest_frames import fly_frames, make_flight
+from datagen.forest_frames import fly_frames, make_flight, trajectory_labels
 from datagen.forest_layout import (
     FailuresConfig,
     FramesConfig,
@@ -167,6 +167,23 @@ def test_recorded_flight_row_matches_its_columns() -> None:
     row = fly_frames(3, 0, fc, BASE)
     check_row(row, frames_columns(fc, BASE.camera.fps))
     assert row["images"].any() and set(np.unique(row["labels"])) <= {0, 1}
+
+
+def test_trajectory_label_flies_the_recorded_flight_again() -> None:
+    # The label only measures: the flight flown again with it on gives the stored frames
+    # byte for byte (checked inside), and a frame that differs is refused.
+    from datagen.errors import DatasetError
+
+    fc = FramesConfig(seconds=1.0)
+    base = dataclasses.replace(BASE, planner=PlannerConfig(depth_source="semidense"))
+    row = fly_frames(4, 0, fc, base)
+    y = trajectory_labels(4, fc, base, row["images"])
+    assert y.shape == (len(row["images"]),) and np.isfinite(y).any()
+    assert set(np.unique(y[np.isfinite(y)])) <= {0.0, 1.0}
+    bad = row["images"].copy()
+    bad[5, 0, 0] ^= 1
+    with pytest.raises(DatasetError, match="frame 5 flown again differs"):
+        trajectory_labels(4, fc, base, bad)
 
 
 def test_forest_job_writes_a_resumable_dataset(tmp_path) -> None:

@@ -287,6 +287,24 @@ def test_introspector_online_matches_batch_and_round_trips(introspector, tmp_pat
         Introspector.load(tmp_path / "missing.pt")
 
 
+def test_a_label_the_net_was_not_fitted_on_is_scored_both_ways(introspector) -> None:
+    from learn.forest.introspection_fit import evaluate_label
+
+    intro, _, _ = introspector
+    rng = np.random.default_rng(11)
+    train, test = synthetic_frames(10, 30, rng), synthetic_frames(6, 30, rng)
+    y_te = test.labels[:, 0].copy()
+    y_te[:3] = np.nan  # unknown frames are left out
+    res = evaluate_label(intro, test, y_te, train, train.labels[:, 0])
+    for key in ("trigger", "svm"):
+        assert res[key]["overall"]["n"] == len(y_te) - 3
+        assert res[key]["overall"]["roc_auc"] > 0.9
+        assert res[key]["lead"]["onsets"] == 6 and "s" in res[key]["per_condition"]
+    assert res["svm"]["train_frames"] + res["svm"]["calibration_frames"] == len(train.images)
+    one = evaluate_label(intro, test, y_te, train, np.zeros(len(train.images), np.float32))
+    assert "skipped" in one["svm"] and "overall" in one["trigger"]
+
+
 def test_lead_times_count_frames_before_each_onset() -> None:
     label = np.array([0, 0, 0, 0, 1, 1, 1, 0, 0, 0, 0, 1, 1, 1, 0, 0, 1, 1, 1, 1], float)
     score = np.array([0, 0, .9, .9, .9, .9, 0, 0, 0, 0, 0, 0, .9, .9, 0, 0, 0, 0, 0, 0])

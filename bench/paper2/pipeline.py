@@ -95,6 +95,91 @@ def introspection_step(scale: Scale, data_dir: Path, workers: int, progress: boo
                           "model_sha256": D.sha_prefix(model), "reused": reused}
 
 
+def _traj_one(job: tuple[str, int, int, str]) -> tuple[int, str]:
+    """Worker: the trajectory label of row ``i`` of recorded-flights file ``path`` (its job
+    spec ``spec_json``), saved to ``out``."""
+    import h5py
+
+    from datagen import forest_layout as FL
+    from datagen.forest_frames import trajectory_labels
+    from datagen.layout import SAMPLES
+
+    path, i, seed, out = job
+    spec = _TRAJ_SPECS[path]
+    with h5py.File(path, "r") as f:
+        images = f[SAMPLES][FL.IMAGES][i]
+    y = trajectory_labels(seed, spec.config.frames, spec.config.sim, images)
+    tmp = out + ".tmp.npy"
+    np.save(tmp, y)
+    os.replace(tmp, out)
+    return i, out
+
+
+_TRAJ_SPECS: dict[str, Any] = {}
+
+
+def _traj_init(specs: dict[str, Any], parent: int) -> None:
+    from f2f.workers import exit_with_parent
+
+    exit_with_parent(parent)
+    _TRAJ_SPECS.update(specs)
+
+
+def trajectory_step(scale: Scale, files: dict[str, D.DataFile], model: Path, data_dir: Path,
+                    workers: int, progress: bool) -> dict[str, Any]:
+    """The trajectory-labelling label on the recorded flights (issue 16: the introspection
+    ROC-AUC for it): every recorded flight flown again with the label on (checked frame for
+    frame against the stored thumbnails), one ``.npy`` per flight under
+    ``data_dir/trajectory_<file key>/`` (a rerun reuses them), then the model's failure score
+    and an fc7 SVM fitted to this label on the training flights, scored on the held-out
+    ones (:func:`learn.forest.introspection_fit.evaluate_label`)."""
+    import h5py
+    from tqdm import tqdm
+
+    from datagen import forest_layout as FL
+    from datagen.layout import SAMPLES
+    from learn.forest.introspection import Introspector
+    from learn.forest.introspection_fit import evaluate_label, read_frames
+
+    specs = D.frames_specs(scale)
+    roles = ("frames_test", "frames_train")
+    jobs, paths = [], {}
+    for role in roles:
+        f = files[role]
+        d = data_dir / f"trajectory_{f.key_hash}"
+        d.mkdir(parents=True, exist_ok=True)
+        with h5py.File(f.path, "r") as h:
+            seeds = [int(x) for x in h[SAMPLES][FL.SEED][:]]
+        paths[role] = [d / f"{s}.npy" for s in seeds]
+        jobs += [(str(f.path), i, s, str(p)) for i, (s, p) in enumerate(zip(seeds, paths[role]))
+                 if not p.is_file()]
+    t0, c0 = time.perf_counter(), _cpu_seconds()
+    spec_of = {str(files[r].path): specs[r] for r in roles}
+    if jobs:
+        log.info("trajectory label: flying %d recorded flights again", len(jobs))
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max(1, min(workers, len(jobs))), mp_context=ctx,
+                                 initializer=_traj_init, initargs=(spec_of, os.getpid())) as ex:
+            for _ in tqdm(ex.map(_traj_one, jobs), total=len(jobs), desc="trajectory label",
+                          disable=not progress):
+                pass
+    labels = {r: np.concatenate([np.load(p) for p in paths[r]]) for r in roles}
+    intro = Introspector.load(model)
+    test = read_frames([files["frames_test"].path])
+    train = read_frames([files["frames_train"].path])
+    for r, fr in (("frames_test", test), ("frames_train", train)):
+        if len(labels[r]) != len(fr.images):
+            raise DatasetError(f"{r}: {len(labels[r])} trajectory labels for "
+                               f"{len(fr.images)} frames; delete {paths[r][0].parent} and rerun")
+    res = evaluate_label(intro, test, labels["frames_test"], train, labels["frames_train"])
+    res["flown_again"] = {"flights": len(jobs), "wall_s": time.perf_counter() - t0,
+                          "cpu_s_parent": _cpu_seconds() - c0}
+    res["train_failure_rate"] = float(np.nanmean(labels["frames_train"]))
+    return res
+
+
 # -- step 2-3: failures and policies ----------------------------------------------------------
 def failure_counts(paths: list[Path]) -> dict[str, int]:
     import h5py
@@ -369,6 +454,8 @@ def run(scale: Scale, out: Path, *, data_dir: Path | None = None, workers: int =
     t = time.perf_counter()
     frames, model, intro = introspection_step(scale, data_dir, workers, progress, generate)
     t = tick("introspection", t)
+    intro["trajectory"] = trajectory_step(scale, frames, model, data_dir, workers, progress)
+    t = tick("trajectory label", t)
     failures = D.ensure_failures(scale, model, data_dir, workers, progress, generate)
     t = tick("failures", t)
     fig7, policy = policy_step(scale, failures, out)

@@ -66,9 +66,30 @@ def header(doc: dict[str, Any]) -> list[str]:
     return lines + [""]
 
 
+def label_rows(intro: dict[str, Any]) -> dict[str, Any]:
+    """The evaluated (label, score) rows: the trained labels, then the trajectory label
+    scored by the model's failure score and by an fc7 SVM fitted to it (when measured)."""
+    rows = dict(intro["eval"])
+    tr = intro.get("trajectory") or {}
+    if "trigger" in tr:
+        rows["trajectory (failure score)"] = tr["trigger"]
+    if "overall" in tr.get("svm", {}):
+        rows["trajectory (fc7 SVM)"] = tr["svm"]
+    return rows
+
+
+def trajectory_result(intro: dict[str, Any]) -> dict[str, Any] | None:
+    """The trajectory label's row the issue's check reads: the SVM fitted to it, else the
+    model's failure score, else None (not measured)."""
+    tr = intro.get("trajectory") or {}
+    if "overall" in tr.get("svm", {}):
+        return tr["svm"]
+    return tr.get("trigger")
+
+
 def introspection(doc: dict[str, Any]) -> list[str]:
     intro = doc["introspection"]
-    fit, ev = intro["fit"], intro["eval"]
+    fit, ev = intro["fit"], label_rows(intro)
     lines = ["## Introspection on held-out forests", "",
              f"Two-stream ConvNet trained from scratch on {fit['train_frames']} frames of "
              f"{fit['train_forests']} training forests, its fc7 features into a linear SVM, "
@@ -89,12 +110,21 @@ def introspection(doc: dict[str, Any]) -> list[str]:
         ((name, c, m["n"], f"{pct(m['failure_rate'])} %", pct(m["precision"]),
           pct(m["recall"]), _auc(m.get("roc_auc", float("nan"))))
          for name, r in ev.items() for c, m in r["per_condition"].items()))
-    labels = list(ev)
-    lines += ["", f"Labels in the data: {labels}. The issue's trajectory-labelling label "
-              "comes with the forest-flight issue's perception rewrite; "
-              + ("it is evaluated above." if "trajectory" in labels else
-                 "until it lands only the depth-quality label exists, and the alarm is "
-                 "trained on it."), ""]
+    tr = intro.get("trajectory")
+    if tr:
+        fa = tr.get("flown_again", {})
+        lines += ["", "The network is trained on the depth-quality label. The trajectory "
+                  "label (the paper's definition: the chosen or the best primitive misjudged, "
+                  "judged on rendered depth) comes from flying every recorded flight again "
+                  "with it on (byte-identical frames, checked); it fires on "
+                  f"{pct(tr['trigger']['failure_rate'])} % of held-out and "
+                  f"{pct(tr['train_failure_rate'])} % of training frames. 'failure score' is "
+                  "the model's own alarm score; 'fc7 SVM' a linear SVM on the same fc7 "
+                  "features fitted to the trajectory label on the training flights "
+                  f"({fa.get('flights', 0)} flights flown again in this run)."]
+    else:
+        lines += ["", "The trajectory label was not measured in this run."]
+    lines += [""]
     return lines
 
 
@@ -249,7 +279,7 @@ def checks(doc: dict[str, Any]) -> list[str]:
     p = f7["paired"]
     beat = p["learned-random"]["lo"] > 0 and p["learned-best_constant"]["lo"] > 0
     ev = doc["introspection"]["eval"]
-    traj = ev.get("trajectory")
+    traj = trajectory_result(doc["introspection"])
     s8 = doc["fig8"]["systems"]
     four = all(n in s8 for n in ("reactive", "deliberative", "introspection_hover",
                                  "learned_response"))
@@ -267,7 +297,7 @@ def checks(doc: dict[str, Any]) -> list[str]:
              f"constant {ci(p['learned-best_constant'])}, learned - oracle "
              f"{ci(p['learned-oracle'])} points).",
              "- Introspection ROC-AUC >= 0.85 on held-out forests for the trajectory label: "
-             + ("not measurable: the data has no trajectory label yet (depth label ROC-AUC "
+             + ("not measured in this run (depth label ROC-AUC "
                 f"{ev[next(iter(ev))]['overall']['roc_auc']:.3f}, median lead "
                 f"{ev[next(iter(ev))]['lead']['median_frames']:.1f} frames)" if traj is None
                 else f"{mark(traj['overall']['roc_auc'] >= 0.85)} (ROC-AUC "

@@ -111,24 +111,62 @@ def evaluate(intro: Introspector, frames: Frames, min_run: int = 3) -> dict[str,
     out: dict[str, Any] = {}
     for j, name in enumerate(intro.cfg.labels):
         sc = intro.scores[name]
-        s = sc(feats)
-        y = frames.labels[:, j]
-        known = ~np.isnan(y)
-        res: dict[str, Any] = {"overall": binary_metrics(y[known], s[known], sc.threshold)}
-        per: dict[str, Any] = {}
-        for c in sorted(set(frames.condition.tolist())):
-            m = known & (frames.condition == c)
-            per[c] = binary_metrics(y[m], s[m], sc.threshold)
-            per[c]["failure_rate"] = float(y[m].mean()) if m.any() else float("nan")
-        res["per_condition"] = per
-        on = lead_times(s, np.nan_to_num(y), frames.prev, sc.threshold, min_run=min_run)
-        det = on.lead[on.detected]
-        res["lead"] = {
-            "onsets": int(len(on.lead)), "detected": int(on.detected.sum()),
-            "before_onset": int((on.lead > 0).sum()),
-            "median_frames": float(np.median(det)) if len(det) else float("nan"),
-            "median_s": float(np.median(det)) / 16.0 if len(det) else float("nan"),
-            "leads": on.lead.tolist(),
-        }
-        out[name] = res
+        out[name] = score_metrics(sc(feats), frames.labels[:, j], frames, sc.threshold, min_run)
+    return out
+
+
+def score_metrics(s: np.ndarray, y: np.ndarray, frames: Frames, threshold: float,
+                  min_run: int = 3) -> dict[str, Any]:
+    """Metrics of failure score ``s`` (N,) against label ``y`` (N,) (NaN: unknown) on
+    ``frames``: overall, per condition, and the alarm's lead time at failure onsets."""
+    known = ~np.isnan(y)
+    res: dict[str, Any] = {"overall": binary_metrics(y[known], s[known], threshold)}
+    per: dict[str, Any] = {}
+    for c in sorted(set(frames.condition.tolist())):
+        m = known & (frames.condition == c)
+        per[c] = binary_metrics(y[m], s[m], threshold)
+        per[c]["failure_rate"] = float(y[m].mean()) if m.any() else float("nan")
+    res["per_condition"] = per
+    res["failure_rate"] = float(y[known].mean()) if known.any() else float("nan")
+    res["known_frames"] = int(known.sum())
+    on = lead_times(s, np.nan_to_num(y), frames.prev, threshold, min_run=min_run)
+    det = on.lead[on.detected]
+    res["lead"] = {
+        "onsets": int(len(on.lead)), "detected": int(on.detected.sum()),
+        "before_onset": int((on.lead > 0).sum()),
+        "median_frames": float(np.median(det)) if len(det) else float("nan"),
+        "median_s": float(np.median(det)) / 16.0 if len(det) else float("nan"),
+        "leads": on.lead.tolist(),
+    }
+    return res
+
+
+def evaluate_label(intro: Introspector, test: Frames, y_test: np.ndarray,
+                   train: Frames | None = None, y_train: np.ndarray | None = None,
+                   cal_frac: float = 0.2, C: float = 0.01, seed: int = 0,
+                   min_run: int = 3) -> dict[str, Any]:
+    """A label the network was not trained on (e.g. the trajectory label), on held-out
+    ``test`` frames: ``"trigger"``, the model's own failure score (its trigger label's
+    SVM); with training frames and their labels also ``"svm"``, a linear SVM on the
+    network's fc7 features fitted to this label the way :func:`fit_introspector` fits its
+    labels (SVM on the training forests, Platt and threshold on calibration forests split
+    off them)."""
+    feats, _ = embed(intro.net, test)
+    trig = intro.scores[intro.trigger]
+    out: dict[str, Any] = {"trigger": score_metrics(trig(feats), y_test, test, trig.threshold,
+                                                    min_run)}
+    if train is not None and y_train is not None:
+        tr, cal = split_forests(train, cal_frac, seed)
+        x, _ = embed(intro.net, train)
+        k_tr = tr[~np.isnan(y_train[tr])]
+        k_cal = cal[~np.isnan(y_train[cal])]
+        if len(np.unique(y_train[k_tr])) < 2 or len(np.unique(y_train[k_cal])) < 2:
+            out["svm"] = {"skipped": "the label has one class on the training or calibration "
+                          "forests"}
+        else:
+            sc = LinearScore.fit(x[k_tr], y_train[k_tr], x[k_cal], y_train[k_cal], C=C,
+                                 seed=seed)
+            out["svm"] = score_metrics(sc(feats), y_test, test, sc.threshold, min_run)
+            out["svm"]["train_frames"] = int(len(k_tr))
+            out["svm"]["calibration_frames"] = int(len(k_cal))
     return out
