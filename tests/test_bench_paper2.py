@@ -258,4 +258,10 @@ def test_report_and_figures_from_the_analysis(tmp_path: Path) -> None:
     assert "| trajectory (failure score) |" in text and "| trajectory (fc7 SVM) |" in text
     assert "fires on 5.0 % of held-out and 4.0 % of training frames" in text
     assert "for the trajectory label: does not hold (ROC-AUC 0.700" in text
+    joint = {**traj["depth"], "overall": {**traj["depth"]["overall"], "roc_auc": 0.86}}
+    doc["introspection"]["trajectory"]["joint"] = {"eval": {"depth": traj["depth"],
+                                                            "trajectory": joint}}
+    text = report.render(doc)
+    assert "| trajectory (net trained on both labels) |" in text
+    assert "for the trajectory label: holds (ROC-AUC 0.860" in text
     assert "all four systems on the same held-out forests with CIs: holds" in text

@@ -174,10 +174,42 @@ def trajectory_step(scale: Scale, files: dict[str, D.DataFile], model: Path, dat
             raise DatasetError(f"{r}: {len(labels[r])} trajectory labels for "
                                f"{len(fr.images)} frames; delete {paths[r][0].parent} and rerun")
     res = evaluate_label(intro, test, labels["frames_test"], train, labels["frames_train"])
+    res["joint"] = joint_introspector(scale, files, train, test, labels, data_dir)
     res["flown_again"] = {"flights": len(jobs), "wall_s": time.perf_counter() - t0,
                           "cpu_s_parent": _cpu_seconds() - c0}
     res["train_failure_rate"] = float(np.nanmean(labels["frames_train"]))
     return res
+
+
+def joint_introspector(scale: Scale, files: dict[str, D.DataFile], train: Any, test: Any,
+                       labels: dict[str, np.ndarray], data_dir: Path) -> dict[str, Any]:
+    """The introspection network trained on both labels (the depth-quality label and the
+    trajectory label: two heads, one SVM each, the same protocol and size as the collection's
+    model, which is trained on the depth label alone), evaluated once on the held-out
+    flights; its file is reused by its key."""
+    from learn.forest.introspection import Introspector
+    from learn.forest.introspection_fit import evaluate, fit_introspector
+
+    cfg, tc = D.intro_configs(scale)
+    cfg = dataclasses.replace(cfg, labels=(*cfg.labels, "trajectory"))
+    key = json.dumps({"frames": files["frames_train"].path.name,
+                      "trajectory": files["frames_train"].key_hash, "net": dataclasses.asdict(cfg),
+                      "train": dataclasses.asdict(tc)}, sort_keys=True)
+    path = data_dir / f"introspection_joint_{hashlib.sha256(key.encode()).hexdigest()[:12]}.pt"
+    info_path = path.with_suffix(".json")
+
+    def both(fr: Any, y: np.ndarray) -> Any:
+        return fr._replace(labels=np.column_stack([fr.labels[:, 0], y]).astype(np.float32))
+
+    if path.is_file() and info_path.is_file():
+        intro, info = Introspector.load(path), json.loads(info_path.read_text())
+    else:
+        intro, info = fit_introspector(both(train, labels["frames_train"]), cfg, tc,
+                                       trigger="trajectory")
+        intro.save(path)
+        info_path.write_text(json.dumps(info, default=float))
+    return {"fit": info, "eval": evaluate(intro, both(test, labels["frames_test"])),
+            "model": str(path), "model_sha256": D.sha_prefix(path)}
 
 
 # -- step 2-3: failures and policies ----------------------------------------------------------

@@ -75,13 +75,19 @@ def label_rows(intro: dict[str, Any]) -> dict[str, Any]:
         rows["trajectory (failure score)"] = tr["trigger"]
     if "overall" in tr.get("svm", {}):
         rows["trajectory (fc7 SVM)"] = tr["svm"]
+    for name, r in (tr.get("joint") or {}).get("eval", {}).items():
+        rows[f"{name} (net trained on both labels)"] = r
     return rows
 
 
 def trajectory_result(intro: dict[str, Any]) -> dict[str, Any] | None:
-    """The trajectory label's row the issue's check reads: the SVM fitted to it, else the
-    model's failure score, else None (not measured)."""
+    """The trajectory label's row the issue's check reads: the network trained on both
+    labels (the issue's introspection), else the SVM fitted to it on the depth-trained
+    network's features, else that network's failure score, else None (not measured)."""
     tr = intro.get("trajectory") or {}
+    joint = (tr.get("joint") or {}).get("eval", {})
+    if "trajectory" in joint:
+        return joint["trajectory"]
     if "overall" in tr.get("svm", {}):
         return tr["svm"]
     return tr.get("trigger")
@@ -121,7 +127,9 @@ def introspection(doc: dict[str, Any]) -> list[str]:
                   f"{pct(tr['train_failure_rate'])} % of training frames. 'failure score' is "
                   "the model's own alarm score; 'fc7 SVM' a linear SVM on the same fc7 "
                   "features fitted to the trajectory label on the training flights "
-                  f"({fa.get('flights', 0)} flights flown again in this run)."]
+                  f"({fa.get('flights', 0)} flights flown again in this run); 'net trained on "
+                  "both labels' a second network of the same size and protocol with a head "
+                  "and an SVM per label (the issue's check reads its trajectory row)."]
     else:
         lines += ["", "The trajectory label was not measured in this run."]
     lines += [""]
