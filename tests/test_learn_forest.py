@@ -351,3 +351,16 @@ def test_compare_selects_the_learned_policy_on_training_data_and_pairs_on_test(s
     assert res["rates"]["oracle"]["mean"] >= res["rates"]["learned"]["mean"]
     with pytest.raises(Exception, match="share forests"):
         compare(train, frames, train, bandit_reps=1, grid=(0.01,))
+
+
+def test_bootstrap_auc_resamples_whole_groups() -> None:
+    from learn.forest.stats import bootstrap_auc
+
+    rng = np.random.default_rng(0)
+    y = np.tile([0, 1], 200)
+    s = y + rng.normal(0, 1.0, len(y))
+    g = np.repeat(np.arange(20), 20)
+    iv = bootstrap_auc(y, s, np.random.default_rng(1), g, reps=300)
+    assert iv.lo < iv.mean < iv.hi and 0.7 < iv.mean < 0.8 and iv.n == 400
+    one = bootstrap_auc(np.zeros(5), np.arange(5.0), np.random.default_rng(1))
+    assert np.isnan(one.mean)

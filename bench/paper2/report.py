@@ -66,6 +66,11 @@ def header(doc: dict[str, Any]) -> list[str]:
     return lines + [""]
 
 
+def auc_ci(r: dict[str, Any]) -> str:
+    ci = r.get("roc_auc_ci")
+    return f" [{ci['lo']:.3f}, {ci['hi']:.3f}]" if ci else ""
+
+
 def label_rows(intro: dict[str, Any]) -> dict[str, Any]:
     """The evaluated (label, score) rows: the trained labels, then the trajectory label
     scored by the model's failure score and by an fc7 SVM fitted to it (when measured)."""
@@ -103,13 +108,17 @@ def introspection(doc: dict[str, Any]) -> list[str]:
              f"{fit['calibration_forests']} calibration forests (model "
              f"`{intro['model_sha256']}`); evaluated once on the held-out flights.", ""]
     lines += table(
-        ("label", "frames", "failure rate", "precision", "recall", "ROC-AUC", "PR-AUC",
-         "threshold", "onsets", "detected", "fired before onset", "median lead [frames (s)]"),
+        ("label", "frames", "failure rate", "precision", "recall", "ROC-AUC [95 % CI]",
+         "PR-AUC", "threshold", "onsets", "detected", "fired before onset",
+         "median lead [frames (s)]"),
         ((name, o["n"], f"{pct(o['n_positive'] / max(o['n'], 1))} %", pct(o["precision"]),
-          pct(o["recall"]), f"{o['roc_auc']:.3f}", f"{o['pr_auc']:.3f}",
+          pct(o["recall"]), f"{o['roc_auc']:.3f}" + auc_ci(r), f"{o['pr_auc']:.3f}",
           f"{o['threshold']:.3f}", ld["onsets"], ld["detected"], ld["before_onset"],
           f"{ld['median_frames']:.1f} ({ld['median_s']:.2f})")
-         for name, o, ld in ((n, r["overall"], r["lead"]) for n, r in ev.items())))
+         for name, r, o, ld in ((n, r, r["overall"], r["lead"]) for n, r in ev.items())))
+    lines += ["", "ROC-AUC intervals: percentile bootstrap over held-out forests (1,000 "
+              "resamples); the median lead counts detected onsets only, and an alarm that is on "
+              "most of the time (low precision) leads trivially."]
     lines += ["", "Per condition (held-out frames):", ""]
     lines += table(
         ("label", "condition", "frames", "failure rate", "precision", "recall", "ROC-AUC"),
@@ -309,7 +318,7 @@ def checks(doc: dict[str, Any]) -> list[str]:
                 f"{ev[next(iter(ev))]['overall']['roc_auc']:.3f}, median lead "
                 f"{ev[next(iter(ev))]['lead']['median_frames']:.1f} frames)" if traj is None
                 else f"{mark(traj['overall']['roc_auc'] >= 0.85)} (ROC-AUC "
-                f"{traj['overall']['roc_auc']:.3f}, median lead "
+                f"{traj['overall']['roc_auc']:.3f}{auc_ci(traj)}, median lead "
                 f"{traj['lead']['median_frames']:.1f} frames)") + ".",
              f"- Fig. 8 has all four systems on the same held-out forests with CIs: "
              f"{mark(four and same)}.", ""]

@@ -119,8 +119,13 @@ def score_metrics(s: np.ndarray, y: np.ndarray, frames: Frames, threshold: float
                   min_run: int = 3) -> dict[str, Any]:
     """Metrics of failure score ``s`` (N,) against label ``y`` (N,) (NaN: unknown) on
     ``frames``: overall, per condition, and the alarm's lead time at failure onsets."""
+    from learn.forest.stats import bootstrap_auc
+
     known = ~np.isnan(y)
     res: dict[str, Any] = {"overall": binary_metrics(y[known], s[known], threshold)}
+    # forests are the independent units: the AUC's interval resamples whole forests
+    res["roc_auc_ci"] = bootstrap_auc(y[known], s[known], np.random.default_rng(0),
+                                      frames.group[known]).as_dict()
     per: dict[str, Any] = {}
     for c in sorted(set(frames.condition.tolist())):
         m = known & (frames.condition == c)

@@ -59,6 +59,26 @@ def bootstrap_mean(
                     float(np.quantile(means, 1 - a)), len(v))
 
 
+def bootstrap_auc(
+    y: npt.ArrayLike, score: npt.ArrayLike, rng: np.random.Generator,
+    groups: npt.ArrayLike | None = None, reps: int = 1000, level: float = 0.95,
+) -> Interval:
+    """ROC-AUC of ``score`` for labels ``y`` (n,) with a percentile bootstrap interval
+    (whole groups, e.g. forests, resampled when ``groups`` is given); resamples with one
+    class only are skipped (NaN when every one has one class)."""
+    from sklearn.metrics import roc_auc_score
+
+    yy, ss = np.asarray(y, int), np.asarray(score, float)
+    if len(np.unique(yy)) < 2:
+        return Interval(float("nan"), float("nan"), float("nan"), len(yy))
+    g = None if groups is None else np.asarray(groups)
+    aucs = [roc_auc_score(yy[i], ss[i]) for i in _resample_index(len(yy), g, rng, reps)
+            if 0 < yy[i].sum() < len(i)]
+    a = (1.0 - level) / 2.0
+    return Interval(float(roc_auc_score(yy, ss)), float(np.quantile(aucs, a)),
+                    float(np.quantile(aucs, 1 - a)), len(yy))
+
+
 def paired_difference(
     a: npt.ArrayLike, b: npt.ArrayLike, rng: np.random.Generator,
     groups: npt.ArrayLike | None = None, reps: int = 2000, level: float = 0.95,
