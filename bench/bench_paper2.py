@@ -4,6 +4,7 @@ distance between interventions (issue 16).
 Examples::
 
     f2f bench paper2 --scale small --out runs/paper2_small          # <= 15 min, 2 cores
+    nice -n 10 f2f bench paper2 --scale medium --workers 3 --data-dir data/paper2 --out runs/m
     nice -n 10 f2f bench paper2 --scale full --workers 2 --data-dir data/paper2 \\
         --out runs/paper2_full                                       # hours; resumable
     f2f bench paper2 --scale full --no-generate --data-dir data/paper2 --out runs/partial

@@ -15,7 +15,10 @@
 - ``medium``: ``full``'s data (the same recorded flights, introspection net, maneuvers and
   failure chunks, so its files are ``full``'s first 14 + 7 chunks and a later ``full`` run
   reuses them), 1,050 failure samples (>= 1,000 failures at >= 96 % alarms), with a smaller
-  DAgger and Fig. 8 (6 held-out forests x 60 m) so that it fits ~4 h of 2 cores.
+  DAgger and Fig. 8 (Fig. 8's four systems on 6 held-out forests x 60 m). Measured
+  2026-12-24 (second session): ~13 CPU-s per failure sample with its four replays, so its
+  1,050 samples need ~14,000 CPU-s (~2 h of 2 quiet cores) and Fig. 8 ~2,000 more;
+  ``--no-generate`` reports on the chunks complete so far.
 
 Job seeds (never tuned on): introspection frames 1601 (training) / 1602 (held out);
 failures ``1610 + j`` (training chunk j) / ``1660 + j`` (held-out chunk j); DAgger's forests
@@ -28,7 +31,7 @@ from __future__ import annotations
 import dataclasses
 
 from f2f.errors import InvalidNameError
-from learn.forest.systems import SYSTEMS
+from learn.forest.systems import FIG8, SYSTEMS
 
 FRAMES_SEEDS = (1601, 1602)
 FAIL_TRAIN_SEED0 = 1610
@@ -99,7 +102,8 @@ SCALES: dict[str, Scale] = {
 }
 SCALES["medium"] = dataclasses.replace(
     SCALES["full"], name="medium", train_chunks=14, test_chunks=7, dagger_forests=4,
-    dagger_seconds=20.0, dagger_iterations=3, fig8_forests=6, route=60.0, max_seconds=200.0)
+    dagger_seconds=20.0, dagger_iterations=3, fig8_forests=6, route=60.0, max_seconds=200.0,
+    systems=FIG8)
 
 
 def get_scale(name: str) -> Scale:
