@@ -7,8 +7,11 @@ Examples::
 
 Blur rows are binned on the kernel size K ([50,55) [55,60) [60,65) [65,70]), noise rows
 (``uint8_wrap`` mode, the paper's) on sigma ([1.5,2.0) [2.0,2.5) [2.5,3.0]); a file may hold
-either or both (``combination``). Beside each bin: the paper's counts, a 95% Wilson interval,
-and from the counterfactual the failure rate the same seeds have with the clean image.
+either or both (``combination``); rows of the ``motion`` preset (a uniform one-sided streak,
+not the paper's) get their own rows, binned on the streak length L in quarters of
+``datagen.presets.MOTION_LENGTH_RANGE``, without paper counts. Beside each bin: the paper's
+counts, a 95% Wilson interval, and from the counterfactual the failure rate the same seeds
+have with the clean image.
 """
 
 from __future__ import annotations
@@ -25,16 +28,24 @@ import numpy as np
 
 from datagen import layout as L
 from datagen.errors import DatasetError
+from datagen.presets import MOTION_LENGTH_RANGE
 
 log = logging.getLogger(__name__)
 
-BLUR, NOISE = "blur", "gaussian_noise"
+BLUR, NOISE, MOTION = "blur", "gaussian_noise", "motion_blur"
 # (fault, parameter, bins [lo, hi) with the last one closed)
 BINS: dict[str, tuple[str, tuple[tuple[float, float], ...]]] = {
     BLUR: ("k", ((50, 55), (55, 60), (60, 65), (65, 70))),
     NOISE: ("sigma", ((1.5, 2.0), (2.0, 2.5), (2.5, 3.0))),
 }
-LABEL = {BLUR: "Blur, K", NOISE: "Noise, V"}
+_M_LO, _M_HI = MOTION_LENGTH_RANGE
+_M_STEP = (_M_HI - _M_LO) / 4
+# Faults beyond the paper's Table I, shown only when a file has their rows (no paper counts,
+# not in --check): the motion preset's streak length L [px], four equal bins.
+EXTRA_BINS: dict[str, tuple[str, tuple[tuple[float, float], ...]]] = {
+    MOTION: ("length", tuple((_M_LO + i * _M_STEP, _M_LO + (i + 1) * _M_STEP) for i in range(4))),
+}
+LABEL = {BLUR: "Blur, K", NOISE: "Noise, V", MOTION: "Motion, L"}
 # Paper Table I: (#success, #failure) per bin.
 PAPER: dict[str, tuple[tuple[int, int], ...]] = {
     BLUR: ((491, 0), (469, 3), (478, 24), (286, 249)),
@@ -71,7 +82,8 @@ class BinRow:
 
     @property
     def paper_rate(self) -> float:
-        return self.paper_failure / (self.paper_success + self.paper_failure)
+        n = self.paper_success + self.paper_failure
+        return self.paper_failure / n if n else math.nan
 
     def label(self) -> str:
         return f"[{self.lo:g}, {self.hi:g}{']' if self.last else ')'}"
@@ -90,8 +102,9 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 def load(files: list[Path]) -> dict[str, dict[str, np.ndarray]]:
     """Per fault: parameter values, failure and failure_clean flags over all files."""
+    every = {**BINS, **EXTRA_BINS}
     acc: dict[str, dict[str, list[float]]] = {f: {"x": [], "y": [], "yc": [], "plan": []}
-                                              for f in BINS}
+                                              for f in every}
     for path in files:
         try:
             with h5py.File(path, "r") as f:
@@ -105,12 +118,14 @@ def load(files: list[Path]) -> dict[str, dict[str, np.ndarray]]:
             raise DatasetError(f"{path}: not a readable f2f dataset ({e}); check it with "
                                "`f2f validate`") from None
         for t, p, y, yc, w in zip(types, params, fail, fail_clean, planned):
-            if t not in BINS:
+            if t not in every:
                 continue
             pd = json.loads(p)
             if t == NOISE and pd.get("mode") != "uint8_wrap":
                 continue  # the paper's noise is the uint8_wrap mode
-            acc[t]["x"].append(float(pd[BINS[t][0]]))
+            if t == MOTION and pd.get("sigma") is not None:
+                continue  # the motion preset's uniform streak, not the severity preset's
+            acc[t]["x"].append(float(pd[every[t][0]]))
             acc[t]["y"].append(float(y))
             acc[t]["yc"].append(float(yc))
             acc[t]["plan"].append(float(w))
@@ -119,17 +134,19 @@ def load(files: list[Path]) -> dict[str, dict[str, np.ndarray]]:
 
 def table(files: list[Path], data: dict[str, dict[str, np.ndarray]] | None = None
           ) -> list[BinRow]:
-    """Table I rows (every bin of every fault, empty bins included); ``data``: ``load(files)``
-    when the caller already has it."""
+    """Table I rows (every bin of every paper fault, empty bins included, then the
+    :data:`EXTRA_BINS` faults the files hold); ``data``: ``load(files)`` when the caller
+    already has it."""
     data = load(files) if data is None else data
     rows = []
-    for fault, (_, bins) in BINS.items():
+    extra = {f: v for f, v in EXTRA_BINS.items() if len(data[f]["x"])}
+    for fault, (_, bins) in {**BINS, **extra}.items():
         x, y, yc = data[fault]["x"], data[fault]["y"], data[fault]["yc"]
         for b, (lo, hi) in enumerate(bins):
             last = b == len(bins) - 1
             sel = (x >= lo) & ((x <= hi) if last else (x < hi))
             nf = int(y[sel].sum())
-            ps, pf = PAPER[fault][b]
+            ps, pf = PAPER[fault][b] if fault in PAPER else (0, 0)
             rows.append(BinRow(fault, lo, hi, last, int(sel.sum()) - nf, nf,
                                int(yc[sel].sum()), ps, pf))
     return rows
@@ -161,15 +178,16 @@ def format_table(rows: list[BinRow]) -> str:
     head = (f"{'fault':<10} {'bin':<12} {'n':>5} {'#S / #F':>11} {'rate':>7} {'95% CI':>15} "
             f"{'clean-img':>9} | {'paper #S / #F':>13} {'paper':>7}")
     lines = [head, "-" * len(head)]
-    for fault in BINS:
+    for fault in dict.fromkeys(r.fault for r in rows):
         fr = [r for r in rows if r.fault == fault]
         for r in fr:
             lo, hi = wilson(r.n_failure, r.n)
             ci = f"[{100 * lo:5.1f},{100 * hi:5.1f}]" if r.n else "-"
+            paper = (f"{r.paper_success:>5} / {r.paper_failure:<5} {100 * r.paper_rate:>6.2f}%"
+                     if fault in PAPER else f"{'-':>13} {'-':>7}")
             lines.append(
                 f"{LABEL[fault]:<10} {r.label():<12} {r.n:>5} {r.n_success:>5} / {r.n_failure:<5}"
-                f"{100 * r.rate:>6.2f}% {ci:>15} {100 * r.rate_clean:>8.2f}% | "
-                f"{r.paper_success:>5} / {r.paper_failure:<5} {100 * r.paper_rate:>6.2f}%"
+                f"{100 * r.rate:>6.2f}% {ci:>15} {100 * r.rate_clean:>8.2f}% | {paper}"
             )
         ns, nf = sum(r.n_success for r in fr), sum(r.n_failure for r in fr)
         nc = sum(r.n_failure_clean for r in fr)
@@ -177,8 +195,10 @@ def format_table(rows: list[BinRow]) -> str:
         n = ns + nf
         rate = 100 * nf / n if n else math.nan
         rc = 100 * nc / n if n else math.nan
+        paper = (f"{ps:>5} / {pf:<5} {100 * pf / (ps + pf):>6.2f}%" if ps + pf
+                 else f"{'-':>13} {'-':>7}")
         lines.append(f"{'':<10} {'sum':<12} {n:>5} {ns:>5} / {nf:<5}{rate:>6.2f}% {'':>15} "
-                     f"{rc:>8.2f}% | {ps:>5} / {pf:<5} {100 * pf / (ps + pf):>6.2f}%")
+                     f"{rc:>8.2f}% | {paper}")
     return "\n".join(lines)
 
 

@@ -2,7 +2,8 @@
 
 A preset is a pure function of one ``np.random.Generator`` (made from the sample's own
 seed, see :func:`datagen.jobs.sample_seed`) to a :class:`FaultDraw`. The paper's three
-datasets (Section IV, Table I) and a clean one are fixed; every other fault registered in
+datasets (Section IV, Table I), a clean one and ``motion`` (a wrist motion blur whose
+failures keep a plan, issue 12; :func:`motion_draw`) are fixed; every other fault registered in
 ``faults/`` gets a preset of the same name that draws a severity level in {1..5} and maps it
 to parameters with ``faults.params_for`` (the paper's own faults get ``<name>_severity``).
 
@@ -18,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from f2f.errors import InvalidNameError
+from f2f.errors import InvalidNameError, InvalidParameterError
 
 NO_FAULT = "none"  # fault_type of a clean sample
 BLUR = "blur"  # faults/ name of the paper's box blur (parameter KERNEL_PARAM)
@@ -32,6 +33,10 @@ PAPER_NOISE_MODE = "uint8_wrap"
 BLUR_K_RANGE = (50, 70)  # inclusive integer range
 NOISE_SIGMA_RANGE = (1.5, 3.0)
 SEVERITY_RANGE = (1, 5)  # inclusive: the severity levels of faults.params_for
+MOTION = "motion_blur"  # faults/ name of the one-sided streak (parameters length, sigma, angle)
+# Beyond the paper (issue 12): the `motion` preset's streak length [px of the 480x640 frame],
+# chosen on calibration sample seeds 20000-21199 (docs/dataset.md, "Motion blur").
+MOTION_LENGTH_RANGE = (8.0, 40.0)
 
 @dataclass(frozen=True)
 class FaultDraw:
@@ -76,6 +81,36 @@ def draw_clean(rng: np.random.Generator) -> FaultDraw:
     return FaultDraw(NO_FAULT, {})
 
 
+def motion_draw(length_range: tuple[float, float] = MOTION_LENGTH_RANGE
+                ) -> Callable[[np.random.Generator], FaultDraw]:
+    """The wrist camera moving during the exposure, its pose stamped at the exposure start.
+
+    ``faults.motion_blur`` with uniform taps (``sigma=None``: constant velocity over the
+    exposure): the scene's image slides ``length`` px along ``-angle`` while the shutter is
+    open, so each blob is smeared from its true (start) position back along ``-angle``; its
+    centroid lands ~length/2 from the object and its mask stretches by ``length`` (a wrong
+    grasp point, yaw and depth, each read from the faulty image). The direction is drawn per
+    sample, uniform: the simulated arm is at rest at the look pose, so the direction a real
+    arm would still move in (the approach from its previous pose, residual vibration) is not
+    modelled, and no direction is preferred. ``length_range`` [px]: the streak length's
+    uniform range; the one-line error names the valid bounds.
+    """
+    lo, hi = (float(v) for v in length_range)
+    if not 1.0 <= lo < hi <= 256.0:
+        raise InvalidParameterError(
+            f"motion blur length range must satisfy 1 <= lo < hi <= 256 px, got ({lo:g}, "
+            f"{hi:g}); pass e.g. {MOTION_LENGTH_RANGE}")
+
+    def draw(rng: np.random.Generator) -> FaultDraw:
+        # Streak length L [px]: =U(lo, hi) (MOTION_LENGTH_RANGE for the preset).
+        length = float(rng.uniform(lo, hi))
+        # Streak direction [deg, counter-clockwise from image +x]: =U(-180, 180).
+        angle = float(rng.uniform(-180.0, 180.0))
+        return FaultDraw(MOTION, {"length": length, "sigma": None, "angle": angle})
+
+    return draw
+
+
 def _severity_draw(fault: str) -> Callable[[np.random.Generator], FaultDraw]:
     def draw(rng: np.random.Generator) -> FaultDraw:
         import faults
@@ -98,6 +133,11 @@ PAPER_PRESETS: dict[str, Preset] = {
         draw_combination,
     ),
     "clean": Preset("clean", "no fault (faulty_rgb == clean_rgb)", draw_clean),
+    # Not the paper's: a blur that moves blobs (issue 12), Table I-binned on its length.
+    "motion": Preset(
+        "motion", f"wrist motion blur: one-sided uniform streak, length ~ U"
+        f"{list(MOTION_LENGTH_RANGE)} px, direction ~ U[-180, 180) deg", motion_draw(),
+    ),
 }
 
 

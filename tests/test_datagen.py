@@ -323,3 +323,30 @@ def test_profiles_resolve_before_overrides() -> None:
     assert spec.panda.scene.cylinder_radius == 0.04
     with pytest.raises(InvalidNameError, match="available profiles"):
         make_spec(scene="panda", preset="blur", n=2, seed=0, profile="nope")
+
+
+def test_table1_bins_motion_rows_on_the_streak_length(tmp_path: Path) -> None:
+    """Motion preset rows get their own Table I rows (quarters of the preset's length range,
+    last bin closed); the severity preset's Gaussian-weighted streaks are left out."""
+    from bench.table1 import EXTRA_BINS, MOTION, format_table, load, table
+    from datagen.presets import MOTION_LENGTH_RANGE
+
+    lo, hi = MOTION_LENGTH_RANGE
+    step = (hi - lo) / 4
+    lengths = [lo, lo + step - 0.01, lo + step, hi, hi, lo + 2.5 * step]
+    fail = [0, 1, 1, 1, 0, 1]
+    params = [{"length": v, "sigma": None, "angle": 10.0} for v in lengths]
+    params.append({"length": hi, "sigma": 8.0, "angle": None})  # severity preset: skipped
+    fail.append(1)
+    path = tmp_path / "m.h5"
+    with h5py.File(path, "w") as f:
+        g = f.create_group(schema.SAMPLES)
+        g["fault_type"] = np.array([MOTION] * len(params), dtype=h5py.string_dtype())
+        g["fault_params"] = np.array([json.dumps(p) for p in params], dtype=h5py.string_dtype())
+        g["failure"] = np.array(fail, bool)
+        g["failure_clean"] = np.zeros(len(params), bool)
+        g["waypoints_len"] = np.full(len(params), 90)
+    rows = [r for r in table([path], load([path])) if r.fault == MOTION]
+    assert [(r.n, r.n_failure) for r in rows] == [(2, 1), (1, 1), (1, 1), (2, 1)]
+    assert rows[-1].last and len(rows) == len(EXTRA_BINS[MOTION][1])
+    assert "Motion, L" in format_table(rows)

@@ -51,3 +51,51 @@ def test_unknown_names_list_the_valid_ones() -> None:
         make_spec(scene="kitchen", preset="blur", n=1, seed=0)
     with pytest.raises(InvalidParameterError, match="camera"):
         make_spec(scene="panda", preset="blur", n=1, seed=0, overrides=("cameraa.fovy=40",))
+
+
+def test_motion_preset_draws_a_recorded_streak_per_seed() -> None:
+    import faults
+    from datagen.presets import MOTION, MOTION_LENGTH_RANGE
+
+    draws = [draw_fault("motion", sample_seed(5, i)) for i in range(500)]
+    assert draws[7] == draw_fault("motion", sample_seed(5, 7))  # a pure function of the seed
+    lo, hi = MOTION_LENGTH_RANGE
+    length = np.asarray([d.params["length"] for d in draws])
+    angle = np.asarray([d.params["angle"] for d in draws])
+    assert all(d.fault == MOTION and d.params["sigma"] is None for d in draws)
+    assert lo <= length.min() < lo + 1 and hi - 1 < length.max() <= hi
+    assert -180 <= angle.min() < -170 and 170 < angle.max() < 180
+    faults.make_transform(MOTION, **draws[0].params)  # valid parameters
+
+
+def test_motion_length_range_is_checked_in_one_line() -> None:
+    from datagen.presets import motion_draw
+
+    for bad in ((20.0, 10.0), (0.0, 30.0), (10.0, 300.0)):
+        with pytest.raises(InvalidParameterError, match="1 <= lo < hi <= 256") as e:
+            motion_draw(bad)
+        assert "\n" not in str(e.value)
+
+
+def test_motion_streak_moves_the_blob_centroid_by_half_its_length() -> None:
+    """The preset's premise: a one-sided streak of length L along angle a moves a blob's
+    centroid by L / 2 against a (the pose is the exposure start's) and stretches it by L."""
+    import cv2
+
+    import faults
+
+    img = np.zeros((200, 240, 3), np.uint8)
+    img[80:120, 100:140] = (200, 30, 30)  # a 40 px red square
+    for length, angle in ((30.0, 0.0), (24.0, 90.0), (20.0, 45.0)):
+        out = faults.make_transform("motion_blur", length=length, sigma=None, angle=angle)(
+            img, np.random.default_rng(0))
+        on = (out[..., 0] > 0).astype(np.uint8)
+        m = cv2.moments(on, binaryImage=True)
+        cx, cy = m["m10"] / m["m00"], m["m01"] / m["m00"]
+        a = np.radians(angle)
+        shift = np.array([cx - 119.5, cy - 99.5])
+        np.testing.assert_allclose(shift, -length / 2 * np.array([np.cos(a), -np.sin(a)]),
+                                   atol=1.0)
+        if angle == 0.0:  # stretched by L against the motion, not widened across it
+            assert abs(int(on.any(axis=0).sum()) - (40 + length)) <= 1
+            assert int(on.any(axis=1).sum()) == 40

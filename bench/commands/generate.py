@@ -20,7 +20,8 @@ Killed? Rerun the same command: finished samples are kept (OUT.shards/), the res
 and OUT is written atomically at the end, with the train/val/test index sets of
 `f2f train`'s default split under /mask (datagen/splits.py). A different job into the
 same OUT is refused: pass --overwrite or choose another --out. Presets: blur, noise,
-combination, clean, and one per further fault of faults/ (`f2f generate --list-presets`).
+combination, clean, motion (a wrist motion blur, not the paper's), and one per further
+fault of faults/ (`f2f generate --list-presets`).
 The forest's presets (`--scene forest --list-presets`): recorded flights for the
 introspection network, and failures replayed with every maneuver (datagen/forest_jobs.py);
 its --set applies to ForestDataConfig (sim.*, frames.*, failures.*).

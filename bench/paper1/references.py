@@ -32,7 +32,8 @@ from learn.metrics import best_f1_threshold
 
 log = logging.getLogger(__name__)
 
-SEVERITY_PARAM = {"blur": "k", "gaussian_noise": "sigma"}  # fault -> its severity parameter
+SEVERITY_PARAM = {"blur": "k", "gaussian_noise": "sigma",  # fault -> its severity parameter
+                  "motion_blur": "length"}
 LABELS = {"severity": "severity only", "empty_plan": "empty plan",
           "pick_place_px": "pick-place distance", "blob_count": "target blob count",
           "missing": "missing detection / empty plan", "oracle": "geometric oracle"}
