@@ -99,3 +99,20 @@ def test_motion_streak_moves_the_blob_centroid_by_half_its_length() -> None:
         if angle == 0.0:  # stretched by L against the motion, not widened across it
             assert abs(int(on.any(axis=0).sum()) - (40 + length)) <= 1
             assert int(on.any(axis=1).sum()) == 40
+
+
+def test_motion_sample_is_the_same_bytes_per_seed() -> None:
+    """A motion sample's fault, image and label depend on its seed alone, not on what the
+    process ran before (the streak direction comes from the preset's stream, not a global)."""
+    from datagen.sample import SampleMaker
+
+    maker = SampleMaker(make_spec(scene="panda", preset="motion", n=2, seed=3, profile="paper"))
+    first = maker.make(0)
+    maker.make(1)
+    again = maker.make(0)
+    assert first["fault_params"] == again["fault_params"]
+    assert '"sigma": null' in first["fault_params"]
+    for key in ("faulty_rgb", "pick_xyz", "waypoints"):
+        np.testing.assert_array_equal(first[key], again[key])
+    assert first["outcome"] == again["outcome"] and first["failure"] == again["failure"]
+    assert not np.array_equal(first["faulty_rgb"], first["clean_rgb"])
