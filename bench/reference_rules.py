@@ -3,7 +3,8 @@
 Each rule maps a row's recorded columns (never its label) to a score, higher = more likely
 to fail, and is scored by the F1 of its best threshold (``learn.metrics.best_f1_threshold``):
 
-- (a) ``severity``: the fault parameter alone (blur K, noise sigma), per fault type;
+- (a) ``severity``: the fault parameter alone (blur K, noise sigma, motion streak length
+  L), per fault type;
 - (b) ``blob_count``: ``|blobs - 2|`` of the target color's HSV mask (a cube and a cylinder
   are two blobs; a wiped cube gives one, a fragmented mask more);
 - (c) ``pick_place_px``: the planned pick and place points close together in the image

@@ -5,8 +5,8 @@ likely to fail; the benchmark fits the rule's threshold on each fold's train + v
 rows (best F1, ``learn.metrics.best_f1_threshold``) and applies it to that fold's test
 rows, so a rule is evaluated on the same items, with the same statistics, as the models.
 
-- ``severity``: the fault parameter alone (blur K, noise sigma), one threshold per fault
-  type (the Combination has two);
+- ``severity``: the fault parameter alone (blur K, noise sigma, motion streak length L),
+  one threshold per fault type (the Combination has two);
 - ``empty_plan``: no planned waypoints;
 - ``pick_place_px``: the planned pick and place points close together in the image (a
   wiped cube whose cylinder's blob stands in for it; missing points count as closest).
