@@ -74,6 +74,51 @@ def test_camera_renders_rgb_and_depth(forest):
     assert (depth < 20).mean() > 0.3  # trees fill the view
 
 
+def test_view_cone_outside_is_conservative():
+    from sim.forest.forest import ViewCone
+
+    # camera at the origin looking along +x (OpenCV z forward = world x), 90 deg wide
+    R = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+    v = ViewCone(R, np.zeros(3), tan_x=1.0, tan_y=0.5, margin=0.0)
+    centres = np.array([[5.0, 0.0, 0.0],  # ahead
+                        [-5.0, 0.0, 0.0],  # behind
+                        [5.0, 7.0, 0.0],  # left of the 45 deg side plane by 1.41 m
+                        [5.0, 7.0, 0.0],  # ... with a radius that reaches into the view
+                        [5.0, 0.0, 4.0]])  # above the vertical half-angle (26.6 deg)
+    out = v.outside(centres, np.array([0.5, 0.5, 1.0, 1.5, 0.5]))
+    assert out.tolist() == [False, True, True, False, True]
+    assert not ViewCone(R, np.zeros(3), 1.0, 0.5, margin=0.5).outside(
+        centres[2:3], np.array([1.0]))[0]  # the margin keeps it
+
+
+def test_view_cull_changes_no_pixel_and_draws_fewer_geoms(forest, monkeypatch):
+    """Geoms out of the camera's view (and of the stereo right camera's) are not drawn; the
+    colour, depth and right-camera images are the same as with the distance cull alone."""
+    import sim.forest.camera as CAM
+    from sim.forest import forest as FO
+    from sim.forest.config import CameraConfig
+
+    d = mujoco.MjData(forest.model)
+    d.qpos[:3] = [2.0, 1.0, 1.5]
+    d.qpos[3:7] = [math.cos(0.3), 0.0, 0.0, math.sin(0.3)]  # yawed 0.6 rad
+    mujoco.mj_forward(forest.model, d)
+    cam = CAM.ForestCamera(forest, CameraConfig(antialias=0))
+    try:
+        rgb, depth = cam.render(d)
+        right = cam.render_right(d)
+        drawn = cam.renderer.scene.ngeom
+        with monkeypatch.context() as mp:  # the distance cull alone
+            mp.setattr(CAM, "cull", lambda f, m, xy, view=None, xpos=None: FO.cull(f, m, xy))
+            rgb0, depth0 = cam.render(d)
+            right0 = cam.render_right(d)
+            drawn0 = cam.renderer.scene.ngeom
+    finally:
+        cam.close()
+    assert np.array_equal(rgb, rgb0) and np.array_equal(depth, depth0)
+    assert np.array_equal(right, right0)
+    assert drawn < 0.7 * drawn0  # most geoms within the cull distance are out of view
+
+
 def _rms_on(ref_fn, seconds: float = 16.0) -> float:
     f = build_forest(ForestConfig(length=5.0, width=4.0, density=0.01), np.random.default_rng(0))
     m, d = f.model, mujoco.MjData(f.model)

@@ -15,7 +15,7 @@ import sim  # noqa: F401
 from sim._mujoco import mujoco
 from sim.forest import constants as C
 from sim.forest.config import CameraConfig
-from sim.forest.forest import Forest, cull
+from sim.forest.forest import Forest, ViewCone, cull
 from sim.gl import make_renderer
 
 _MJ_TO_CV = np.diag([1.0, -1.0, -1.0])
@@ -65,6 +65,8 @@ class ForestCamera:
         self.K = intrinsics(cfg)
         self.right_id = self.model.camera(C.CAMERA_RIGHT).id
         self.model.cam_fovy[self.right_id] = cfg.fovy
+        self.tan_y = math.tan(math.radians(cfg.fovy) / 2.0)
+        self.tan_x = self.tan_y * cfg.width / cfg.height
 
     def pose(self, data: mujoco.MjData) -> CameraPose:
         return camera_pose(data, self.cam_id)
@@ -73,8 +75,15 @@ class ForestCamera:
         self, data: mujoco.MjData, depth: bool = True, rgb: bool = True
     ) -> tuple[np.ndarray | None, np.ndarray | None]:
         """RGB (h, w, 3) uint8 and true z-depth (h, w) float32 [m] (None when not asked:
-        render only what is needed)."""
-        cull(self.forest, self.model, data.cam_xpos[self.cam_id])
+        render only what is needed). Forest geoms beyond the cull distance or out of the
+        view of this camera and of ``fpv_right`` (:meth:`render_right` reuses the cull) are
+        not drawn."""
+        t = data.cam_xpos[self.cam_id]
+        # the right camera's view lies within their distance of this one's: a margin
+        baseline = float(np.linalg.norm(data.cam_xpos[self.right_id] - t))
+        view = ViewCone(data.cam_xmat[self.cam_id].reshape(3, 3) @ _MJ_TO_CV, t,
+                        self.tan_x, self.tan_y, margin=0.1 + baseline)
+        cull(self.forest, self.model, t, view, data.geom_xpos)
         r = self.renderer
         col = None
         if rgb:

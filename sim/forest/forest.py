@@ -283,13 +283,47 @@ def _yaw_quat(yaw: float) -> np.ndarray:
     return np.array([math.cos(yaw / 2.0), 0.0, 0.0, math.sin(yaw / 2.0)])
 
 
-def cull(forest: Forest, model: mujoco.MjModel, cam_xy: np.ndarray) -> None:
-    """Move forest geoms farther than ``cull_distance`` from the camera to the culled group.
+def cull(forest: Forest, model: mujoco.MjModel, cam_xy: np.ndarray,
+         view: ViewCone | None = None, geom_xpos: np.ndarray | None = None) -> None:
+    """Move forest geoms farther than ``cull_distance`` from the camera to the culled group,
+    and, with a ``view`` (and the geoms' world positions ``geom_xpos``, (ngeom, 3) [m]),
+    those whose bounding sphere lies wholly outside the camera's view.
 
     Rendering only: ``geom_group`` does not affect physics, and the culled group is switched
-    off in the scene options used for rendering.
+    off in the scene options used for rendering. A geom outside the view draws no pixel, so
+    the view cull changes no image (on llvmpipe it saves the draw calls' vertex work and
+    state changes); with the sun casting shadows (``shadows``) a geom out of view can shade
+    one in view, so then only distance culls.
     """
     far = (
         np.linalg.norm(forest.obstacle_xy - cam_xy[None, :2], axis=1) > forest.config.cull_distance
     )
+    if view is not None and geom_xpos is not None and not forest.config.shadows:
+        far |= view.outside(geom_xpos[forest.obstacle_geoms],
+                            model.geom_rbound[forest.obstacle_geoms])
     model.geom_group[forest.obstacle_geoms] = np.where(far, C.GROUP_CULLED, C.GROUP_FOREST)
+
+
+@dataclass(frozen=True)
+class ViewCone:
+    """A pinhole camera's view: the pyramid of its four side planes (OpenCV axes, x right,
+    y down, z forward), for culling geoms that cannot appear in its image."""
+
+    R: np.ndarray  # (3, 3) camera-to-world rotation (OpenCV axes)
+    t: np.ndarray  # (3,) camera position [m]
+    tan_x: float  # tan of the horizontal half field of view
+    tan_y: float  # tan of the vertical half field of view
+    margin: float = 0.1  # [m] added to every bounding radius (a camera within it is covered)
+
+    def outside(self, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        """(n,) bool: the spheres ``centres`` (n, 3) [m], ``radii`` (n,) [m] lie wholly
+        outside the pyramid (beyond one of its side planes by more than radius + margin)."""
+        p = (np.asarray(centres, float) - self.t) @ self.R  # (n, 3) camera frame
+        r = np.asarray(radii, float) + self.margin
+        out = np.zeros(len(p), bool)
+        for tan, axis in ((self.tan_x, 0), (self.tan_y, 1)):
+            n = math.hypot(1.0, tan)
+            z = p[:, 2] * tan
+            out |= (z - p[:, axis]) / n < -r  # beyond the +axis side plane
+            out |= (z + p[:, axis]) / n < -r  # beyond the -axis side plane
+        return out
