@@ -147,9 +147,14 @@ class ObstacleMap:
             use[:] = False
             use[idx[:: int(math.ceil(len(idx) / cfg.max_free_rays))]] = True
         S = steps[None, :]
-        Q = origin[None, None, :] + unit[use, None, :] * S[..., None]  # (m, k, 3)
-        m = (S < stop[use, None]) & (Q[..., 2] > self.lo) & (Q[..., 2] < self.hi)
-        free_idx, _ = self._cells(Q[..., 0][m], Q[..., 1][m])
+        u = unit[use]
+        # the samples origin + unit * s (m rays, k steps): height first, x and y only where
+        # a sample is short of its point and in the slab (the same arithmetic per sample)
+        qz = origin[2] + u[:, 2, None] * S  # (m, k)
+        m = (S < stop[use, None]) & (qz > self.lo) & (qz < self.hi)
+        ray, step = np.nonzero(m)
+        sm = steps[step]
+        free_idx, _ = self._cells(origin[0] + u[ray, 0] * sm, origin[1] + u[ray, 1] * sm)
         return hit_idx, free_idx, len(P) / max(int(use.sum()), 1)
 
     # -- queries -------------------------------------------------------------------------

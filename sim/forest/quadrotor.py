@@ -51,6 +51,12 @@ def _vee(S: np.ndarray) -> np.ndarray:
     return np.array([S[2, 1], S[0, 2], S[1, 0]])
 
 
+def _norm(x: np.ndarray) -> float:
+    """|x| of a (3,) vector: np.linalg.norm's own arithmetic, sqrt(x . x) (bit-identical),
+    without its argument handling (~10 us a call, twice in every control step)."""
+    return math.sqrt(x.dot(x))
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b of two (3,) vectors: np.cross's own arithmetic (bit-identical) without its
     axis handling, which cost ~2.5 ms of every 25 control steps (one camera frame)."""
@@ -106,11 +112,12 @@ class Quadrotor:
         if horiz > lim:
             a[:2] *= lim / horiz
         F = self.mass * a
-        b3 = F / np.linalg.norm(F)
+        b3 = F / _norm(F)
         b1c = np.array([math.cos(ref.yaw), math.sin(ref.yaw), 0.0])
         b2 = _cross(b3, b1c)
-        b2 /= np.linalg.norm(b2)
-        Rd = np.column_stack([_cross(b2, b3), b2, b3])
+        b2 /= _norm(b2)
+        Rd = np.empty((3, 3))  # columns b1, b2, b3 (np.column_stack's values, C order)
+        Rd[:, 0], Rd[:, 1], Rd[:, 2] = _cross(b2, b3), b2, b3
         thrust = float(F @ R[:, 2])
         eR = 0.5 * _vee(Rd.T @ R - R.T @ Rd)
         wd = R.T @ np.array([0.0, 0.0, ref.yaw_rate])
@@ -119,7 +126,8 @@ class Quadrotor:
         tau = -self.kr * eR - self.kw * ew + _cross(w, J * w)
         tau[2] += J[2] * ref.yaw_acc
         u = self.mix @ np.array([thrust, *tau])
-        return np.clip(u, self.ctrl_lo, self.ctrl_hi)
+        # np.clip's values (min(max(u, lo), hi)) without its wrapper's overhead
+        return np.minimum(np.maximum(u, self.ctrl_lo), self.ctrl_hi)
 
     def step(self, data: mujoco.MjData, ref: Reference, n: int = 1) -> None:
         """Apply control and advance physics ``n`` steps (control recomputed each step)."""
