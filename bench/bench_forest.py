@@ -22,6 +22,7 @@ import argparse
 import dataclasses
 import json
 import time
+from typing import Any
 
 import numpy as np
 
@@ -53,6 +54,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--compare", nargs="*", default=None, metavar="DEPTH",
                         help="throughput of each depth source (default: true stereo "
                         "semidense) with every label on and off, in one run, with ratios")
+    parser.add_argument("--no-labels", action="store_true",
+                        help="--compare: only the label-free flights (what distance runs fly)")
     parser.add_argument("--skip", type=int, default=16, help="frames skipped at the start")
     parser.add_argument("--json", default="", help="also write the figures to this JSON file")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -79,6 +82,7 @@ def throughput(condition_name: str, seed: int, seconds: float,
     fl.close()
     f = st.flight_frames or 1
     render, perc, obs = st.render_ms / f, st.perception_ms / f, st.observe_ms / f
+    c_render, c_perc, c_obs = st.render_cpu_ms / f, st.perception_cpu_ms / f, st.observe_cpu_ms / f
     return dict(
         condition=condition_name,  # type: ignore[dict-item]
         depth_source=cfg.planner.depth_source,  # type: ignore[dict-item]
@@ -95,15 +99,26 @@ def throughput(condition_name: str, seed: int, seconds: float,
         map_and_labels_ms=obs - render - perc,  # illumination, map fusion, both labels
         plan_ms=st.plan_ms / f,
         physics_ms=st.physics_ms / f,
+        # the same split in the process's CPU time [ms per frame] (llvmpipe's render
+        # threads included): what compares on a shared machine
+        cpu_frame_ms=cpu / n * 1e3,
+        render_cpu_ms=c_render,
+        perception_cpu_ms=c_perc,
+        map_and_labels_cpu_ms=c_obs - c_render - c_perc,
+        plan_cpu_ms=st.plan_cpu_ms / f,
+        physics_cpu_ms=st.physics_cpu_ms / f,
+        frames_per_cpu_s=n / cpu,
+        mean_speed=st.distance / (n * fl.frame_dt),  # [m/s] (the cone cap slows semidense)
         interventions=st.interventions,
     )
 
 
 def compare(depths: list[str], condition_name: str, seed: int, seconds: float,
-            sets: list[str]) -> list[dict[str, float]]:
+            sets: list[str], labels: tuple[bool, ...] = (True, False)) -> list[dict[str, float]]:
     """:func:`throughput` of each depth source with every label on (what the label tables
     fly) and off (what the distance runs fly: only the planner's renders), one after the
-    other in this process, with the load average before and after each."""
+    other in this process, with the load average before and after each; ``labels``: which
+    of the two to fly."""
     import itertools
     import os
 
@@ -112,7 +127,7 @@ def compare(depths: list[str], condition_name: str, seed: int, seconds: float,
     from bench.commands.fly import NO_LABELS
 
     rows = []
-    runs = list(itertools.product(depths, (True, False)))
+    runs = list(itertools.product(depths, labels))
     for d, labels in tqdm(runs, desc="depth x labels", leave=False):
         la = os.getloadavg()[0]
         r = throughput(condition_name, seed, seconds,
@@ -121,6 +136,31 @@ def compare(depths: list[str], condition_name: str, seed: int, seconds: float,
                  load_after=os.getloadavg()[0])
         rows.append(r)
     return rows
+
+
+def compare_table(rows: list[dict[str, Any]]) -> list[str]:
+    """The Markdown table of :func:`compare`'s rows: km per CPU and wall hour, frames per
+    CPU second and mean speed (so a slow flight and a slow frame are told apart), CPU ms per
+    frame in all and per stage (render, perception = the depth source, map fusion and
+    labels, plan, physics; the rest is the loop), the labels-off speed-up, the load."""
+    out = ["| depth | labels | km / CPU h | km / wall h | frames / CPU s | m/s | CPU ms / frame "
+           "| render | perception | map + labels | plan | physics | x CPU (labels off / on) "
+           "| load |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for j, row in enumerate(rows):
+        on = row if row["labels"] else rows[j - 1] if j else None  # its labelled flight
+        ratio = (f"{row['km_per_cpu_hour'] / on['km_per_cpu_hour']:.2f}"
+                 if on is not None and on["labels"] and on["depth_source"] == row["depth_source"]
+                 else "n/a")
+        out.append(
+            f"| {row['depth_source']} | {'on' if row['labels'] else 'off'} | "
+            f"{row['km_per_cpu_hour']:.1f} | {row['km_per_wall_hour']:.1f} | "
+            f"{row['frames_per_cpu_s']:.1f} | {row['mean_speed']:.2f} | "
+            f"{row['cpu_frame_ms']:.1f} | {row['render_cpu_ms']:.1f} | "
+            f"{row['perception_cpu_ms']:.1f} | {row['map_and_labels_cpu_ms']:.1f} | "
+            f"{row['plan_cpu_ms']:.1f} | {row['physics_cpu_ms']:.1f} | {ratio} | "
+            f"{row['load_before']:.1f}-{row['load_after']:.1f} |")
+    return out
 
 
 def failure_rates(
@@ -367,19 +407,9 @@ def main(args: argparse.Namespace) -> int:
         return 0
     if args.compare is not None:
         rows = compare(args.compare or ["true", "stereo", "semidense"], args.condition,
-                       args.seed, args.seconds, args.set)
-        print("| depth | labels | km / CPU h | km / wall h | CPU ms / frame | render | "
-              "perception | map + labels | plan | physics | x CPU (labels off / on) | load |")
-        print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-        for j, row in enumerate(rows):
-            base = rows[j - 1] if not row["labels"] else row
-            ratio = row["km_per_cpu_hour"] / base["km_per_cpu_hour"]
-            print(f"| {row['depth_source']} | {'on' if row['labels'] else 'off'} | "
-                  f"{row['km_per_cpu_hour']:.1f} | {row['km_per_wall_hour']:.1f} | "
-                  f"{row['cpu_s'] / row['frames'] * 1e3:.1f} | {row['render_ms']:.1f} | "
-                  f"{row['perception_ms']:.1f} | {row['map_and_labels_ms']:.1f} | "
-                  f"{row['plan_ms']:.1f} | {row['physics_ms']:.1f} | {ratio:.2f} | "
-                  f"{row['load_before']:.1f}-{row['load_after']:.1f} |")
+                       args.seed, args.seconds, args.set,
+                       (False,) if args.no_labels else (True, False))
+        print("\n".join(compare_table(rows)))
         _write_json(args.json, rows)
         return 0
     r = throughput(args.condition, args.seed, args.seconds, args.set)

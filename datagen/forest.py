@@ -226,7 +226,9 @@ def fly(
             writer.close()
     flight.stats.wall_s = time.perf_counter() - t0
     n = max(flight.stats.flight_frames, 1)
-    for k in ("render_ms", "perception_ms", "observe_ms", "plan_ms", "physics_ms"):
+    for k in ("render_ms", "perception_ms", "observe_ms", "plan_ms", "physics_ms",
+              "render_cpu_ms", "perception_cpu_ms", "observe_cpu_ms", "plan_cpu_ms",
+              "physics_cpu_ms"):
         setattr(flight.stats, k, getattr(flight.stats, k) / n)
     rows = [frame_row(r) for r in flight.log]
     if rows:

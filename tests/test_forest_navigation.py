@@ -344,6 +344,19 @@ def test_bench_compare_flies_each_source_with_labels_on_and_off():
     # labels off: no sparse estimator, no colour render
     assert rows[1]["perception_ms"] < 0.05 < rows[0]["perception_ms"]
     assert all(r["frames"] == 8 and r["km_per_cpu_hour"] > 0 for r in rows)
+    # the CPU split: the labels-off flight's perception CPU is ~0, its render a depth pass
+    # alone; the stages add up to no more than the frame
+    assert rows[1]["perception_cpu_ms"] < 0.1 < rows[0]["perception_cpu_ms"]
+    assert rows[1]["render_cpu_ms"] < rows[0]["render_cpu_ms"]
+    for r in rows:
+        stages = [r[f"{k}_cpu_ms"] for k in ("render", "perception", "map_and_labels", "plan",
+                                              "physics")]
+        assert min(stages) >= 0 and sum(stages) <= r["cpu_frame_ms"] + 1e-6
+        assert r["frames_per_cpu_s"] == pytest.approx(1e3 / r["cpu_frame_ms"])
+    from bench.bench_forest import compare_table
+
+    table = compare_table(rows)
+    assert len(table) == 4 and table[2].startswith("| true | on |")
 
 
 SMALL_DENSE = ["forest.length=20", "forest.width=12", "forest.density=0.4",

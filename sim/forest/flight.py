@@ -334,11 +334,12 @@ class ForestFlight:
         pc = self.cfg.planner
         p = self.pos()
         goal_heading = self.plan_heading()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         plan, self.last_traj = self.nav.plan(self.ref_pos, self.ref_heading, goal_heading,
                                              obs.pose)
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         self.stats.plan_ms += (t1 - t0) * 1e3
+        self.stats.plan_cpu_ms += (c1 - c0) * 1e3
         self.kappa = plan.curvature
         # brake on time to collision: full speed with brake_from of free run, a stop (still
         # turning at the arc's rate) at stop_at
@@ -352,6 +353,7 @@ class ForestFlight:
         for _ in range(self.steps_per_frame):
             self.quad.step(self.data, self._fly_reference())
         self.stats.physics_ms += (time.perf_counter() - t1) * 1e3
+        self.stats.physics_cpu_ms += (time.process_time() - c1) * 1e3
         self.stats.distance += float(np.linalg.norm(self.pos()[:2] - p[:2]))
         self.frame += 1
         return plan.choice, float(plan.p_collision[plan.choice])
@@ -379,15 +381,18 @@ class ForestFlight:
         """One frame of flight (a maneuver, when triggered, runs to its end inside)."""
         fl = self.cfg.flight
         check_policy(self.cfg, policy)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         obs = self.observe()
         self.stats.observe_ms += (time.perf_counter() - t0) * 1e3
+        self.stats.observe_cpu_ms += (time.process_time() - c0) * 1e3
         failed = self.monitor(obs.label)
         self.stats.frames += 1
         self.stats.flight_frames += 1
         self.stats.failed_frames += int(failed)
         self.stats.render_ms += obs.render_ms
         self.stats.perception_ms += obs.perception_ms
+        self.stats.render_cpu_ms += obs.render_cpu_ms
+        self.stats.perception_cpu_ms += obs.perception_cpu_ms
         self.since_resume += 1
         self.fail_streak = self.fail_streak + 1 if failed else 0
         event = ""

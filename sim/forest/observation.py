@@ -34,6 +34,8 @@ class Observation(NamedTuple):
     perception_ms: float
     est_depth: np.ndarray | None = None  # (h, w) the planner's depth map (semidense/stereo)
     quality: DepthQuality | None = None  # the planner's depth in its band vs rendered depth
+    render_cpu_ms: float = 0.0  # render_ms in the process's CPU time (render threads too)
+    perception_cpu_ms: float = 0.0
 
 
 def render_needs(cfg: SimConfig, nav: Navigator | None, video: bool = False) -> tuple[bool, bool]:
@@ -76,6 +78,7 @@ class Rendered(NamedTuple):
     t: float  # stream time [s] (the camera fault's)
     rgb_right: np.ndarray | None  # the stereo right camera's colour render (else None)
     render_ms: float
+    render_cpu_ms: float = 0.0  # the process's CPU time of the render [ms]
 
 
 def render(
@@ -88,6 +91,7 @@ def render(
 ) -> Rendered:
     """Render the state ``data``: the passes ``needs`` (colour, depth) and, with ``right``,
     the stereo right camera's colour."""
+    c0 = time.process_time()
     mujoco.mj_kinematics(model, data)
     mujoco.mj_camlight(model, data)
     rgb, depth, pose, render_ms = images.render(data, rgb=needs[0], depth=needs[1])
@@ -95,7 +99,8 @@ def render(
     if right:
         rgb_r, ms = images.render_right(data)
         render_ms += ms
-    return Rendered(rgb, depth, pose, quad.state(data)[3], float(data.time), rgb_r, render_ms)
+    return Rendered(rgb, depth, pose, quad.state(data)[3], float(data.time), rgb_r, render_ms,
+                    (time.process_time() - c0) * 1e3)
 
 
 def observe(
@@ -144,18 +149,20 @@ def perceive(
         assert r.rgb_right is not None, "the stereo source needs the right camera's render"
         gray_r = cv2.cvtColor(images.frame(r.rgb_right, depth, pose, gyro, t, fault=False),
                               cv2.COLOR_RGB2GRAY)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     gray = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) if needs[0] else img
     if nav is None:
         est = perception.update(gray, pose, rng)
         perception_ms = (time.perf_counter() - t0) * 1e3
         return Observation(img, depth, pose, est, F.label(est, depth, cfg), render_ms,
-                           perception_ms)
+                           perception_ms, render_cpu_ms=r.render_cpu_ms,
+                           perception_cpu_ms=(time.process_time() - c0) * 1e3)
     sparse = None
     if nav.source == "sparse" or (nav.source == "true" and cfg.depth_label):
         sparse = perception.update(gray, pose, rng)
     est_depth = nav.estimate(gray, pose, gray_r)
     perception_ms = (time.perf_counter() - t0) * 1e3
+    perception_cpu_ms = (time.process_time() - c0) * 1e3
     nav.integrate(pose, est_depth, depth, sparse)
     if not cfg.depth_label:
         est, lab = DepthEstimate.empty(), UNLABELLED
@@ -177,4 +184,5 @@ def perceive(
             planner_depth = est_depth
         band = nav.band_mask(depth, pose)
         q = quality(planner_depth, depth, band)
-    return Observation(img, depth, pose, est, lab, render_ms, perception_ms, est_depth, q)
+    return Observation(img, depth, pose, est, lab, render_ms, perception_ms, est_depth, q,
+                       r.render_cpu_ms, perception_cpu_ms)

@@ -65,6 +65,13 @@ class FlightStats:
     plan_ms: float = 0.0  # obstacle window, clearance field, 78 primitives (x2 with the
     # trajectory label)
     physics_ms: float = 0.0  # 25 physics steps with the controller
+    # the same stages in the process's CPU time (llvmpipe's render threads included), means
+    # per flight frame like the wall-clock ones: on a shared machine these compare
+    render_cpu_ms: float = 0.0
+    perception_cpu_ms: float = 0.0
+    observe_cpu_ms: float = 0.0
+    plan_cpu_ms: float = 0.0
+    physics_cpu_ms: float = 0.0
 
     def as_dict(self) -> dict[str, float | None]:
         d = dataclasses.asdict(self)
