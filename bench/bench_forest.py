@@ -114,11 +114,12 @@ def throughput(condition_name: str, seed: int, seconds: float,
 
 
 def compare(depths: list[str], condition_name: str, seed: int, seconds: float,
-            sets: list[str], labels: tuple[bool, ...] = (True, False)) -> list[dict[str, float]]:
+            sets: list[str], label_modes: tuple[bool, ...] = (True, False),
+            ) -> list[dict[str, float]]:
     """:func:`throughput` of each depth source with every label on (what the label tables
     fly) and off (what the distance runs fly: only the planner's renders), one after the
-    other in this process, with the load average before and after each; ``labels``: which
-    of the two to fly."""
+    other in this process, with the load average before and after each; ``label_modes``:
+    which of the two to fly (labels on: True)."""
     import itertools
     import os
 
@@ -127,7 +128,7 @@ def compare(depths: list[str], condition_name: str, seed: int, seconds: float,
     from bench.commands.fly import NO_LABELS
 
     rows = []
-    runs = list(itertools.product(depths, labels))
+    runs = list(itertools.product(depths, label_modes))
     for d, labels in tqdm(runs, desc="depth x labels", leave=False):
         la = os.getloadavg()[0]
         r = throughput(condition_name, seed, seconds,

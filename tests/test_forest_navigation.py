@@ -359,6 +359,24 @@ def test_bench_compare_flies_each_source_with_labels_on_and_off():
     assert len(table) == 4 and table[2].startswith("| true | on |")
 
 
+def test_compare_table_pairs_the_label_free_row_with_its_labelled_one():
+    from bench.bench_forest import compare_table
+
+    def row(depth: str, labels: bool, km: float) -> dict:
+        keys = ("km_per_wall_hour", "frames_per_cpu_s", "mean_speed", "cpu_frame_ms",
+                "render_cpu_ms", "perception_cpu_ms", "map_and_labels_cpu_ms", "plan_cpu_ms",
+                "physics_cpu_ms", "load_before", "load_after")
+        return dict(depth_source=depth, labels=labels, km_per_cpu_hour=km,
+                    **{k: 1.0 for k in keys})
+
+    paired = compare_table([row("stereo", True, 2.0), row("stereo", False, 5.0)])
+    assert paired[2].split("|")[13].strip() == "1.00"
+    assert paired[3].split("|")[13].strip() == "2.50"
+    # --no-labels: no labelled flight to compare with, not a ratio against another source
+    alone = compare_table([row("stereo", False, 5.0), row("semidense", False, 4.0)])
+    assert [r.split("|")[13].strip() for r in alone[2:]] == ["n/a", "n/a"]
+
+
 SMALL_DENSE = ["forest.length=20", "forest.width=12", "forest.density=0.4",
                "forest.clear_radius=1.0"]  # seed 3: a trunk within reach from frame ~4
 
