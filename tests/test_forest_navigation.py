@@ -279,6 +279,33 @@ def test_map_fusion_over_touched_cells_equals_full_map_counts():
         assert (m.L != 0).any()
 
 
+def test_touched_counts_equal_unique_and_bincount():
+    from sim.forest.obstacle_map import touched_counts
+
+    rng = np.random.default_rng(2)
+    width = 700
+    for n_hit, n_free in ((0, 40), (30, 0), (500, 4000)):
+        r0, c0 = rng.integers(0, 300, 2)
+        hit = (rng.integers(r0, r0 + 60, n_hit) * width + rng.integers(c0, c0 + 90, n_hit))
+        free = (rng.integers(r0, r0 + 80, n_free) * width + rng.integers(c0, c0 + 50, n_free))
+        cells, inv = np.unique(np.concatenate([hit, free]), return_inverse=True)
+        want_hit = np.bincount(inv[:n_hit], minlength=len(cells))
+        want_free = np.bincount(inv[n_hit:], minlength=len(cells))
+        got = touched_counts(hit, free, width)
+        assert np.array_equal(got[0], cells)
+        assert np.array_equal(got[1], want_hit) and np.array_equal(got[2], want_free)
+        assert got[1].dtype == np.float32
+
+
+def test_norm_is_bit_identical_to_numpy():
+    from sim.forest.quadrotor import _norm
+
+    rng = np.random.default_rng(3)
+    for _ in range(500):
+        x = rng.normal(size=3) * 10 ** rng.uniform(-3, 3)
+        assert _norm(x) == np.linalg.norm(x)
+
+
 def test_cross_is_bit_identical_to_numpy():
     from sim.forest.quadrotor import _cross
 

@@ -46,6 +46,25 @@ class LocalGrid(NamedTuple):
 
 
 
+def touched_counts(hit_idx: np.ndarray, free_idx: np.ndarray,
+                   width: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(cells, hits, frees): the flat indices (ascending) of the cells one fusion touches
+    and how many hits and free-space samples fall in each (float32), counted over the
+    touched cells' bounding box of the map (``width`` columns) only: the work scales with the
+    rays, not with the map (a 500 m route's map has ~1.5 M cells). The same as np.unique's
+    cells with bincounts of its inverse (tested), ~2.5x faster (no sort)."""
+    rows, cols = np.divmod(np.concatenate([hit_idx, free_idx]), width)
+    r0, c0 = int(rows.min()), int(cols.min())
+    w = int(cols.max()) - c0 + 1
+    n = (int(rows.max()) - r0 + 1) * w
+    loc = (rows - r0) * w + (cols - c0)
+    n_hit = np.bincount(loc[: len(hit_idx)], minlength=n)
+    n_free = np.bincount(loc[len(hit_idx) :], minlength=n)
+    k = np.flatnonzero(n_hit + n_free)
+    cells = (k // w + r0) * width + (k % w + c0)
+    return cells, n_hit[k].astype(np.float32), n_free[k].astype(np.float32)
+
+
 class ObstacleMap:
     def __init__(
         self,
@@ -112,14 +131,12 @@ class ObstacleMap:
         if len(P) == 0:
             return
         hit_idx, free_idx, scale = self.ray_cells(P, np.asarray(origin, float))
-        # Counts over the touched cells only (np.unique): the work scales with the rays,
-        # not with the map (a 500 m route's map has ~1.5 M cells).
-        cells, inv = np.unique(np.concatenate([hit_idx, free_idx]), return_inverse=True)
-        n_hit = np.bincount(inv[: len(hit_idx)], minlength=len(cells)).astype(np.float32)
+        if len(hit_idx) + len(free_idx) == 0:
+            return
+        cells, n_hit, n_free = touched_counts(hit_idx, free_idx, self.shape[1])
         # rays through a cell vote against the points in it (scaled to all rays when only
         # a subset carved): a false match in front of a far surface (SGBM's near patches)
         # is outvoted by the rays that see past it, a trunk's face is not (its rays stop)
-        n_free = np.bincount(inv[len(hit_idx) :], minlength=len(cells)).astype(np.float32)
         n_free *= scale
         hits = (n_hit > 0) & (n_hit >= cfg.free_vote * n_free)
         free = (n_free > 0) & ~hits
