@@ -136,7 +136,8 @@ def introspection(doc: dict[str, Any]) -> list[str]:
                   f"{pct(tr['train_failure_rate'])} % of training frames. 'failure score' is "
                   "the model's own alarm score; 'fc7 SVM' a linear SVM on the same fc7 "
                   "features fitted to the trajectory label on the training flights "
-                  f"({fa.get('flights', 0)} flights flown again in this run); 'net trained on "
+                  f"(flown again in this run: {fa.get('flights', 0)} flights, the rest reused "
+                  "from the data directory); 'net trained on "
                   "both labels' a second network of the same size and protocol with a head "
                   "and an SVM per label (the issue's check reads its trajectory row)."]
     else:
