@@ -95,34 +95,41 @@ def introspection_step(scale: Scale, data_dir: Path, workers: int, progress: boo
                           "model_sha256": D.sha_prefix(model), "reused": reused}
 
 
-def _traj_one(job: tuple[str, int, int, str]) -> tuple[int, str]:
-    """Worker: the trajectory label of row ``i`` of recorded-flights file ``path`` (its job
-    spec ``spec_json``), saved to ``out``."""
+def pool_map(fn: Any, jobs: list[Any], workers: int, progress: bool, desc: str) -> list[Any]:
+    """``[fn(j) for j in jobs]`` with a progress bar: in this process with one worker, else
+    in a spawned pool of ``workers`` that exits with this process."""
+    from tqdm import tqdm
+
+    if not jobs:
+        return []
+    if workers <= 1:
+        return [fn(j) for j in tqdm(jobs, desc=desc, disable=not progress)]
+    import multiprocessing
+
+    from f2f.workers import exit_with_parent
+
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=ctx,
+                             initializer=exit_with_parent, initargs=(os.getpid(),)) as ex:
+        return list(tqdm(ex.map(fn, jobs), total=len(jobs), desc=desc, disable=not progress))
+
+
+def _traj_one(job: tuple[str, int, int, str, Any]) -> None:
+    """Worker: the trajectory label of row ``i`` (forest ``seed``) of recorded-flights file
+    ``path`` made by job ``spec``, saved to ``out``."""
     import h5py
 
     from datagen import forest_layout as FL
     from datagen.forest_frames import trajectory_labels
     from datagen.layout import SAMPLES
 
-    path, i, seed, out = job
-    spec = _TRAJ_SPECS[path]
+    path, i, seed, out, spec = job
     with h5py.File(path, "r") as f:
         images = f[SAMPLES][FL.IMAGES][i]
     y = trajectory_labels(seed, spec.config.frames, spec.config.sim, images)
     tmp = out + ".tmp.npy"
     np.save(tmp, y)
     os.replace(tmp, out)
-    return i, out
-
-
-_TRAJ_SPECS: dict[str, Any] = {}
-
-
-def _traj_init(specs: dict[str, Any], parent: int) -> None:
-    from f2f.workers import exit_with_parent
-
-    exit_with_parent(parent)
-    _TRAJ_SPECS.update(specs)
 
 
 def trajectory_step(scale: Scale, files: dict[str, D.DataFile], model: Path, data_dir: Path,
@@ -134,7 +141,6 @@ def trajectory_step(scale: Scale, files: dict[str, D.DataFile], model: Path, dat
     and an fc7 SVM fitted to this label on the training flights, scored on the held-out
     ones (:func:`learn.forest.introspection_fit.evaluate_label`)."""
     import h5py
-    from tqdm import tqdm
 
     from datagen import forest_layout as FL
     from datagen.layout import SAMPLES
@@ -151,20 +157,12 @@ def trajectory_step(scale: Scale, files: dict[str, D.DataFile], model: Path, dat
         with h5py.File(f.path, "r") as h:
             seeds = [int(x) for x in h[SAMPLES][FL.SEED][:]]
         paths[role] = [d / f"{s}.npy" for s in seeds]
-        jobs += [(str(f.path), i, s, str(p)) for i, (s, p) in enumerate(zip(seeds, paths[role]))
-                 if not p.is_file()]
+        jobs += [(str(f.path), i, s, str(p), specs[role])
+                 for i, (s, p) in enumerate(zip(seeds, paths[role])) if not p.is_file()]
     t0, c0 = time.perf_counter(), _cpu_seconds()
-    spec_of = {str(files[r].path): specs[r] for r in roles}
     if jobs:
         log.info("trajectory label: flying %d recorded flights again", len(jobs))
-        import multiprocessing
-
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max(1, min(workers, len(jobs))), mp_context=ctx,
-                                 initializer=_traj_init, initargs=(spec_of, os.getpid())) as ex:
-            for _ in tqdm(ex.map(_traj_one, jobs), total=len(jobs), desc="trajectory label",
-                          disable=not progress):
-                pass
+        pool_map(_traj_one, jobs, workers, progress, "trajectory label")
     labels = {r: np.concatenate([np.load(p) for p in paths[r]]) for r in roles}
     intro = Introspector.load(model)
     test = read_frames([files["frames_test"].path])
@@ -337,8 +335,6 @@ def flights_step(scale: Scale, out: Path, model: Path, policy: Path, reactive: P
                  workers: int, progress: bool) -> list[dict[str, Any]]:
     """Every system through every Fig. 8 forest; one JSON per flight under OUT/flights/,
     named by the models' hashes (reused on a rerun)."""
-    from tqdm import tqdm
-
     tag = hashlib.sha256("|".join(D.sha_prefix(p) for p in (model, policy, reactive)).encode()
                          + json.dumps(dataclasses.asdict(scale), sort_keys=True).encode()
                          ).hexdigest()[:10]
@@ -356,21 +352,7 @@ def flights_step(scale: Scale, out: Path, model: Path, policy: Path, reactive: P
                              str(f)))
     # longest first: the responding systems fly maneuvers
     jobs.sort(key=lambda j: j[1] == "deliberative")
-    if jobs:
-        if workers > 1:
-            import multiprocessing
-
-            ctx = multiprocessing.get_context("spawn")
-            from f2f.workers import exit_with_parent
-
-            with ProcessPoolExecutor(workers, mp_context=ctx, initializer=exit_with_parent,
-                                     initargs=(os.getpid(),)) as ex:
-                for r in tqdm(ex.map(_fly_one, jobs), total=len(jobs), desc="flights",
-                              disable=not progress):
-                    done.append(r)
-        else:
-            for j in tqdm(jobs, desc="flights", disable=not progress):
-                done.append(_fly_one(j))
+    done += pool_map(_fly_one, jobs, workers, progress, "flights")
     order = {s: i for i, s in enumerate(scale.systems)}
     return sorted(done, key=lambda r: (order[r["system"]], seeds.index(r["seed"])))
 
