@@ -265,3 +265,28 @@ def test_report_and_figures_from_the_analysis(tmp_path: Path) -> None:
     assert "| trajectory (net trained on both labels) |" in text
     assert "for the trajectory label: holds (ROC-AUC 0.860" in text
     assert "all four systems on the same held-out forests with CIs: holds" in text
+
+
+def test_a_flight_is_named_by_the_models_its_system_flies_with(tmp_path: Path) -> None:
+    from bench.paper2.pipeline import flight_tag
+
+    scale = get_scale("small")
+    files = {n: tmp_path / f"{n}.bin" for n in ("model", "policy", "reactive", "policy2")}
+    for i, f in enumerate(files.values()):
+        f.write_bytes(bytes([i]) * 8)
+
+    def tags(policy: str, model: str = "model") -> dict[str, str]:
+        return {s: flight_tag(s, scale, files[model], files[policy], files["reactive"])
+                for s in ("reactive", "deliberative", "introspection_hover",
+                          "learned_response", "random_response")}
+
+    a, b = tags("policy"), tags("policy2")
+    # a new policy re-flies the learned response, nothing else
+    assert [s for s in a if a[s] != b[s]] == ["learned_response"]
+    # a new introspection model re-flies every responding system
+    c = tags("policy", model="policy2")
+    assert sorted(s for s in a if a[s] != c[s]) == ["introspection_hover", "learned_response",
+                                                   "random_response"]
+    assert len(set(a.values())) == 4  # hover and random share the model only
+    assert flight_tag("deliberative", get_scale("medium"), files["model"], files["policy"],
+                      files["reactive"]) != a["deliberative"]  # the scale is in every tag

@@ -331,20 +331,32 @@ def _fly_one(job: tuple[Scale, str, int, int, str, str, str, str]) -> dict[str, 
     return res
 
 
+def flight_tag(system: str, scale: Scale, model: Path, policy: Path, reactive: Path) -> str:
+    """The hash a Fig. 8 flight's file is named by: the scale and the models ``system``
+    flies with, only those (``fly_system``: the deliberative planner uses none, the
+    reactive controller its network, the responding systems the introspection model, the
+    learned response also the policy), so a new policy re-flies the learned response alone."""
+    from learn.forest.systems import RESPONDING
+
+    used = {"reactive": [reactive], "learned_response": [model, policy]}.get(
+        system, [model] if system in RESPONDING else [])
+    return hashlib.sha256("|".join(D.sha_prefix(p) for p in used).encode()
+                          + json.dumps(dataclasses.asdict(scale), sort_keys=True).encode()
+                          ).hexdigest()[:10]
+
+
 def flights_step(scale: Scale, out: Path, model: Path, policy: Path, reactive: Path,
                  workers: int, progress: bool) -> list[dict[str, Any]]:
     """Every system through every Fig. 8 forest; one JSON per flight under OUT/flights/,
-    named by the models' hashes (reused on a rerun)."""
-    tag = hashlib.sha256("|".join(D.sha_prefix(p) for p in (model, policy, reactive)).encode()
-                         + json.dumps(dataclasses.asdict(scale), sort_keys=True).encode()
-                         ).hexdigest()[:10]
+    named by the hashes of the models that system flies with (:func:`flight_tag`; reused on
+    a rerun)."""
     d = out / "flights"
     d.mkdir(parents=True, exist_ok=True)
     seeds = [s for s, _ in situations(FIG8_SEED, scale.fig8_forests, scale)]
     jobs, done = [], []
     for system in scale.systems:
         for i, s in enumerate(seeds):
-            f = d / f"{system}_{s}_{tag}.json"
+            f = d / f"{system}_{s}_{flight_tag(system, scale, model, policy, reactive)}.json"
             if f.is_file():
                 done.append(json.loads(f.read_text()))
             else:
