@@ -257,13 +257,24 @@ def test_report_and_figures_from_the_analysis(tmp_path: Path) -> None:
     text = report.render(doc)
     assert "| trajectory (failure score) |" in text and "| trajectory (fc7 SVM) |" in text
     assert "fires on 5.0 % of held-out and 4.0 % of training frames" in text
-    assert "for the trajectory label: does not hold (ROC-AUC 0.700" in text
+    assert "for the trajectory label: does not hold (row 'trajectory (fc7 SVM)': ROC-AUC " \
+           "0.700" in text
     joint = {**traj["depth"], "overall": {**traj["depth"]["overall"], "roc_auc": 0.86}}
     doc["introspection"]["trajectory"]["joint"] = {"eval": {"depth": traj["depth"],
                                                             "trajectory": joint}}
     text = report.render(doc)
     assert "| trajectory (net trained on both labels) |" in text
-    assert "for the trajectory label: holds (ROC-AUC 0.860" in text
+    assert "for the trajectory label: holds (row 'trajectory (net trained on both labels)': " \
+           "ROC-AUC 0.860" in text
+    # the declared smoothed row, when measured, is the one the check reads
+    sm = {**traj["depth"], "overall": {**traj["depth"]["overall"], "roc_auc": 0.8},
+          "window": 16, "selection": {"1": 0.7, "16": 0.75}}
+    doc["introspection"]["trajectory"]["smoothed"] = sm
+    text = report.render(doc)
+    assert "| trajectory (fc7 SVM, causal mean of 16 frames) |" in text
+    assert "for the trajectory label: does not hold (row 'trajectory (fc7 SVM, causal mean of " \
+           "16 frames)': ROC-AUC 0.800" in text
+    assert "calibration ROC-AUC per window: 1: 0.700, 16: 0.750" in text
     assert "all four systems on the same held-out forests with CIs: holds" in text
 
 

@@ -3,6 +3,8 @@ introspection network, and the bootstrap intervals, on synthetic problems with k
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 from sklearn.metrics import roc_auc_score
@@ -295,14 +297,74 @@ def test_a_label_the_net_was_not_fitted_on_is_scored_both_ways(introspector) -> 
     train, test = synthetic_frames(10, 30, rng), synthetic_frames(6, 30, rng)
     y_te = test.labels[:, 0].copy()
     y_te[:3] = np.nan  # unknown frames are left out
-    res = evaluate_label(intro, test, y_te, train, train.labels[:, 0])
-    for key in ("trigger", "svm"):
+    res = evaluate_label(intro, test, y_te, train, train.labels[:, 0], windows=(1, 3))
+    for key in ("trigger", "svm", "smoothed"):
         assert res[key]["overall"]["n"] == len(y_te) - 3
         assert res[key]["overall"]["roc_auc"] > 0.9
         assert res[key]["lead"]["onsets"] == 6 and "s" in res[key]["per_condition"]
     assert res["svm"]["train_frames"] + res["svm"]["calibration_frames"] == len(train.images)
+    assert res["smoothed"]["window"] in (1, 3) and set(res["smoothed"]["selection"]) == {1, 3}
+    from learn.forest.smoothing import SmoothedScore
+
+    again = evaluate_label(intro, test, y_te, train, train.labels[:, 0],
+                           smoothed=SmoothedScore.from_dict(res["smoothed"]["score"]))
+    assert again["smoothed"]["overall"] == res["smoothed"]["overall"]  # a cached fit reused
     one = evaluate_label(intro, test, y_te, train, np.zeros(len(train.images), np.float32))
     assert "skipped" in one["svm"] and "overall" in one["trigger"]
+
+
+def test_causal_mean_reads_no_later_frame_and_stops_at_segment_starts() -> None:
+    from learn.forest.smoothing import CausalMean, causal_mean
+
+    rng = np.random.default_rng(5)
+    v = rng.normal(size=40)
+    prev = Frames.prev_from_segments(np.repeat([0, 1, 2], [15, 5, 20]))
+    m = causal_mean(v, prev, 4)
+    starts = {0, 15, 20}
+    for t in range(40):  # the mean of this frame and its <= 3 predecessors in the segment
+        s0 = max(x for x in starts if x <= t)
+        assert m[t] == pytest.approx(v[max(s0, t - 3) : t + 1].mean())
+    w = v.copy()
+    w[25:] += 100.0  # changing later frames changes nothing before them
+    assert np.array_equal(causal_mean(w, prev, 4)[:25], m[:25])
+    assert np.array_equal(causal_mean(v, prev, 1), v)
+    online, out = CausalMean(4), []  # the online form, reset at each segment start
+    for t in range(40):
+        if t in starts:
+            online.reset()
+        out.append(online.push(v[t]))
+    assert np.allclose(out, m)
+    with pytest.raises(InvalidParameterError, match=">= 1 frame"):
+        causal_mean(v, prev, 0)
+
+
+def test_smoothed_score_chooses_its_window_on_the_calibration_frames() -> None:
+    from learn.forest.smoothing import SmoothedScore
+
+    def flights(slow: bool, n: int, rng: np.random.Generator) -> tuple[Any, ...]:
+        """Label runs of 24 frames (slow) or i.i.d. frames; a noisy 2-d view of the label."""
+        T = 96
+        if slow:
+            y = np.repeat(rng.random((n, T // 24)) < 0.4, 24, axis=1).ravel()
+        else:
+            y = rng.random(n * T) < 0.4
+        x = y[:, None] * np.array([1.0, 0.5]) + rng.normal(0, 1.5, (n * T, 2))
+        return x, y.astype(np.float32), Frames.prev_from_segments(np.repeat(np.arange(n), T))
+
+    rng = np.random.default_rng(2)
+    xs, ys, _ = flights(True, 10, rng)
+    xc, yc, pc = flights(True, 6, rng)
+    slow = SmoothedScore.fit(xs, ys, xc, yc, pc, windows=(1, 4, 16))
+    assert slow.window == 16 and slow.selection[16] > slow.selection[1] + 0.1
+    # the same training frames, i.i.d. calibration labels: no smoothing is chosen
+    xi, yi, pi = flights(False, 6, rng)
+    fast = SmoothedScore.fit(xs, ys, xi, yi, pi, windows=(1, 4, 16))
+    assert fast.window == 1 and fast.selection[1] > fast.selection[16]
+    s = slow(xc, pc)
+    assert s.shape == (len(yc),) and 0.0 <= s.min() and s.max() <= 1.0
+    assert roc_auc_score(yc, s) == pytest.approx(slow.selection[16])
+    back = SmoothedScore.from_dict(slow.to_dict())
+    assert np.array_equal(back(xc, pc), s) and back.selection == slow.selection
 
 
 def test_lead_times_count_frames_before_each_onset() -> None:

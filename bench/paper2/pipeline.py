@@ -139,7 +139,9 @@ def trajectory_step(scale: Scale, files: dict[str, D.DataFile], model: Path, dat
     frame against the stored thumbnails), one ``.npy`` per flight under
     ``data_dir/trajectory_<file key>/`` (a rerun reuses them), then the model's failure score
     and an fc7 SVM fitted to this label on the training flights, scored on the held-out
-    ones (:func:`learn.forest.introspection_fit.evaluate_label`)."""
+    ones (:func:`learn.forest.introspection_fit.evaluate_label`), and that SVM's decision
+    averaged causally over a window chosen on the calibration forests (``"smoothed"``, the
+    row issue 16's check reads; cached as ``trajectory_smoothed_<key>.json``)."""
     import h5py
 
     from datagen import forest_layout as FL
@@ -171,7 +173,24 @@ def trajectory_step(scale: Scale, files: dict[str, D.DataFile], model: Path, dat
         if len(labels[r]) != len(fr.images):
             raise DatasetError(f"{r}: {len(labels[r])} trajectory labels for "
                                f"{len(fr.images)} frames; delete {paths[r][0].parent} and rerun")
-    res = evaluate_label(intro, test, labels["frames_test"], train, labels["frames_train"])
+    # the declared row (issue 16's check): the fc7 SVM's decision averaged causally over a
+    # window chosen on the calibration forests; its fit is cached by key like the models
+    from learn.forest.smoothing import WINDOWS, SmoothedScore
+
+    key = json.dumps({"model": D.sha_prefix(model), "frames": files["frames_train"].path.name,
+                      "trajectory": files["frames_train"].key_hash, "windows": list(WINDOWS),
+                      "C": 0.01, "cal_frac": 0.2, "seed": 0}, sort_keys=True)
+    sm_path = data_dir / f"trajectory_smoothed_{hashlib.sha256(key.encode()).hexdigest()[:12]}.json"
+    cached = (SmoothedScore.from_dict(json.loads(sm_path.read_text()))
+              if sm_path.is_file() else None)
+    res = evaluate_label(intro, test, labels["frames_test"], train, labels["frames_train"],
+                         windows=WINDOWS, smoothed=cached)
+    if cached is None and "smoothed" in res:
+        tmp = sm_path.with_name(sm_path.name + ".tmp")
+        tmp.write_text(json.dumps(res["smoothed"]["score"]))
+        os.replace(tmp, sm_path)
+    if "smoothed" in res:
+        res["smoothed"]["model"] = str(sm_path)
     res["joint"] = joint_introspector(scale, files, train, test, labels, data_dir)
     res["flown_again"] = {"flights": len(jobs), "wall_s": time.perf_counter() - t0,
                           "cpu_s_parent": _cpu_seconds() - c0}

@@ -80,22 +80,35 @@ def label_rows(intro: dict[str, Any]) -> dict[str, Any]:
         rows["trajectory (failure score)"] = tr["trigger"]
     if "overall" in tr.get("svm", {}):
         rows["trajectory (fc7 SVM)"] = tr["svm"]
+    if "overall" in tr.get("smoothed", {}):
+        rows[smoothed_name(tr["smoothed"])] = tr["smoothed"]
     for name, r in (tr.get("joint") or {}).get("eval", {}).items():
         rows[f"{name} (net trained on both labels)"] = r
     return rows
 
 
-def trajectory_result(intro: dict[str, Any]) -> dict[str, Any] | None:
-    """The trajectory label's row the issue's check reads: the network trained on both
-    labels (the issue's introspection), else the SVM fitted to it on the depth-trained
-    network's features, else that network's failure score, else None (not measured)."""
+def smoothed_name(r: dict[str, Any]) -> str:
+    return f"trajectory (fc7 SVM, causal mean of {r['window']} frames)"
+
+
+def trajectory_result(intro: dict[str, Any]) -> tuple[str, dict[str, Any]] | None:
+    """(row name, row) of the trajectory label the issue's check reads: the declared
+    candidate, the fc7 SVM's decision averaged causally over a window chosen on the
+    calibration forests (declared before its held-out result was seen; the other rows had
+    been seen when it was chosen), else the network trained on both labels, else the SVM
+    fitted to it on the depth-trained network's features, else that network's failure
+    score, else None (not measured)."""
     tr = intro.get("trajectory") or {}
+    if "overall" in tr.get("smoothed", {}):
+        return smoothed_name(tr["smoothed"]), tr["smoothed"]
     joint = (tr.get("joint") or {}).get("eval", {})
     if "trajectory" in joint:
-        return joint["trajectory"]
+        return "trajectory (net trained on both labels)", joint["trajectory"]
     if "overall" in tr.get("svm", {}):
-        return tr["svm"]
-    return tr.get("trigger")
+        return "trajectory (fc7 SVM)", tr["svm"]
+    if "trigger" in tr:
+        return "trajectory (failure score)", tr["trigger"]
+    return None
 
 
 def introspection(doc: dict[str, Any]) -> list[str]:
@@ -139,7 +152,20 @@ def introspection(doc: dict[str, Any]) -> list[str]:
                   f"(flown again in this run: {fa.get('flights', 0)} flights, the rest reused "
                   "from the data directory); 'net trained on "
                   "both labels' a second network of the same size and protocol with a head "
-                  "and an SVM per label (the issue's check reads its trajectory row)."]
+                  "and an SVM per label."]
+        sm = tr.get("smoothed", {})
+        if "overall" in sm:
+            sel = ", ".join(f"{k}: {v:.3f}" for k, v in sm["selection"].items())
+            lines += ["", f"'{smoothed_name(sm)}' is the fc7 SVM's decision averaged over "
+                      f"the last {sm['window']} frames of the same flight segment (no later "
+                      "frame), Platt-scaled and thresholded on the calibration forests; the "
+                      "window was chosen there from a fixed grid (calibration ROC-AUC per "
+                      f"window: {sel}). The issue's check reads this row: it is the "
+                      "candidate declared before its held-out result was seen (the other "
+                      "trajectory rows' held-out results were known when it was chosen)."]
+        else:
+            lines += ["", "The issue's check reads the trajectory row of the net trained on "
+                      "both labels."]
     else:
         lines += ["", "The trajectory label was not measured in this run."]
     lines += [""]
@@ -318,9 +344,9 @@ def checks(doc: dict[str, Any]) -> list[str]:
              + ("not measured in this run (depth label ROC-AUC "
                 f"{ev[next(iter(ev))]['overall']['roc_auc']:.3f}, median lead "
                 f"{ev[next(iter(ev))]['lead']['median_frames']:.1f} frames)" if traj is None
-                else f"{mark(traj['overall']['roc_auc'] >= 0.85)} (ROC-AUC "
-                f"{traj['overall']['roc_auc']:.3f}{auc_ci(traj)}, median lead "
-                f"{traj['lead']['median_frames']:.1f} frames)") + ".",
+                else f"{mark(traj[1]['overall']['roc_auc'] >= 0.85)} (row "
+                f"'{traj[0]}': ROC-AUC {traj[1]['overall']['roc_auc']:.3f}{auc_ci(traj[1])}, "
+                f"median lead {traj[1]['lead']['median_frames']:.1f} frames)") + ".",
              f"- Fig. 8 has all four systems on the same held-out forests with CIs: "
              f"{mark(four and same)}.", ""]
     return lines

@@ -33,6 +33,7 @@ from learn.forest.introspection import (
     temporal_input,
     train_net,
 )
+from learn.forest.smoothing import SmoothedScore
 from learn.metrics import binary_metrics
 
 log = logging.getLogger(__name__)
@@ -149,13 +150,17 @@ def score_metrics(s: np.ndarray, y: np.ndarray, frames: Frames, threshold: float
 def evaluate_label(intro: Introspector, test: Frames, y_test: np.ndarray,
                    train: Frames | None = None, y_train: np.ndarray | None = None,
                    cal_frac: float = 0.2, C: float = 0.01, seed: int = 0,
-                   min_run: int = 3) -> dict[str, Any]:
+                   min_run: int = 3, windows: Sequence[int] = (),
+                   smoothed: SmoothedScore | None = None) -> dict[str, Any]:
     """A label the network was not trained on (e.g. the trajectory label), on held-out
     ``test`` frames: ``"trigger"``, the model's own failure score (its trigger label's
     SVM); with training frames and their labels also ``"svm"``, a linear SVM on the
     network's fc7 features fitted to this label the way :func:`fit_introspector` fits its
     labels (SVM on the training forests, Platt and threshold on calibration forests split
-    off them)."""
+    off them); with ``windows`` also ``"smoothed"``, the same SVM's decision averaged
+    causally over the window of ``windows`` that scores best on the calibration forests
+    (:class:`learn.forest.smoothing.SmoothedScore`; ``smoothed`` reuses one fitted
+    before, its ``"score"`` entry)."""
     feats, _ = embed(intro.net, test)
     trig = intro.scores[intro.trigger]
     out: dict[str, Any] = {"trigger": score_metrics(trig(feats), y_test, test, trig.threshold,
@@ -174,4 +179,17 @@ def evaluate_label(intro: Introspector, test: Frames, y_test: np.ndarray,
             out["svm"] = score_metrics(sc(feats), y_test, test, sc.threshold, min_run)
             out["svm"]["train_frames"] = int(len(k_tr))
             out["svm"]["calibration_frames"] = int(len(k_cal))
+            if windows or smoothed is not None:
+                if smoothed is None:
+                    # the window is chosen on the calibration forests' own time order
+                    fcal = train.subset(k_cal)
+                    smoothed = SmoothedScore.fit(x[k_tr], y_train[k_tr], x[k_cal],
+                                                 y_train[k_cal], fcal.prev, windows, C=C,
+                                                 seed=seed)
+                out["smoothed"] = score_metrics(smoothed(feats, test.prev), y_test, test,
+                                                smoothed.threshold, min_run)
+                out["smoothed"].update({
+                    "window": smoothed.window, "selection": smoothed.selection,
+                    "train_frames": int(len(k_tr)), "calibration_frames": int(len(k_cal)),
+                    "score": smoothed.to_dict()})
     return out
