@@ -115,9 +115,10 @@ def fig8(doc: dict[str, Any], path: Path) -> None:
             ax.annotate("", (i, r["mean"] * 2.5), (i, r["mean"]),
                         arrowprops={"arrowstyle": "->", "lw": 1})
             top = max(top, r["mean"] * 2.5)
-        ax.annotate(f"{r['interventions']} int.\n{r['distance']:.0f} m", (i, 0),
+        # at the bar's left edge, clear of the error bar through its centre
+        ax.annotate(f"{r['interventions']} int.\n{r['distance']:.0f} m", (i - 0.33, 0),
                     xycoords=("data", "axes fraction"), xytext=(0, 3),
-                    textcoords="offset points", ha="center", fontsize=7)
+                    textcoords="offset points", ha="left", fontsize=7)
     paper = {"learned_response": FIG8_LEARNED_M,
              "reactive": FIG8_LEARNED_M / FIG8_RATIO["reactive"],
              "deliberative": FIG8_LEARNED_M / FIG8_RATIO["deliberative"]}
