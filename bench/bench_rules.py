@@ -12,6 +12,13 @@ pixel distance, (d) missing detection / empty plan, and the geometric oracle (tr
 and planned grasp / place points). The 95 % CI is a percentile bootstrap over rows at the
 fitted threshold (``learn.stats``). Rules are defined in ``bench.reference_rules``; the
 oracle's per-margin shares of its flagged failures are printed below the table.
+
+``fitted_oracle``: the geometric oracle fitted on calibration seeds
+(:mod:`bench.fitted_oracle`: per fault family a logistic regression on geometry features,
+stored in ``bench/fitted_oracle.json``; rows of a fault type without a model get "-"). It is
+scored at the threshold chosen on its calibration rows, not refitted on these rows, so its
+F1 is an out-of-sample one (the in-sample best-threshold F1 is printed below the table for
+comparison with the other rules).
 """
 
 from __future__ import annotations
@@ -22,18 +29,27 @@ from pathlib import Path
 
 import numpy as np
 
-RULE_ORDER = ("severity", "blob_count", "pick_place_px", "missing", "empty_plan", "oracle")
+RULE_ORDER = ("severity", "blob_count", "pick_place_px", "missing", "empty_plan", "oracle",
+              "fitted_oracle")
+FITTED_LABEL = "geometric oracle (fitted on calibration seeds)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("files", nargs="+", type=Path, help="generated Panda dataset files")
     parser.add_argument("--resamples", type=int, default=2000, help="bootstrap replicates")
     parser.add_argument("--json", default="", help="also write the results to this JSON file")
+    parser.add_argument("--fitted-oracle", default="paper", metavar="NAME",
+                        help="model of the fitted geometric oracle to score with ('none': "
+                             "skip it; default: paper)")
+    parser.add_argument("--fitted-oracle-file", type=Path, default=None, metavar="JSON",
+                        help="models file (default: bench/fitted_oracle.json)")
 
 
-def evaluate(files: list[Path], resamples: int = 2000, seed: int = 0) -> dict[str, dict]:
+def evaluate(files: list[Path], resamples: int = 2000, seed: int = 0,  # noqa: PLR0912, PLR0915
+             fitted: str = "paper", fitted_file: Path | None = None) -> dict[str, dict]:
     """fault -> {"n", "failures", rule -> {"f1", "lo", "hi", "threshold"}} (fault "all":
-    every row, severity thresholded per fault type)."""
+    every row, severity thresholded per fault type). ``fitted``: the name of the fitted
+    oracle's model in ``fitted_file`` (``"none"``: skip it); it keeps its own threshold."""
     from bench.paper1.references import RULES, Columns
     from bench.reference_rules import EXTRA_RULES, load
     from learn.metrics import best_f1_threshold
@@ -50,6 +66,27 @@ def evaluate(files: list[Path], resamples: int = 2000, seed: int = 0) -> dict[st
         s = fn2(extra)
         if s is not None:
             scores[name] = np.asarray(s, dtype=np.float64)
+    fixed: dict[str, float] = {}
+    physics_note = ""
+    if fitted != "none":
+        from bench import fitted_oracle as fo
+
+        models = fo.load_models(fitted_file or fo.DEFAULT_MODEL)
+        fs = fo.score(extra, models[fitted]) if fitted in models else None
+        if fs is not None and np.isfinite(fs).any():
+            scores["fitted_oracle"] = fs
+            fixed["fitted_oracle"] = 0.0  # the score is probability minus its threshold
+            used = [m for f, m in models[fitted].items() if np.any(extra.fault_type == f)]
+            want = {str(m.provenance.get("physics")) for m in used}
+            have = {fo.physics_fingerprint(p) for p in files}
+            if "None" not in want and have != want:
+                physics_note = (f"fitted under another simulator config ({', '.join(want)}; "
+                                f"these files: {', '.join(sorted(have))})")
+        elif fitted not in models and models:
+            from f2f.errors import InvalidParameterError
+
+            raise InvalidParameterError(f"no fitted oracle named {fitted!r}; the models file "
+                                        f"has {sorted(models)} (or pass 'none')")
     faults = sorted(set(extra.fault_type.tolist()))
     out: dict[str, dict] = {}
     for fault in [*faults, "all"] if len(faults) > 1 else faults:
@@ -61,6 +98,8 @@ def evaluate(files: list[Path], resamples: int = 2000, seed: int = 0) -> dict[st
             if name not in scores:
                 continue
             s = scores[name][rows]
+            if not np.all(np.isfinite(s)):
+                continue  # rows without a model (the fitted oracle)
             if fault == "all" and name == "severity":
                 pred = np.zeros(len(s), bool)
                 for ft in faults:
@@ -69,9 +108,16 @@ def evaluate(files: list[Path], resamples: int = 2000, seed: int = 0) -> dict[st
                     pred[sub] = s[sub] >= thr
                 res[name] = {"threshold": None}
             else:
-                thr = best_f1_threshold(yr, s)
+                thr = fixed.get(name, best_f1_threshold(yr, s))
                 pred = s >= thr
                 res[name] = {"threshold": float(thr)}
+                if name in fixed:
+                    best = s >= best_f1_threshold(yr, s)
+                    tp_b = float(np.sum(best & yr))
+                    res[name]["f1_best_in_sample"] = float(
+                        2 * tp_b / max(2 * tp_b + np.sum(best & ~yr) + np.sum(~best & yr), 1))
+                    if physics_note:
+                        res[name]["note"] = physics_note
             preds[name] = pred
         if preds and len(yr):
             reps = bootstrap(yr, preds, n_resamples=resamples, rng=np.random.default_rng(seed))
@@ -182,7 +228,14 @@ def format_results(res: dict[str, dict]) -> str:
                          f"{v['f1']:.2f} [{v['lo']:.2f},{v['hi']:.2f}]".rjust(17))
         lines.append(f"{fault:<16} {r['n']:>5} {r['failures']:>5}  " + "  ".join(cells))
     lines.append("")
-    lines.append("rules: " + "; ".join(f"{n} = {LABELS.get(n, n)}" for n in RULE_ORDER))
+    labels = {**LABELS, "fitted_oracle": FITTED_LABEL}
+    lines.append("rules: " + "; ".join(f"{n} = {labels.get(n, n)}" for n in RULE_ORDER))
+    for fault, r in res.items():
+        v = r.get("fitted_oracle")
+        if v is not None and "f1" in v:
+            lines.append(f"fitted oracle, {fault}: F1 {v['f1']:.2f} at its calibration "
+                         "threshold (in-sample best threshold: "
+                         f"{v['f1_best_in_sample']:.2f}){'; ' + v['note'] if 'note' in v else ''}")
     for fault, r in res.items():
         if "oracle_margin_share" in r:
             lines.append(f"oracle, {fault}: flagged failures by largest margin "
@@ -201,7 +254,8 @@ def main(args: argparse.Namespace) -> int:
 
     if args.resamples < 1:
         raise InvalidParameterError(f"--resamples must be >= 1, got {args.resamples}")
-    res = evaluate(list(args.files), args.resamples)
+    res = evaluate(list(args.files), args.resamples, fitted=args.fitted_oracle,
+                   fitted_file=args.fitted_oracle_file)
     print(format_results(res))
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=2, sort_keys=True))

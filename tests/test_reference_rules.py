@@ -164,3 +164,25 @@ def test_physical_steps_from_ground_truth(tmp_path: Path) -> None:
     assert steps["turned_in_hand"].tolist() == [True, False, False, False]
     assert steps["fell_off_rim"].tolist() == [True, False, False, False]
     assert steps["finger_hit_table"].tolist() == [False, False, False, True]
+
+
+def test_rules_report_the_fitted_oracle_at_its_own_threshold(panda_file: Path,
+                                                             tmp_path: Path) -> None:
+    from bench.fitted_oracle import FEATURES, load_models
+    from f2f.errors import InvalidParameterError
+
+    k = len(FEATURES)
+    model = {"name": "t", "fault": "blur", "features": list(FEATURES), "mean": [0.0] * k,
+             "scale": [0.01] * k, "coef": [1.0] + [0.0] * (k - 1), "intercept": -1.0,
+             "threshold": 0.5, "provenance": {}}
+    path = tmp_path / "m.json"
+    path.write_text(json.dumps({"models": [model]}))
+    assert set(load_models(path)["t"]) == {"blur"}
+    res = bench_rules.evaluate([panda_file], resamples=20, fitted="t", fitted_file=path)
+    r = res["blur"]["fitted_oracle"]
+    assert r["threshold"] == 0.0 and 0.0 <= r["f1"] <= 1.0 and "f1_best_in_sample" in r
+    assert "calibration threshold" in bench_rules.format_results(res)
+    none = bench_rules.evaluate([panda_file], resamples=20, fitted="none", fitted_file=path)
+    assert "fitted_oracle" not in none["blur"]
+    with pytest.raises(InvalidParameterError, match="'t'"):
+        bench_rules.evaluate([panda_file], resamples=20, fitted="u", fitted_file=path)

@@ -1,0 +1,296 @@
+"""A fitted geometric oracle: how much of a dataset's failures the true geometry predicts.
+
+The rule-based oracle (:func:`bench.reference_rules.oracle`) thresholds five physical
+margins whose tolerances come from the scene; it has no term for a cube gripped off-centre
+that turns in the fingertips (docs/dataset.md, "Motion blur"). This one learns how the
+geometry combines instead: a standardized logistic regression (scikit-learn) on
+:data:`FEATURES`, computed only from simulator ground truth (the true cube and cylinder
+poses at planning time) and the plan (planned grasp point and height, grasp yaw, place
+point) -- never the fault, its severity, the image or the outcome. It is fitted on
+calibration rows (sample seeds 0-99,999; refused otherwise) of one fault family: one model
+per family, a row scored by the model of its fault type, never by its parameters (a pooled
+model with one threshold lost 0.08 F1 on motion in cross-validation). The model is stored as
+plain coefficients in ``bench/fitted_oracle.json``, so scoring needs neither the
+calibration files (gigabytes of images) nor a refit, and a row's score cannot depend on the
+rows being scored. Its threshold is the best-F1 threshold of the calibration rows'
+out-of-fold probabilities and is not refitted on the scored rows (unlike every other
+reference rule's). A round without a plan scores 1 (fails), as in the rule oracle. Why a
+linear logistic regression: on the calibration rows it cross-validated at least as well as
+degree-2 terms, depth-3/4 trees and depth-2 gradient boosting (docs/dataset.md).
+
+Examples::
+
+    python -m bench.fitted_oracle fit cal_motion_*.h5 --param-range length 8 40
+    python -m bench.fitted_oracle fit cal_noise.h5
+    f2f bench rules eval_motion.h5      # reports `fitted_oracle` beside `oracle`
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from bench.reference_rules import RuleColumns, _wrap90, oracle_margins
+from datagen.errors import DatasetError
+from f2f.errors import InvalidParameterError
+
+# Features, [m] or [rad], from the true poses and the plan only (c: true cube centre,
+# g: planned grasp point, a / b: the grasp's closing / pad-width axes, p: planned place
+# point, cylinder: the target cylinder's true axis).
+FEATURES = (
+    "pad_offset",      # |(c - g) . b|: the cube off the grasp point along the pads
+    "closing_offset",  # |(c - g) . a|: the same along the closing axis
+    "yaw_error",       # |grasp yaw - true cube yaw| folded into [0, pi/4] (90-deg symmetry)
+    "height_error",    # planned TCP height minus the intended one (table + s - grasp depth)
+    "place_offset",    # |p - cylinder axis| in the table plane
+    "landing_offset",  # |p + ((c - g) . b) b - axis|: where a cube kept in the hand lands
+    "transport",       # |c - cylinder axis|: how far the cube is carried
+    "obstacle",        # the rule oracle's obstacle margin (hand footprint vs other objects)
+)
+DEFAULT_MODEL = Path(__file__).with_name("fitted_oracle.json")
+DEFAULT_NAME = "paper"
+CALIBRATION_SEEDS = (0, 99_999)  # sample seeds a calibration row may have
+PHYSICS_SECTIONS = ("scene", "executor", "planner", "labels")  # what the fit depends on
+
+
+def features(c: RuleColumns) -> np.ndarray | None:
+    """(n, len(FEATURES)); a row is NaN where there is no plan (it scores 1). None when
+    the files lack the true poses or the plan's columns."""
+    if (c.true_poses is None or c.grasp_yaw is None or c.target is None or c.pick_xyz is None
+            or c.place_xyz is None):
+        return None
+    m = oracle_margins(c)
+    assert m is not None
+    out = np.full((len(c.failure), len(FEATURES)), np.nan)
+    for i in range(len(out)):
+        g, p, yaw = c.pick_xyz[i], c.place_xyz[i], float(c.grasp_yaw[i])
+        if (c.waypoints_len[i] == 0 or not np.all(np.isfinite(g)) or not np.all(np.isfinite(p))
+                or not np.isfinite(yaw)):
+            continue
+        pose = c.true_poses[i][str(c.target[i])]
+        cube = np.asarray(pose["cube"], dtype=np.float64)
+        cyl = np.asarray(pose["cylinder"], dtype=np.float64)[:2]
+        a = np.array([np.cos(yaw), np.sin(yaw)])
+        b = np.array([-np.sin(yaw), np.cos(yaw)])
+        d = cube[:2] - g[:2]
+        z_want = c.table_height[i] + c.cube_size[i] - c.grasp_depth[i]
+        out[i] = (abs(d @ b), abs(d @ a), abs(float(_wrap90(np.asarray(yaw - cube[2])))),
+                  g[2] - z_want, float(np.linalg.norm(p[:2] - cyl)),
+                  float(np.linalg.norm(p[:2] + (d @ b) * b - cyl)),
+                  float(np.linalg.norm(cube[:2] - cyl)), m["obstacle"][i])
+    return out
+
+
+@dataclass(frozen=True)
+class FittedOracle:
+    """A fitted model in plain numbers: features standardized by ``mean`` / ``scale``, then
+    a logistic regression (``coef``, ``intercept``); ``threshold`` on its probability.
+    ``fault``: the fault type of its calibration rows (the rows it scores)."""
+
+    name: str
+    fault: str
+    mean: tuple[float, ...]
+    scale: tuple[float, ...]
+    coef: tuple[float, ...]
+    intercept: float
+    threshold: float
+    provenance: dict
+
+    def probability(self, x: np.ndarray) -> np.ndarray:
+        """(n,) failure probability of feature rows ``x`` (n, len(FEATURES)); a NaN row
+        (no plan) gives 1."""
+        out = np.ones(len(x))
+        ok = np.all(np.isfinite(x), axis=1)
+        z = (x[ok] - np.asarray(self.mean)) / np.asarray(self.scale)
+        out[ok] = 1.0 / (1.0 + np.exp(-(z @ np.asarray(self.coef) + self.intercept)))
+        return out
+
+    def to_json(self) -> dict:
+        return {"name": self.name, "fault": self.fault, "features": list(FEATURES),
+                "mean": list(self.mean), "scale": list(self.scale), "coef": list(self.coef),
+                "intercept": self.intercept, "threshold": self.threshold,
+                "provenance": self.provenance}
+
+    @classmethod
+    def from_json(cls, d: dict) -> FittedOracle:
+        if list(d.get("features", [])) != list(FEATURES):
+            raise DatasetError(f"fitted oracle {d.get('name')!r} was fitted on features "
+                               f"{d.get('features')}, this code computes {list(FEATURES)}; "
+                               "refit it with `python -m bench.fitted_oracle fit`")
+        return cls(str(d["name"]), str(d["fault"]), tuple(d["mean"]), tuple(d["scale"]),
+                   tuple(d["coef"]), float(d["intercept"]), float(d["threshold"]),
+                   dict(d.get("provenance", {})))
+
+
+def load_models(path: Path = DEFAULT_MODEL) -> dict[str, dict[str, FittedOracle]]:
+    """name -> fault type -> model of a models file (``{"models": [...]}``); {} when it
+    does not exist."""
+    if not path.exists():
+        return {}
+    try:
+        raw = json.loads(path.read_text())
+        out: dict[str, dict[str, FittedOracle]] = {}
+        for d in raw["models"]:
+            m = FittedOracle.from_json(d)
+            out.setdefault(m.name, {})[m.fault] = m
+        return out
+    except (KeyError, TypeError, ValueError) as e:
+        raise DatasetError(f"{path}: not a fitted-oracle file ({e}); refit it with "
+                           "`python -m bench.fitted_oracle fit`") from None
+
+
+def score(c: RuleColumns, models: dict[str, FittedOracle]) -> np.ndarray | None:
+    """(n,) per row its fault type's model's probability minus that model's threshold
+    (>= 0: predicted to fail; a round without a plan: 1 - threshold); NaN for a row whose
+    fault type has no model. None without the geometry columns."""
+    x = features(c)
+    if x is None:
+        return None
+    out = np.full(len(x), np.nan)
+    for fault, m in models.items():
+        sel = c.fault_type == fault
+        if sel.any():
+            out[sel] = m.probability(x[sel]) - m.threshold
+    return out
+
+
+def fit(x: np.ndarray, y: np.ndarray, name: str, fault: str, provenance: dict,  # noqa: PLR0913
+        c_reg: float = 1.0, folds: int = 5, seed: int = 0) -> tuple[FittedOracle, np.ndarray]:
+    """Fit on the planned rows of ``x`` (n, len(FEATURES)), ``y`` (n,) failures. The
+    threshold is the best F1 of the out-of-fold probabilities (stratified ``folds``-fold,
+    no-plan rows 1); returns the model fitted on all rows and those out-of-fold scores."""
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.model_selection import StratifiedKFold
+
+    from learn.metrics import best_f1_threshold
+
+    y = np.asarray(y, dtype=bool)
+    ok = np.all(np.isfinite(x), axis=1)
+    xs, ys = x[ok], y[ok].astype(int)
+    if len(set(ys.tolist())) < 2 or min(np.sum(ys), np.sum(1 - ys)) < folds:
+        raise InvalidParameterError(f"fitting needs >= {folds} planned failures and "
+                                    f"successes each, got {int(ys.sum())} / "
+                                    f"{int(len(ys) - ys.sum())}; give more calibration rows")
+    mean, scale = xs.mean(axis=0), xs.std(axis=0)
+    scale[scale == 0] = 1.0
+    z = (xs - mean) / scale
+    part = np.empty(len(xs))
+    for tr, te in StratifiedKFold(folds, shuffle=True, random_state=seed).split(z, ys):
+        lr = LogisticRegression(C=c_reg, max_iter=5000).fit(z[tr], ys[tr])
+        part[te] = lr.predict_proba(z[te])[:, 1]
+    oof = np.ones(len(x))
+    oof[ok] = part
+    full = LogisticRegression(C=c_reg, max_iter=5000).fit(z, ys)
+    model = FittedOracle(name, fault, tuple(map(float, mean)), tuple(map(float, scale)),
+                         tuple(map(float, full.coef_[0])), float(full.intercept_[0]),
+                         float(best_f1_threshold(y, oof)), provenance)
+    return model, oof
+
+
+def physics_fingerprint(path: str | Path) -> str:
+    """Hash of the file's simulator sections the fit depends on (scene, executor, planner,
+    labels): a model fitted under other physics says so when it scores these rows."""
+    import h5py
+
+    from bench.reference_rules import _panda_config
+
+    with h5py.File(path, "r") as f:
+        cfg = _panda_config(f)
+    blob = json.dumps({k: cfg.get(k) for k in PHYSICS_SECTIONS}, sort_keys=True)
+    return hashlib.sha1(blob.encode()).hexdigest()[:12]
+
+
+def _param_mask(paths: Sequence[Path], name: str, lo: float, hi: float) -> np.ndarray:
+    import h5py
+
+    from datagen import layout as L
+
+    out = []
+    for path in paths:
+        with h5py.File(path, "r") as f:
+            for s in f[L.SAMPLES][L.FAULT_PARAMS].asstr()[:]:
+                v = json.loads(s).get(name)
+                out.append(v is not None and lo <= float(v) <= hi)
+    return np.asarray(out, dtype=bool)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    import h5py
+
+    from bench.reference_rules import load
+    from datagen import layout as L
+
+    ap = argparse.ArgumentParser(prog="python -m bench.fitted_oracle", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    f = sub.add_parser("fit", help="fit one model on calibration files and store it")
+    f.add_argument("files", nargs="+", type=Path)
+    f.add_argument("--name", default=DEFAULT_NAME,
+                   help="model name, e.g. the profile the files were generated under "
+                        "(default: paper)")
+    f.add_argument("--C", type=float, default=1.0, dest="c_reg",
+                   help="inverse L2 strength of the logistic regression")
+    f.add_argument("--param-range", nargs=3, metavar=("PARAM", "LO", "HI"), default=None,
+                   help="drop rows whose fault parameter PARAM lies outside [LO, HI] (a "
+                        "sweep file drew wider than the preset); rows of faults without "
+                        "PARAM are kept")
+    f.add_argument("--out", type=Path, default=DEFAULT_MODEL)
+    args = ap.parse_args(argv)
+    cols = load(args.files)
+    x = features(cols)
+    if x is None:
+        raise DatasetError("the files lack true_poses / grasp_yaw / pick_xyz / place_xyz; "
+                           "generate them with this version")
+    seeds = []
+    prints = set()
+    for path in args.files:
+        with h5py.File(path, "r") as h:
+            seeds.append(np.asarray(h[L.SAMPLES][L.SEED][:], dtype=np.int64))
+        prints.add(physics_fingerprint(path))
+    s = np.concatenate(seeds)
+    lo_s, hi_s = CALIBRATION_SEEDS
+    if s.min() < lo_s or s.max() > hi_s:
+        raise DatasetError(f"calibration rows must have sample seeds in {lo_s}-{hi_s}, these "
+                           f"span {s.min()}-{s.max()}; fit on calibration seeds only")
+    if len(prints) != 1:
+        raise DatasetError(f"the files were generated under {len(prints)} different "
+                           "simulator configs; fit one physics at a time")
+    keep = np.ones(len(s), bool)
+    if args.param_range is not None:
+        pname, plo, phi = args.param_range[0], float(args.param_range[1]), \
+            float(args.param_range[2])
+        has = _param_mask(args.files, pname, -np.inf, np.inf)
+        keep = ~has | _param_mask(args.files, pname, plo, phi)
+    kinds = sorted(set(cols.fault_type[keep].tolist()))
+    if len(kinds) != 1:
+        raise DatasetError(f"calibration rows of one fault type per model, got {kinds}; fit "
+                           "each fault family on its own files")
+    y = cols.failure[keep]
+    prov = {"files": [p.name for p in args.files], "rows": int(keep.sum()),
+            "failures": int(y.sum()), "sample_seeds": [int(s[keep].min()), int(s[keep].max())],
+            "param_range": args.param_range, "C": args.c_reg, "physics": prints.pop()}
+    model, oof = fit(x[keep], y, args.name, kinds[0], prov, args.c_reg)
+    from learn.metrics import best_f1_threshold
+
+    thr = best_f1_threshold(y, oof)
+    pred = oof >= thr
+    tp = float(np.sum(pred & y))
+    f1 = 2 * tp / (2 * tp + np.sum(pred & ~y) + np.sum(~pred & y))
+    models = load_models(args.out)
+    models.setdefault(args.name, {})[model.fault] = model
+    every = [m.to_json() for by_fault in models.values() for m in by_fault.values()]
+    args.out.write_text(json.dumps({"models": every}, indent=1) + "\n")
+    print(f"{args.out}: model {args.name!r} for {model.fault} on {prov['rows']} rows "
+          f"({prov['failures']} failures), out-of-fold F1 {f1:.3f} at threshold "
+          f"{model.threshold:.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
