@@ -2,8 +2,9 @@
 
 A preset is a pure function of one ``np.random.Generator`` (made from the sample's own
 seed, see :func:`datagen.jobs.sample_seed`) to a :class:`FaultDraw`. The paper's three
-datasets (Section IV, Table I), a clean one and ``motion`` (a wrist motion blur whose
-failures keep a plan, issue 12; :func:`motion_draw`) are fixed; every other fault registered in
+datasets (Section IV, Table I), a clean one, ``motion`` (a wrist motion blur whose
+failures keep a plan, issue 12; :func:`motion_draw`) and ``combination_motion`` (half
+``motion``, half the paper's noise) are fixed; every other fault registered in
 ``faults/`` gets a preset of the same name that draws a severity level in {1..5} and maps it
 to parameters with ``faults.params_for`` (the paper's own faults get ``<name>_severity``).
 
@@ -111,6 +112,16 @@ def motion_draw(length_range: tuple[float, float] = MOTION_LENGTH_RANGE
     return draw
 
 
+_MOTION_DRAW = motion_draw()
+
+
+def draw_combination_motion(rng: np.random.Generator) -> FaultDraw:
+    """Combination with motion blur as its blur family: half motion blur (the `motion`
+    preset's streak), half the paper's noise, chosen per sample (issue 12)."""
+    # Fault type: motion blur with probability 0.5, else the paper's noise.
+    return _MOTION_DRAW(rng) if rng.random() < 0.5 else draw_noise(rng)
+
+
 def _severity_draw(fault: str) -> Callable[[np.random.Generator], FaultDraw]:
     def draw(rng: np.random.Generator) -> FaultDraw:
         import faults
@@ -136,7 +147,12 @@ PAPER_PRESETS: dict[str, Preset] = {
     # Not the paper's: a blur that moves blobs (issue 12), Table I-binned on its length.
     "motion": Preset(
         "motion", f"wrist motion blur: one-sided uniform streak, length ~ U"
-        f"{list(MOTION_LENGTH_RANGE)} px, direction ~ U[-180, 180) deg", motion_draw(),
+        f"{list(MOTION_LENGTH_RANGE)} px, direction ~ U[-180, 180) deg", _MOTION_DRAW,
+    ),
+    "combination_motion": Preset(
+        "combination_motion", "Combination with motion blur as its blur family: half the "
+        "`motion` preset's streak, half the paper's noise, per sample",
+        draw_combination_motion,
     ),
 }
 

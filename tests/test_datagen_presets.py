@@ -68,6 +68,17 @@ def test_motion_preset_draws_a_recorded_streak_per_seed() -> None:
     faults.make_transform(MOTION, **draws[0].params)  # valid parameters
 
 
+def test_combination_motion_is_half_motion_half_paper_noise() -> None:
+    draws = [draw_fault("combination_motion", sample_seed(0, i)) for i in range(2000)]
+    kinds = [d.fault for d in draws]
+    assert set(kinds) == {"motion_blur", "gaussian_noise"}
+    assert 0.45 < kinds.count("motion_blur") / 2000 < 0.55
+    assert all(d.params["mode"] == "uint8_wrap" for d in draws if d.fault == "gaussian_noise")
+    assert all(d.params["sigma"] is None and 8 <= d.params["length"] <= 40
+               for d in draws if d.fault == "motion_blur")
+    assert draws[3] == draw_fault("combination_motion", sample_seed(0, 3))
+
+
 def test_motion_length_range_is_checked_in_one_line() -> None:
     from datagen.presets import motion_draw
 
