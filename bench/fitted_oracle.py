@@ -221,6 +221,19 @@ def _param_mask(paths: Sequence[Path], name: str, lo: float, hi: float) -> np.nd
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m bench.fitted_oracle fit ...``; a bad input is one error line (exit 2)."""
+    import sys
+
+    from f2f.errors import F2FError
+
+    try:
+        return _main(argv)
+    except (F2FError, OSError) as e:
+        print(f"bench.fitted_oracle: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
+
+
+def _main(argv: Sequence[str] | None) -> int:  # noqa: PLR0915
     import h5py
 
     from bench.reference_rules import load

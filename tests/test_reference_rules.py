@@ -186,3 +186,13 @@ def test_rules_report_the_fitted_oracle_at_its_own_threshold(panda_file: Path,
     assert "fitted_oracle" not in none["blur"]
     with pytest.raises(InvalidParameterError, match="'t'"):
         bench_rules.evaluate([panda_file], resamples=20, fitted="u", fitted_file=path)
+
+
+def test_fitting_refuses_rows_outside_the_calibration_seeds(
+        panda_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from bench.fitted_oracle import main
+
+    out = tmp_path / "m.json"
+    assert main(["fit", str(panda_file), "--out", str(out)]) == 2  # hashed job seeds
+    err = capsys.readouterr().err
+    assert "0-99999" in err and "\n" not in err.strip() and not out.exists()
