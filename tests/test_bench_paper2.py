@@ -62,7 +62,7 @@ def parts() -> Components:
 
     torch.manual_seed(0)
     intro = type("I", (), {"cfg": IntrospectionConfig()})()
-    return Components(detector=_AlwaysAlarm(intro), choose_learned=lambda x: np.full(len(x), 2),
+    return Components(detector=_AlwaysAlarm(intro), choose_learned=lambda x, th: np.full(len(x), 2),
                       reactive=ReactiveNet(reactive_config(TINY)).eval())
 
 

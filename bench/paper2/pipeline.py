@@ -327,11 +327,13 @@ def _parts(scale: Scale, model: str, policy: str, reactive: str) -> Any:
     if key not in _PARTS:
         from learn.forest.introspection import load_detector
         from learn.forest.policies import choose
+        from learn.forest.side import side_features
         from learn.forest.systems import Components
 
         pol = pickle.loads(Path(policy).read_bytes())
         _PARTS[key] = Components(detector=load_detector(model),
-                                 choose_learned=lambda x: choose(pol, x),
+                                 choose_learned=lambda x, th: choose(pol, x,
+                                                                     side_features(th)),
                                  reactive=load_reactive(scale, Path(reactive)))
     return _PARTS[key]
 

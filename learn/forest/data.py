@@ -28,6 +28,7 @@ class FailureSet:
     group: np.ndarray  # (n,) int forest seed (failures of one forest are correlated)
     condition: np.ndarray  # (n,) str condition the forest was flown under
     executed: np.ndarray | None = None  # (n,) int maneuver the flight executed (-1: none)
+    side: np.ndarray | None = None  # (n, k) left-right statistics of the trigger frame
 
     def __post_init__(self) -> None:
         n = len(self.x)
@@ -37,14 +38,17 @@ class FailureSet:
                 f"and {self.recovered.shape}")
         if len(self.group) != n or len(self.condition) != n:
             raise InvalidParameterError("FailureSet: group and condition need one entry per row")
+        if self.side is not None and len(self.side) != n:
+            raise InvalidParameterError("FailureSet: side needs one row per failure")
 
     def __len__(self) -> int:
         return len(self.x)
 
     def subset(self, rows: np.ndarray) -> FailureSet:
         ex = None if self.executed is None else self.executed[rows]
+        side = None if self.side is None else self.side[rows]
         return FailureSet(self.x[rows], self.recovered[rows], self.group[rows],
-                          self.condition[rows], ex)
+                          self.condition[rows], ex, side)
 
 
 @dataclass(frozen=True)
@@ -59,10 +63,13 @@ class FrameSet:
     failure: np.ndarray  # (m,) int row of the failure in its FailureSet
     maneuver: np.ndarray  # (m,) int index into MANEUVERS
     recovered: np.ndarray  # (m,) bool, whether that maneuver recovered that failure
+    side: np.ndarray | None = None  # (m, k) left-right statistics of each frame
 
     def __post_init__(self) -> None:
         m = len(self.x)
-        if any(len(a) != m for a in (self.failure, self.maneuver, self.recovered)):
+        cols = (self.failure, self.maneuver, self.recovered,
+                *(() if self.side is None else (self.side,)))
+        if any(len(a) != m for a in cols):
             raise InvalidParameterError("FrameSet: every column needs one entry per frame")
 
     def __len__(self) -> int:
@@ -70,7 +77,7 @@ class FrameSet:
 
     def subset(self, rows: np.ndarray) -> FrameSet:
         return FrameSet(self.x[rows], self.failure[rows], self.maneuver[rows],
-                        self.recovered[rows])
+                        self.recovered[rows], None if self.side is None else self.side[rows])
 
     def of_failures(self, failures: np.ndarray) -> FrameSet:
         """The frames of the given failure rows, re-indexed to ``0..len(failures)-1``."""
@@ -79,4 +86,4 @@ class FrameSet:
         remap[failures] = np.arange(len(failures))
         keep = np.isin(self.failure, failures)
         fs = self.subset(np.flatnonzero(keep))
-        return FrameSet(fs.x, remap[fs.failure], fs.maneuver, fs.recovered)
+        return FrameSet(fs.x, remap[fs.failure], fs.maneuver, fs.recovered, fs.side)

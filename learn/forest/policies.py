@@ -237,6 +237,39 @@ class PerManeuver:
         return one_hot(np.argmax(self.proba(failures.x), axis=1))
 
 
+def _with_side_x(x: np.ndarray, side: np.ndarray | None, what: str) -> np.ndarray:
+    if side is None:
+        raise InvalidParameterError(f"WithSide needs the left-right statistics of the {what} "
+                                    "(read the failures with learn.forest.response_eval."
+                                    "read_failures)")
+    return np.hstack([x, side]).astype(np.float32)
+
+
+@dataclass
+class WithSide:
+    """``inner`` on the response features with the left-right statistics beside them
+    (``FailureSet.side`` / ``FrameSet.side``, :mod:`learn.forest.side`): fc7 is trained
+    mirror-invariant, these keep which side of the view is free."""
+
+    inner: Any
+    name: str = "with_side"
+
+    @staticmethod
+    def _failures(f: FailureSet) -> FailureSet:
+        return FailureSet(_with_side_x(f.x, f.side, "failures"), f.recovered, f.group,
+                          f.condition, f.executed)
+
+    def fit(self, failures: FailureSet, frames: FrameSet | None = None) -> WithSide:
+        fr = None if frames is None else FrameSet(
+            _with_side_x(frames.x, frames.side, "frames"), frames.failure, frames.maneuver,
+            frames.recovered)
+        self.inner.fit(self._failures(failures), fr)
+        return self
+
+    def action_probs(self, failures: FailureSet) -> np.ndarray:
+        return np.asarray(self.inner.action_probs(self._failures(failures)))
+
+
 def group_cv_select(
     make: Any, grid: Sequence[float], failures: FailureSet, frames: FrameSet | None,
     folds: int = 4,
@@ -266,11 +299,14 @@ def group_cv_select(
     return best, table
 
 
-def choose(policy: ResponsePolicy, x: np.ndarray) -> np.ndarray:
-    """(n,) maneuver indices a deterministic ``policy`` picks for features ``x`` (n, d)
-    (the flight's use: no outcomes are known; the oracle cannot be used this way)."""
+def choose(policy: ResponsePolicy, x: np.ndarray, side: np.ndarray | None = None
+           ) -> np.ndarray:
+    """(n,) maneuver indices a deterministic ``policy`` picks for features ``x`` (n, d) and
+    left-right statistics ``side`` (n, k; needed by :class:`WithSide`) (the flight's use:
+    no outcomes are known; the oracle cannot be used this way)."""
     x = np.atleast_2d(np.asarray(x, float))
     n = len(x)
     fs = FailureSet(x, np.zeros((n, N_ARMS), bool), np.zeros(n, np.int64),
-                    np.array([""] * n, object))
+                    np.array([""] * n, object), None,
+                    None if side is None else np.atleast_2d(np.asarray(side, float)))
     return np.asarray(np.argmax(policy.action_probs(fs), axis=1), np.int64)

@@ -41,9 +41,11 @@ from learn.forest.policies import (
     RandomPolicy,
     ResponsePolicy,
     SVMPair,
+    WithSide,
     expected_recovery,
     group_cv_select,
 )
+from learn.forest.side import side_features
 from learn.forest.stats import bootstrap_mean, paired_difference
 from sim.forest.constants import MANEUVERS
 
@@ -54,9 +56,11 @@ C_GRID = (0.001, 0.01, 0.1, 1.0)
 
 def read_failures(paths: Sequence[str | Path], kept_only: bool = True
                   ) -> tuple[FailureSet, FrameSet]:
-    """The failures (``has_failure`` rows) of ``paths`` and their maneuver frames."""
-    xs, rec, grp, cond, ex = [], [], [], [], []
-    fx, ff, fm, fr = [], [], [], []
+    """The failures (``has_failure`` rows) of ``paths`` and their maneuver frames, each with
+    its response features and its left-right statistics (:func:`learn.forest.side.side_features`
+    of the stored thumbnail)."""
+    xs, rec, grp, cond, ex, sd = [], [], [], [], [], []
+    fx, ff, fm, fr, fsd = [], [], [], [], []
     base = 0
     for p in paths:
         try:
@@ -73,6 +77,12 @@ def read_failures(paths: Sequence[str | Path], kept_only: bool = True
                 mf = g[FL.MANEUVER_FEATURES][:][rows].astype(np.float32)  # (n, A, P, d)
                 mv = g[FL.MANEUVER_VALID][:][rows]
                 mk = g[FL.MANEUVER_KEPT][:][rows]
+                sel = mk if kept_only else mv
+                i, a, j = np.nonzero(sel)
+                trig = g[FL.TRIGGER_IMAGES][:, -1][rows]  # (n, h, w, 3) the trigger frames
+                mi = g[FL.MANEUVER_IMAGES]
+                frames_img = (np.stack([mi[rows[i[k]], a[k], j[k]] for k in range(len(i))])
+                              if len(i) else np.zeros((0, *trig.shape[1:]), np.uint8))
         except (OSError, KeyError) as err:
             raise DatasetError(f"{p} is not a forest failures dataset ({err}); generate one "
                                "with `f2f generate --scene forest --preset failures`") from err
@@ -81,17 +91,17 @@ def read_failures(paths: Sequence[str | Path], kept_only: bool = True
         grp.append(seed)
         cond.append(fam)
         ex.append(e)
-        sel = mk if kept_only else mv
-        i, a, j = np.nonzero(sel)
+        sd.append(side_features(trig))
+        fsd.append(side_features(frames_img))
         fx.append(mf[i, a, j])
         ff.append(i + base)
         fm.append(a)
         fr.append(r[i, a])
         base += len(rows)
     fs = FailureSet(np.concatenate(xs), np.concatenate(rec), np.concatenate(grp),
-                    np.concatenate(cond), np.concatenate(ex))
+                    np.concatenate(cond), np.concatenate(ex), np.concatenate(sd))
     frames = FrameSet(np.concatenate(fx), np.concatenate(ff), np.concatenate(fm),
-                      np.concatenate(fr))
+                      np.concatenate(fr), np.concatenate(fsd))
     return fs, frames
 
 
@@ -102,6 +112,9 @@ def candidates() -> dict[str, Callable[[float], ResponsePolicy]]:
         "svm_pair": lambda c: SVMPair(C=c, name="svm_pair"),
         "svm_pair_trigger": lambda c: SVMPair(C=c, source="trigger", name="svm_pair_trigger"),
         "per_maneuver": lambda c: PerManeuver(C=c, name="per_maneuver"),
+        # fc7 is trained mirror-invariant (TrainConfig.flip); the left-right statistics keep
+        # the side (chosen by forest-grouped CV on the training failures only, docs/paper2.md)
+        "svm_pair_side": lambda c: WithSide(SVMPair(C=c, name="svm_pair"), name="svm_pair_side"),
     }
 
 

@@ -233,11 +233,11 @@ def respond(fl: Any, obs: Any, choose: Chooser, log_: list[tuple[str, bool]]) ->
 @dataclass
 class Components:
     """What the systems need: the introspection detector (``datagen.forest_failures``'s
-    Detector protocol), the learned policy (features (n, d) -> maneuver indices) and the
-    reactive network."""
+    Detector protocol), the learned policy (response features (n, d) and thumbnails
+    (n, h, w, 3) -> maneuver indices) and the reactive network."""
 
     detector: Any = None
-    choose_learned: Callable[[np.ndarray], np.ndarray] | None = None
+    choose_learned: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
     reactive: ReactiveNet | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -319,7 +319,7 @@ def _chooser(system: str, parts: Components) -> Chooser:
         def learned(fl: Any, obs: Any) -> str:
             th = thumbnail(obs.image, det.intro.cfg)
             x = det.response_features(th[None])
-            return MANEUVERS[int(pick(x)[0])]
+            return MANEUVERS[int(pick(x, th[None])[0])]
 
         return learned
     return lambda fl, obs: MANEUVERS[0]  # never called: the system does not respond
