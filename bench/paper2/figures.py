@@ -22,7 +22,7 @@ FIGURES = {
 }
 
 FIG7_ORDER = ("learned", "svm_pair_paper", "svm_pair", "svm_pair_trigger", "per_maneuver",
-              "linucb", "thompson", "random", "best_constant", "oracle")
+              "svm_pair_side", "linucb", "thompson", "random", "best_constant", "oracle")
 
 
 def _plt() -> Any:

@@ -30,6 +30,7 @@ LABELS: Final[dict[str, str]] = {
     "svm_pair": "SVM pair, counterfactual frames",
     "svm_pair_trigger": "SVM pair, trigger frame",
     "per_maneuver": "per-maneuver logistic",
+    "svm_pair_side": "SVM pair, fc7 + left-right side statistics",
     "random": "random", "best_constant": "best constant", "oracle": "oracle",
     "linucb": "LinUCB (online)", "thompson": "Thompson (online)",
 }
