@@ -8,6 +8,8 @@ training file (training forests) and evaluated once on the held-out file:
 * the paper's SVM pair as the paper had it (frames of the executed maneuver only), and with
   the counterfactual frames of all four maneuvers;
 * per-maneuver logistic regressions on the counterfactual labels;
+* the SVM pair on the response features with the left-right statistics beside them
+  (:mod:`learn.forest.side`: fc7 is trained mirror-invariant, these keep the side);
 * random (in expectation), the best constant maneuver, the oracle;
 * the *learned* policy: the candidate with the best forest-grouped cross-validated recovery
   on the training failures (chosen before the held-out failures are looked at);
