@@ -33,6 +33,7 @@ import sys
 from pathlib import Path
 
 from f2f.errors import InvalidParameterError
+from f2f.paths import output_dir
 
 log = logging.getLogger(__name__)
 
@@ -58,8 +59,8 @@ def main(args: argparse.Namespace) -> int:
     scale = get_scale(args.scale)
     if args.workers < 1:
         raise InvalidParameterError(f"--workers must be >= 1, got {args.workers}")
-    if args.data_dir is not None and args.data_dir.exists() and not args.data_dir.is_dir():
-        raise InvalidParameterError(f"--data-dir {args.data_dir} is a file; name a directory")
+    if args.data_dir is not None:  # written into (datasets, models) as --out is
+        output_dir(args.data_dir, "--data-dir")
     command = ("f2f bench paper2 " + " ".join(shlex.quote(a) for a in sys.argv[3:])
                if len(sys.argv) > 2 and sys.argv[1:3] == ["bench", "paper2"] else
                f"f2f bench paper2 --scale {args.scale} --out {args.out}")

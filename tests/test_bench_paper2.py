@@ -176,6 +176,34 @@ def test_chunks_interleave_training_and_held_out() -> None:
     assert len(D.chunk_order(med)) * med.chunk >= 1050
 
 
+
+def test_a_damaged_or_foreign_file_under_a_jobs_name_is_refused_and_kept(
+        tmp_path: Path) -> None:
+    import h5py
+
+    from datagen.errors import DatasetError
+    from datagen.forest_jobs import json_key
+    from datagen.layout import ATTR_JOB_KEY
+
+    spec = D.frames_specs(TINY)["frames_train"]
+    path = D.file_for(tmp_path, spec)
+    with h5py.File(path, "w") as f:
+        f.attrs[ATTR_JOB_KEY] = json_key(spec)
+        f["x"] = np.arange(4096.0)
+    done = D.ensure("frames_train", spec, tmp_path, 1, False, generate=False)
+    assert done is not None and done.reused and done.path == path
+    size = path.stat().st_size
+    with open(path, "r+b") as f:  # a copy cut short
+        f.truncate(size // 2)
+    with pytest.raises(DatasetError, match="not a readable HDF5 file.*move or delete it"):
+        D.ensure("frames_train", spec, tmp_path, 1, False)
+    assert path.stat().st_size == size // 2  # left as it was
+    with h5py.File(path, "w") as f:
+        f.attrs[ATTR_JOB_KEY] = json_key(D.frames_specs(TINY)["frames_test"])
+    with pytest.raises(DatasetError, match="another job's data"):
+        D.ensure("frames_train", spec, tmp_path, 1, False, generate=False)
+    assert path.is_file()
+
 def _synthetic_doc(tmp_path: Path) -> dict[str, Any]:
     """A results document from the real analysis code on synthetic failures and flights."""
     from bench.paper2.pipeline import fig8_summary

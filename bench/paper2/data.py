@@ -68,7 +68,9 @@ def ensure(role: str, spec: ForestJobSpec, data_dir: Path, workers: int, progres
     path = file_for(data_dir, spec)
     reused = path.is_file()
     t0 = time.perf_counter()
-    if not reused:
+    if reused:
+        check_reused(role, path, spec)
+    else:
         if not generate:
             return None
         data_dir.mkdir(parents=True, exist_ok=True)
@@ -76,6 +78,26 @@ def ensure(role: str, spec: ForestJobSpec, data_dir: Path, workers: int, progres
         run_job(spec, path, workers=workers, progress=progress)  # type: ignore[arg-type]
     return DataFile(role, spec.preset, spec.seed, spec.n, path, key_hash(spec), reused,
                     time.perf_counter() - t0)
+
+
+def check_reused(role: str, path: Path, spec: ForestJobSpec) -> None:
+    """Refuse a file found under ``spec``'s name that is not ``spec``'s complete dataset (a
+    truncated copy, a file from elsewhere): a one-line error naming it and the fix; the
+    file is left as it is."""
+    import h5py
+
+    from datagen.errors import DatasetError
+    from datagen.layout import ATTR_JOB_KEY
+
+    fix = "move or delete it and rerun: the benchmark generates it again"
+    try:
+        with h5py.File(path, "r") as f:
+            key = str(f.attrs.get(ATTR_JOB_KEY, ""))
+    except OSError as e:
+        raise DatasetError(f"{role}: {path} is not a readable HDF5 file ({e}); {fix}") from None
+    if key != json_key(spec):
+        raise DatasetError(f"{role}: {path} holds another job's data (its job key differs "
+                           f"from its name's); {fix}")
 
 
 def frames_specs(scale: Scale) -> dict[str, ForestJobSpec]:
