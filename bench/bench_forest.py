@@ -26,6 +26,9 @@ from typing import Any
 
 import numpy as np
 
+from f2f.errors import InvalidParameterError
+from f2f.paths import output_file
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seconds", type=float, default=30.0, help="simulated seconds per run")
@@ -60,6 +63,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", default="", help="also write the figures to this JSON file")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="config override, e.g. planner.depth_source=true (repeatable)")
+
+
+def check_runs(conditions: list[str], seeds: list[int], seconds: float, skip: int,
+               sets: list[str] | None = None) -> None:
+    """Refuse, before any flight, what would fail (or fly nothing) part way through a
+    table: repeated or unknown conditions (a fault family included), negative or repeated
+    seeds, no frame to measure, a negative ``skip``, a bad ``--set``."""
+    from datagen.forest import fault_stream
+    from sim.config import apply_overrides
+    from sim.forest.config import SimConfig, condition
+
+    if not conditions or len(set(conditions)) != len(conditions):
+        raise InvalidParameterError(
+            f"--conditions must name distinct conditions, got {conditions}")
+    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
+        raise InvalidParameterError(
+            f"--seeds must be distinct non-negative integers, got {seeds}")
+    if not seconds > 0 or skip < 0:
+        raise InvalidParameterError(
+            f"--seconds must be > 0 and --skip >= 0, got {seconds} and {skip}")
+    base = apply_overrides(SimConfig(), list(sets or []))
+    if int(seconds * base.camera.fps) < 1:
+        raise InvalidParameterError(
+            f"--seconds {seconds} is less than one frame at {base.camera.fps:g} fps; use "
+            f">= {1 / base.camera.fps:g}")
+    for name in conditions:
+        fault_stream(condition(name, base), 0)  # an unknown name or family: listed
 
 
 def throughput(condition_name: str, seed: int, seconds: float,
@@ -349,6 +379,18 @@ def main(args: argparse.Namespace) -> int:
     import faults
     from sim.forest.constants import CONDITIONS
 
+    tables = args.depth_table or args.paired_label_table or args.label_table or args.failure_table
+    if not tables and args.seed < 0:
+        raise InvalidParameterError(f"--seed must be a non-negative integer, got {args.seed}")
+    check_runs((args.conditions or list(CONDITIONS)) if tables else [args.condition],
+               args.seeds if tables else [args.seed], args.seconds, args.skip, args.set)
+    if args.compare:
+        depths = ("semidense", "stereo", "true", "sparse")
+        if set(args.compare) - set(depths) or len(set(args.compare)) != len(args.compare):
+            raise InvalidParameterError(f"--compare takes distinct depth sources of {depths}, "
+                                        f"got {args.compare}")
+    if args.picture:
+        output_file(args.picture, "--picture", suffixes=(".png",), parent_must_exist=True)
     if args.depth_table:
         conds = args.conditions or list(CONDITIONS)
         dv = depth_variants(conds, args.seeds, args.seconds, args.skip, args.picture)

@@ -38,7 +38,6 @@ from typing import Any
 
 import numpy as np
 
-from sim.errors import InvalidParameterError
 from sim.forest.config import FaultConfig, SimConfig
 
 # trajectory_label's "colliding" threshold (its default): a frame has a trunk within the
@@ -107,6 +106,7 @@ def paired_labels(
 
     from tqdm import tqdm
 
+    from bench.bench_forest import check_runs
     from bench.commands.fly import NO_LABELS
     from datagen.forest import fault_stream
     from sim.config import apply_overrides
@@ -117,15 +117,7 @@ def paired_labels(
     from sim.forest.observation import perceive, render
     from sim.forest.perception import DepthFromMotion
 
-    if not conditions or len(set(conditions)) != len(conditions):
-        raise InvalidParameterError(
-            f"--conditions must name distinct conditions, got {conditions}")
-    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
-        raise InvalidParameterError(
-            f"--seeds must be distinct non-negative integers, got {seeds}")
-    if not seconds > 0 or skip < 0:
-        raise InvalidParameterError(
-            f"--seconds must be > 0 and --skip >= 0, got {seconds} and {skip}")
+    check_runs(conditions, seeds, seconds, skip, sets)
     base = apply_overrides(SimConfig(), list(sets or []))
     routes = _route_conditions(conditions, base)
     n_frames = int(seconds * base.camera.fps)
