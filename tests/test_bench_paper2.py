@@ -204,6 +204,29 @@ def test_a_damaged_or_foreign_file_under_a_jobs_name_is_refused_and_kept(
         D.ensure("frames_train", spec, tmp_path, 1, False, generate=False)
     assert path.is_file()
 
+
+def test_a_half_written_flight_is_refused_before_any_flight(tmp_path: Path) -> None:
+    """The caches are written whole (no ``.tmp`` left), and one damaged by other means
+    stops the run in one line naming it, before anything flies."""
+    from bench.paper2.pipeline import flight_tag, flights_step, situations
+    from datagen.errors import DatasetError
+
+    D.write_json(tmp_path / "a.json", {"x": 1.5})
+    assert D.read_json(tmp_path / "a.json") == {"x": 1.5}
+    assert [p.name for p in tmp_path.iterdir()] == ["a.json"]
+    model, policy, reactive = (tmp_path / n for n in ("m.pt", "p.pkl", "r.pt"))
+    for p in (model, policy, reactive):
+        p.write_bytes(p.name.encode())
+    seed = situations(1702, 1, TINY)[0][0]
+    system = TINY.systems[0]
+    flight = (tmp_path / "flights" /
+              f"{system}_{seed}_{flight_tag(system, TINY, model, policy, reactive)}.json")
+    flight.parent.mkdir()
+    flight.write_text('{"system": "reactive", "dist')  # a run killed mid-write, before
+    with pytest.raises(DatasetError, match=f"{flight.name} is damaged.*move or delete it"):
+        flights_step(TINY, tmp_path, model, policy, reactive, 1, False)
+    assert flight.read_text() == '{"system": "reactive", "dist'  # left as it was
+
 def _synthetic_doc(tmp_path: Path) -> dict[str, Any]:
     """A results document from the real analysis code on synthetic failures and flights."""
     from bench.paper2.pipeline import fig8_summary

@@ -18,6 +18,7 @@ import functools
 import hashlib
 import json
 import logging
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,6 +52,26 @@ class DataFile:
         d = dataclasses.asdict(self)
         d["path"] = str(self.path)
         return d
+
+
+def write_json(path: Path, obj: Any, **dumps: Any) -> None:
+    """``obj`` as JSON in ``path``, written whole or not at all (a killed run leaves no
+    half-written cache behind)."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj, **dumps))
+    os.replace(tmp, path)
+
+
+def read_json(path: Path) -> Any:
+    """A JSON cache or result this benchmark wrote; a damaged one is refused in one line
+    naming it and the fix (it is left as it is)."""
+    try:
+        return json.loads(path.read_text())
+    except (ValueError, UnicodeDecodeError) as e:
+        from datagen.errors import DatasetError
+
+        raise DatasetError(f"{path} is damaged ({e}); move or delete it and rerun: the "
+                           "benchmark makes it again") from None
 
 
 def key_hash(spec: ForestJobSpec) -> str:
@@ -128,11 +149,11 @@ def ensure_introspector(scale: Scale, frames_train: DataFile, data_dir: Path
     path = data_dir / f"introspection_{hashlib.sha256(key.encode()).hexdigest()[:12]}.pt"
     info_path = path.with_suffix(".json")
     if path.is_file() and info_path.is_file():
-        return path, json.loads(info_path.read_text()), True
+        return path, read_json(info_path), True
     frames = read_frames([frames_train.path])
     intro, info = fit_introspector(frames, cfg, tc, trigger=LABELS[0])
     intro.save(path)
-    info_path.write_text(json.dumps(info, default=float))
+    write_json(info_path, info, default=float)
     return path, info, False
 
 

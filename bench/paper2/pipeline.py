@@ -87,10 +87,10 @@ def introspection_step(scale: Scale, data_dir: Path, workers: int, progress: boo
     model, fit_info, reused = D.ensure_introspector(scale, files["frames_train"], data_dir)
     ev_path = model.with_name(model.stem + f"_eval_{files['frames_test'].key_hash}.json")
     if ev_path.is_file():
-        ev = json.loads(ev_path.read_text())
+        ev = D.read_json(ev_path)
     else:
         ev = evaluate(Introspector.load(model), read_frames([files["frames_test"].path]))
-        ev_path.write_text(json.dumps(ev, default=float))
+        D.write_json(ev_path, ev, default=float)
     return files, model, {"fit": fit_info, "eval": ev, "model": str(model),
                           "model_sha256": D.sha_prefix(model), "reused": reused}
 
@@ -181,14 +181,12 @@ def trajectory_step(scale: Scale, files: dict[str, D.DataFile], model: Path, dat
                       "trajectory": files["frames_train"].key_hash, "windows": list(WINDOWS),
                       "C": 0.01, "cal_frac": 0.2, "seed": 0}, sort_keys=True)
     sm_path = data_dir / f"trajectory_smoothed_{hashlib.sha256(key.encode()).hexdigest()[:12]}.json"
-    cached = (SmoothedScore.from_dict(json.loads(sm_path.read_text()))
+    cached = (SmoothedScore.from_dict(D.read_json(sm_path))
               if sm_path.is_file() else None)
     res = evaluate_label(intro, test, labels["frames_test"], train, labels["frames_train"],
                          windows=WINDOWS, smoothed=cached)
     if cached is None and "smoothed" in res:
-        tmp = sm_path.with_name(sm_path.name + ".tmp")
-        tmp.write_text(json.dumps(res["smoothed"]["score"]))
-        os.replace(tmp, sm_path)
+        D.write_json(sm_path, res["smoothed"]["score"])
     if "smoothed" in res:
         res["smoothed"]["model"] = str(sm_path)
     res["joint"] = joint_introspector(scale, files, train, test, labels, data_dir)
@@ -219,12 +217,12 @@ def joint_introspector(scale: Scale, files: dict[str, D.DataFile], train: Any, t
         return fr._replace(labels=np.column_stack([fr.labels[:, 0], y]).astype(np.float32))
 
     if path.is_file() and info_path.is_file():
-        intro, info = Introspector.load(path), json.loads(info_path.read_text())
+        intro, info = Introspector.load(path), D.read_json(info_path)
     else:
         intro, info = fit_introspector(both(train, labels["frames_train"]), cfg, tc,
                                        trigger="trajectory")
         intro.save(path)
-        info_path.write_text(json.dumps(info, default=float))
+        D.write_json(info_path, info, default=float)
     return {"fit": info, "eval": evaluate(intro, both(test, labels["frames_test"])),
             "model": str(path), "model_sha256": D.sha_prefix(path)}
 
@@ -348,7 +346,7 @@ def _fly_one(job: tuple[Scale, str, int, int, str, str, str, str]) -> dict[str, 
     sit = dict(situations(FIG8_SEED, index + 1, scale))[seed]
     res = fly_system(system, sit, seed, scale.route, scale.max_seconds,
                      _parts(scale, model, policy, reactive)).as_dict()
-    Path(out).write_text(json.dumps(res))
+    D.write_json(Path(out), res)
     return res
 
 
@@ -379,7 +377,7 @@ def flights_step(scale: Scale, out: Path, model: Path, policy: Path, reactive: P
         for i, s in enumerate(seeds):
             f = d / f"{system}_{s}_{flight_tag(system, scale, model, policy, reactive)}.json"
             if f.is_file():
-                done.append(json.loads(f.read_text()))
+                done.append(D.read_json(f))
             else:
                 jobs.append((scale, system, i, s, str(model), str(policy), str(reactive),
                              str(f)))
@@ -459,7 +457,7 @@ def render(out: Path) -> dict[str, Any]:
     """Figures and ``report.md`` again from ``OUT/results.json`` (no simulation)."""
     from bench.paper2 import figures, report
 
-    doc = json.loads((out / "results.json").read_text())
+    doc = D.read_json(out / "results.json")
     figures.all_figures(doc, out)
     (out / "report.md").write_text(report.render(doc))
     return dict(doc)
@@ -528,6 +526,6 @@ def run(scale: Scale, out: Path, *, data_dir: Path | None = None, workers: int =
                           "steps_s": steps,
                           "load_average_end": [round(x, 2) for x in os.getloadavg()]})
     figures.all_figures(doc, out)
-    (out / "results.json").write_text(json.dumps(doc, indent=1, default=float))
+    D.write_json(out / "results.json", doc, indent=1, default=float)
     (out / "report.md").write_text(report.render(doc))
     return doc
