@@ -6,7 +6,8 @@ Examples::
     f2f bench forest --seconds 60 --condition dark_shadows
     f2f bench forest --failure-table --seconds 8 --seeds 0 1   # failure rate per condition
 
-Flies the planner (default depth: semidense; ``--set planner.depth_source=true``) with no
+Flies the planner (default depth: semidense; ``--depth true`` or ``--set
+planner.depth_source=true``) with no
 recovery maneuvers (policy none) and reports: simulated distance per wall-clock hour and
 per CPU hour for one process, the per-stage split (every frame rendered in RGB
 and true depth, post-processed, depth from motion, failure label, 78-primitive planning,
@@ -45,8 +46,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--depth-table", action="store_true",
                         help="every depth variant on the same frames: band coverage, error")
     parser.add_argument("--picture", default="", help="--depth-table: PNG of one frame")
-    parser.add_argument("--depth", default="semidense",
-                        choices=("semidense", "stereo", "true", "sparse"))
+    parser.add_argument("--depth", default=None,
+                        choices=("semidense", "stereo", "true", "sparse"),
+                        help="the planner's depth (default semidense) for the throughput run "
+                        "(= --set planner.depth_source=..., a --set wins), --label-table and "
+                        "--paired-label-table; the others fly on their own depth")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument(
         "--conditions",
@@ -384,6 +388,13 @@ def main(args: argparse.Namespace) -> int:
         raise InvalidParameterError(f"--seed must be a non-negative integer, got {args.seed}")
     check_runs((args.conditions or list(CONDITIONS)) if tables else [args.condition],
                args.seeds if tables else [args.seed], args.seconds, args.skip, args.set)
+    own = [o for o, on in (("--failure-table", args.failure_table),
+                           ("--depth-table", args.depth_table),
+                           ("--compare", args.compare is not None)) if on]
+    if args.depth and own:
+        raise InvalidParameterError(f"--depth is not used by {own[0]} (it flies on its own "
+                                    "depth sources); drop --depth")
+    depth = args.depth or "semidense"
     if args.compare:
         depths = ("semidense", "stereo", "true", "sparse")
         if set(args.compare) - set(depths) or len(set(args.compare)) != len(args.compare):
@@ -412,21 +423,21 @@ def main(args: argparse.Namespace) -> int:
         conds = args.conditions or [*CONDITIONS, "fault:motion_blur"]
         la = os.getloadavg()
         t0 = time.perf_counter()
-        raw = paired_labels(conds, args.seeds, args.seconds, args.skip, args.depth, args.set)
+        raw = paired_labels(conds, args.seeds, args.seconds, args.skip, depth, args.set)
         wall = time.perf_counter() - t0
         summ = summarize(raw)
-        print(f"paired, depth source {args.depth}, seeds {args.seeds}, {raw['frames']} frames "
+        print(f"paired, depth source {depth}, seeds {args.seeds}, {raw['frames']} frames "
               f"per forest after {args.skip}, {raw['interventions']} interventions on the "
               f"routes; {raw['cpu_s']:.0f} s CPU, {wall:.0f} s wall, load "
               f"{la[0]:.1f} -> {os.getloadavg()[0]:.1f}")
         print("\n".join(table(summ)))
         _write_json(args.json, dict(summary=summ, raw=raw, wall_s=wall, seeds=args.seeds,
-                                    depth=args.depth, sets=args.set))
+                                    depth=depth, sets=args.set))
         return 0
     if args.label_table:
         conds = args.conditions or list(CONDITIONS)
-        lr = label_rates(conds, args.seeds, args.seconds, args.skip, args.depth)
-        print(f"depth source: {args.depth}")
+        lr = label_rates(conds, args.seeds, args.seconds, args.skip, depth)
+        print(f"depth source: {depth}")
         print("| condition | depth-quality label | trajectory label | both | "
               "traj. label when depth ok | band coverage | band median rel. error | frames |")
         print("|---|---|---|---|---|---|---|---|")
@@ -455,7 +466,8 @@ def main(args: argparse.Namespace) -> int:
         print("\n".join(compare_table(rows)))
         _write_json(args.json, rows)
         return 0
-    r = throughput(args.condition, args.seed, args.seconds, args.set)
+    r = throughput(args.condition, args.seed, args.seconds,
+                   ([f"planner.depth_source={args.depth}"] if args.depth else []) + args.set)
     for k, v in r.items():
         print(f"{k:>18}: {v:.2f}" if isinstance(v, float) else f"{k:>18}: {v}")
     _write_json(args.json, r)

@@ -250,6 +250,8 @@ CASES: list[tuple[list[str], str] | tuple[list[str], str, bool]] = [
     (["bench", "forest", "--failure-table", "--conditions", "fault:nope"],
      "unknown camera fault 'nope'"),
     (["bench", "forest", "--compare", "mono"], "--compare takes distinct depth sources"),
+    (["bench", "forest", "--failure-table", "--depth", "true"],
+     "--depth is not used by --failure-table"),
     (["bench", "forest", "--depth-table", "--picture", "{dir}/d.txt"],
      "expected a file ending in .png"),
     (["bench", "rules", "{missing}"], "missing.h5"),

@@ -386,6 +386,22 @@ def test_bench_compare_flies_each_source_with_labels_on_and_off():
     assert len(table) == 4 and table[2].startswith("| true | on |")
 
 
+def test_bench_forest_flies_the_depth_it_is_given(tmp_path):
+    """--depth sets the throughput run's planner depth (it was parsed and ignored), and a
+    --set after it still wins."""
+    import json
+
+    from bench.cli import main
+
+    tiny = ["--seconds", "0.0625", "--set", "forest.length=20", "--set", "forest.width=12"]
+    for argv, want in ((["--depth", "true"], "true"),
+                       (["--depth", "true", "--set", "planner.depth_source=stereo"], "stereo")):
+        out = tmp_path / "t.json"
+        assert main(["bench", "forest", *argv, *tiny, "--json", str(out)]) == 0
+        r = json.loads(out.read_text())
+        assert r["depth_source"] == want and r["frames"] == 1
+
+
 def test_compare_table_pairs_the_label_free_row_with_its_labelled_one():
     from bench.bench_forest import compare_table
 
