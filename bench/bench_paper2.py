@@ -48,7 +48,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=1,
                         help="processes for data generation and flights")
     parser.add_argument("--no-generate", action="store_true",
-                        help="generate no failures: use the complete files in --data-dir")
+                        help="generate no datasets (recorded flights, failures): use the "
+                        "complete files in --data-dir (models and flights are still made)")
     parser.add_argument("--no-progress", action="store_true")
 
 
