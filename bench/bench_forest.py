@@ -29,6 +29,7 @@ import numpy as np
 
 from f2f.errors import InvalidParameterError
 from f2f.paths import output_file
+from sim.forest.constants import DEPTH_SOURCES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,7 +48,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="every depth variant on the same frames: band coverage, error")
     parser.add_argument("--picture", default="", help="--depth-table: PNG of one frame")
     parser.add_argument("--depth", default=None,
-                        choices=("semidense", "stereo", "true", "sparse"),
+                        choices=DEPTH_SOURCES,
                         help="the planner's depth (default semidense) for the throughput run "
                         "(= --set planner.depth_source=..., a --set wins), --label-table and "
                         "--paired-label-table; the others fly on their own depth")
@@ -396,10 +397,9 @@ def main(args: argparse.Namespace) -> int:
                                     "depth sources); drop --depth")
     depth = args.depth or "semidense"
     if args.compare:
-        depths = ("semidense", "stereo", "true", "sparse")
-        if set(args.compare) - set(depths) or len(set(args.compare)) != len(args.compare):
-            raise InvalidParameterError(f"--compare takes distinct depth sources of {depths}, "
-                                        f"got {args.compare}")
+        if set(args.compare) - set(DEPTH_SOURCES) or len(set(args.compare)) != len(args.compare):
+            raise InvalidParameterError(f"--compare takes distinct depth sources of "
+                                        f"{DEPTH_SOURCES}, got {args.compare}")
     if args.picture:
         output_file(args.picture, "--picture", suffixes=(".png",), parent_must_exist=True)
     if args.depth_table:

@@ -45,7 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "between interventions and its CIs); overrides --seed",
     )
     parser.add_argument(
-        "--depth", default=None, choices=("semidense", "stereo", "true", "sparse"),
+        "--depth", default=None, choices=C.DEPTH_SOURCES,
         help="the planner's depth (= --set planner.depth_source=...; default semidense)",
     )
     parser.add_argument("--workers", type=int, default=1,

@@ -24,7 +24,7 @@ from sim.config import (
     positive,
 )
 from sim.errors import InvalidNameError, InvalidParameterError
-from sim.forest.constants import CONDITIONS
+from sim.forest.constants import CONDITIONS, DepthSource
 
 IMAGE_PX = between(32, 4096, "px")  # smaller images leave GFTT no room for corners
 
@@ -218,7 +218,7 @@ class PlannerConfig(Checked):
     # labelled upper bound), "true" (rendered depth: the oracle; the failure label then
     # judges the sparse estimate, as the failure table always has), "sparse" (GFTT+LK
     # two-view triangulation, the first version).
-    depth_source: Literal["semidense", "stereo", "true", "sparse"] = "semidense"
+    depth_source: DepthSource = "semidense"  # one of constants.DEPTH_SOURCES
     # Collision term: "discounted" weighs each sample's collision probability by
     # exp(-t / tau) with t its time along the arc at the flight speed (near obstacles and
     # short times-to-collision dominate), "max" is the first version's plain max over the arc.

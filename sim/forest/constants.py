@@ -39,6 +39,10 @@ MANEUVERS: Final[tuple[Maneuver, ...]] = (
     "rotate_left",
 )
 
+# The planner's depth sources (planner.depth_source; docs/forest.md, "Depth variants").
+DepthSource = Literal["semidense", "stereo", "true", "sparse"]
+DEPTH_SOURCES: Final[tuple[DepthSource, ...]] = ("semidense", "stereo", "true", "sparse")
+
 # Illumination / scene conditions whose failure rate docs/forest.md reports. Camera-fault
 # conditions are named "fault:<family>" and come from faults.names().
 CONDITIONS: Final = (
