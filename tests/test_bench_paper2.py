@@ -227,6 +227,36 @@ def test_a_half_written_flight_is_refused_before_any_flight(tmp_path: Path) -> N
         flights_step(TINY, tmp_path, model, policy, reactive, 1, False)
     assert flight.read_text() == '{"system": "reactive", "dist'  # left as it was
 
+
+def test_a_damaged_reactive_controller_is_refused_in_one_line(tmp_path: Path) -> None:
+    import torch
+
+    from bench.paper2.pipeline import (
+        load_reactive,
+        reactive_config,
+        reactive_path,
+        reactive_step,
+    )
+    from datagen.errors import DatasetError
+    from learn.forest.reactive import ReactiveNet
+
+    net = ReactiveNet(reactive_config(TINY))
+    good = tmp_path / "good.pt"
+    torch.save({"state_dict": net.state_dict(), "info": {"x": 1}}, good)
+    back = load_reactive(TINY, good)
+    assert all(torch.equal(a, b) for a, b in zip(net.state_dict().values(),
+                                                  back.state_dict().values()))
+    cut = tmp_path / "cut.pt"
+    cut.write_bytes(good.read_bytes()[:2000])  # a copy cut short
+    with pytest.raises(DatasetError, match="cut.pt is not a readable reactive controller"):
+        load_reactive(TINY, cut)
+    # where reactive_step looks for it: refused before DAgger flies anything
+    cached = reactive_path(TINY, tmp_path)
+    cached.write_bytes(b"not a checkpoint")
+    with pytest.raises(DatasetError, match="move or delete it and rerun"):
+        reactive_step(TINY, tmp_path)
+    assert cached.read_bytes() == b"not a checkpoint"
+
 def _synthetic_doc(tmp_path: Path) -> dict[str, Any]:
     """A results document from the real analysis code on synthetic failures and flights."""
     from bench.paper2.pipeline import fig8_summary

@@ -280,21 +280,26 @@ def reactive_config(scale: Scale) -> Any:
     return ReactiveConfig(net=net, epochs=scale.reactive_epochs)
 
 
+def reactive_path(scale: Scale, data_dir: Path) -> Path:
+    """The reactive controller's file, named by the key of its DAgger run."""
+    from sim.config import to_dict
+
+    key = json.dumps({"reactive": to_dict(reactive_config(scale)), "sim": list(scale.sim),
+                      "forests": scale.dagger_forests, "seconds": scale.dagger_seconds,
+                      "iterations": scale.dagger_iterations, "seed": DAGGER_SEED},
+                     sort_keys=True)
+    return data_dir / f"reactive_{hashlib.sha256(key.encode()).hexdigest()[:12]}.pt"
+
+
 def reactive_step(scale: Scale, data_dir: Path) -> tuple[Path, dict[str, Any]]:
     import torch
 
     from learn.forest.systems import dagger_reactive
-    from sim.config import to_dict
 
     cfg = reactive_config(scale)
-    key = json.dumps({"reactive": to_dict(cfg), "sim": list(scale.sim),
-                      "forests": scale.dagger_forests, "seconds": scale.dagger_seconds,
-                      "iterations": scale.dagger_iterations, "seed": DAGGER_SEED},
-                     sort_keys=True)
-    path = data_dir / f"reactive_{hashlib.sha256(key.encode()).hexdigest()[:12]}.pt"
+    path = reactive_path(scale, data_dir)
     if path.is_file():
-        payload = torch.load(path, map_location="cpu", weights_only=False)
-        return path, payload["info"]
+        return path, _reactive_payload(path)["info"]
     sits = situations(DAGGER_SEED, scale.dagger_forests, scale)
     t0 = time.perf_counter()
     res = dagger_reactive(sits, scale.dagger_seconds, scale.dagger_iterations, cfg)
@@ -306,13 +311,27 @@ def reactive_step(scale: Scale, data_dir: Path) -> tuple[Path, dict[str, Any]]:
     return path, info
 
 
-def load_reactive(scale: Scale, path: Path) -> Any:
+def _reactive_payload(path: Path) -> dict[str, Any]:
+    """The reactive controller's saved ``{"state_dict", "info"}``; a damaged file is
+    refused in one line naming it and the fix."""
     import torch
 
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=False)
+        if not isinstance(payload, dict) or not {"state_dict", "info"} <= payload.keys():
+            raise KeyError("state_dict, info")
+    except (RuntimeError, EOFError, KeyError, pickle.UnpicklingError) as e:
+        raise DatasetError(f"{path} is not a readable reactive controller ({type(e).__name__}: "
+                           f"{e}); move or delete it and rerun: the benchmark trains it "
+                           "again") from None
+    return payload
+
+
+def load_reactive(scale: Scale, path: Path) -> Any:
     from learn.forest.reactive import ReactiveNet
 
     net = ReactiveNet(reactive_config(scale))
-    net.load_state_dict(torch.load(path, map_location="cpu", weights_only=False)["state_dict"])
+    net.load_state_dict(_reactive_payload(path)["state_dict"])
     return net.eval()
 
 
