@@ -257,6 +257,19 @@ def test_a_damaged_reactive_controller_is_refused_in_one_line(tmp_path: Path) ->
         reactive_step(TINY, tmp_path)
     assert cached.read_bytes() == b"not a checkpoint"
 
+
+def test_a_damaged_trajectory_label_file_is_refused_in_one_line(tmp_path: Path) -> None:
+    from bench.paper2.pipeline import _load_labels
+    from datagen.errors import DatasetError
+
+    good = tmp_path / "7.npy"
+    np.save(good, np.arange(100, dtype=np.float32))
+    assert np.array_equal(_load_labels(good), np.arange(100))
+    cut = tmp_path / "8.npy"
+    cut.write_bytes(good.read_bytes()[:300])
+    with pytest.raises(DatasetError, match="8.npy is not a readable label file.*flies that"):
+        _load_labels(cut)
+
 def _synthetic_doc(tmp_path: Path) -> dict[str, Any]:
     """A results document from the real analysis code on synthetic failures and flights."""
     from bench.paper2.pipeline import fig8_summary

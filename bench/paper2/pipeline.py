@@ -132,6 +132,15 @@ def _traj_one(job: tuple[str, int, int, str, Any]) -> None:
     os.replace(tmp, out)
 
 
+def _load_labels(path: Path) -> np.ndarray:
+    """One flight's saved trajectory labels; a damaged file is refused in one line."""
+    try:
+        return np.load(path)
+    except (ValueError, EOFError, OSError) as e:
+        raise DatasetError(f"{path} is not a readable label file ({e}); move or delete it "
+                           "and rerun: the benchmark flies that flight again") from None
+
+
 def trajectory_step(scale: Scale, files: dict[str, D.DataFile], model: Path, data_dir: Path,
                     workers: int, progress: bool) -> dict[str, Any]:
     """The trajectory-labelling label on the recorded flights (issue 16: the introspection
@@ -165,7 +174,7 @@ def trajectory_step(scale: Scale, files: dict[str, D.DataFile], model: Path, dat
     if jobs:
         log.info("trajectory label: flying %d recorded flights again", len(jobs))
         pool_map(_traj_one, jobs, workers, progress, "trajectory label")
-    labels = {r: np.concatenate([np.load(p) for p in paths[r]]) for r in roles}
+    labels = {r: np.concatenate([_load_labels(p) for p in paths[r]]) for r in roles}
     intro = Introspector.load(model)
     test = read_frames([files["frames_test"].path])
     train = read_frames([files["frames_train"].path])
