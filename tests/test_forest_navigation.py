@@ -163,6 +163,23 @@ def _logs(d):
     return out
 
 
+def test_fly_seeds_reports_a_lower_bound_when_no_intervention_happened():
+    from bench.commands.fly import distance_line
+    from sim.forest.metrics import distance_between_interventions
+
+    def tot(d, n):
+        e = distance_between_interventions(d, n, n_boot=200)
+        return dict(seeds=list(range(len(d))), distance=e.distance,
+                    interventions=e.interventions, distance_between_interventions=e.mean,
+                    ci95_bootstrap_over_forests=list(e.ci_bootstrap),
+                    ci95_poisson=list(e.ci_poisson))
+
+    none = distance_line(tot([100.0, 200.0], [0, 0]))
+    assert "inf" not in none and "no intervention: more than 81 m" in none  # 600 / chi2(2)
+    some = distance_line(tot([100.0, 200.0], [1, 2]))
+    assert some.startswith("2 forests, 300 m, 3 interventions: 100 m between")
+
+
 def test_fly_many_same_logs_serial_pool_and_ray(tmp_path):
     from datagen.forest_fly import fly_many
     from sim.forest.config import ForestConfig

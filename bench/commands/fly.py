@@ -78,6 +78,19 @@ def make_policy(spec: str) -> Any:
     return mk(spec)
 
 
+def distance_line(tot: dict[str, Any]) -> str:
+    """The one-line result of ``--seeds``; with no intervention the mean is infinite and
+    the exact interval's lower bound says what was measured (``sim.forest.metrics``)."""
+    head = f"{len(tot['seeds'])} forests, {tot['distance']:.0f} m, "
+    if not tot["interventions"]:
+        return (head + "no intervention: more than "
+                f"{tot['ci95_poisson'][0]:.0f} m between interventions (95% lower bound)")
+    lo, hi = tot["ci95_bootstrap_over_forests"]
+    return (head + f"{tot['interventions']} interventions: "
+            f"{tot['distance_between_interventions']:.0f} m between interventions (95% "
+            f"bootstrap CI over forests {lo:.0f}-{hi:.0f} m)")
+
+
 def main(args: argparse.Namespace) -> int:
     from datagen.forest import fly
     from sim.config import apply_overrides
@@ -114,10 +127,7 @@ def main(args: argparse.Namespace) -> int:
                        backend=args.backend, video=not args.no_video,
                        max_frames=args.max_frames, condition=args.condition,
                        ray_address=args.ray_address)
-        lo, hi = tot["ci95_bootstrap_over_forests"]
-        print(f"{len(seeds)} forests, {tot['distance']:.0f} m, {tot['interventions']} "
-              f"interventions: {tot['distance_between_interventions']:.0f} m between "
-              f"interventions (95% bootstrap CI over forests {lo:.0f}-{hi:.0f} m)")
+        print(distance_line(tot))
         return 0
     fly(cfg, args.seed, args.distance, policy, args.out, video=not args.no_video,
         max_frames=args.max_frames, condition=args.condition, policy_name=args.policy)
