@@ -426,3 +426,13 @@ def test_bootstrap_auc_resamples_whole_groups() -> None:
     assert iv.lo < iv.mean < iv.hi and 0.7 < iv.mean < 0.8 and iv.n == 400
     one = bootstrap_auc(np.zeros(5), np.arange(5.0), np.random.default_rng(1))
     assert np.isnan(one.mean)
+    # two forests, one class each: every resample of whole forests that holds both classes
+    # is a coin flip; with one resample drawing the same forest twice, no interval (NaN),
+    # not an IndexError
+    for seed in range(20):
+        r = np.random.default_rng(seed).integers(0, 2, 2)
+        if r[0] == r[1]:
+            break
+    two = bootstrap_auc([0, 0, 1, 1], [0.1, 0.2, 0.8, 0.9], np.random.default_rng(seed),
+                        [0, 0, 1, 1], reps=1)
+    assert two.mean == 1.0 and np.isnan(two.lo) and np.isnan(two.hi)

@@ -65,7 +65,8 @@ def bootstrap_auc(
 ) -> Interval:
     """ROC-AUC of ``score`` for labels ``y`` (n,) with a percentile bootstrap interval
     (whole groups, e.g. forests, resampled when ``groups`` is given); resamples with one
-    class only are skipped (NaN when every one has one class)."""
+    class only are skipped (the interval NaN when every one has one class, the ROC-AUC NaN
+    too when ``y`` itself has one)."""
     from sklearn.metrics import roc_auc_score
 
     yy, ss = np.asarray(y, int), np.asarray(score, float)
@@ -74,9 +75,12 @@ def bootstrap_auc(
     g = None if groups is None else np.asarray(groups)
     aucs = [roc_auc_score(yy[i], ss[i]) for i in _resample_index(len(yy), g, rng, reps)
             if 0 < yy[i].sum() < len(i)]
+    auc = float(roc_auc_score(yy, ss))
+    if not aucs:
+        return Interval(auc, float("nan"), float("nan"), len(yy))
     a = (1.0 - level) / 2.0
-    return Interval(float(roc_auc_score(yy, ss)), float(np.quantile(aucs, a)),
-                    float(np.quantile(aucs, 1 - a)), len(yy))
+    return Interval(auc, float(np.quantile(aucs, a)), float(np.quantile(aucs, 1 - a)),
+                    len(yy))
 
 
 def paired_difference(
