@@ -7,9 +7,10 @@ validate`` checks with it, and ``learn`` reads the files by these names.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Final
+from typing import ClassVar, Final
 
 from datagen.layout import Column
+from sim.config import Checked, ConfigValueError, Range, at_least, between, positive
 from sim.forest.config import SimConfig
 from sim.forest.constants import MANEUVERS
 
@@ -54,7 +55,10 @@ TRIGGER_POSE: Final = "trigger_xyz_yaw"
 
 
 @dataclass(frozen=True)
-class FramesConfig:
+class FramesConfig(Checked):
+    RANGES: ClassVar[dict[str, Range]] = {
+        "seconds": positive("s"), "height": at_least(1, "px"), "width": at_least(1, "px")}
+
     seconds: float = 20.0  # simulated flight per sample [s]
     height: int = 60  # thumbnail [px]
     width: int = 80
@@ -86,7 +90,12 @@ def frames_columns(fc: FramesConfig, fps: float) -> tuple[Column, ...]:
 
 
 @dataclass(frozen=True)
-class FailuresConfig:
+class FailuresConfig(Checked):
+    RANGES: ClassVar[dict[str, Range]] = {
+        "height": at_least(1, "px"), "width": at_least(1, "px"), "window": at_least(1),
+        "max_seconds": positive("s"), "route": positive("m"),
+        "keep": between(0.0, 1.0, low_open=True)}
+
     height: int = 60  # thumbnail [px]
     width: int = 80
     window: int = 8  # frames stored up to and including the trigger frame
@@ -95,6 +104,11 @@ class FailuresConfig:
     route: float = 150.0  # forest length flown along [m]
     keep: float = 0.1  # L1 thinning ratio (Eq. 1)
     mixture: str = "failures"
+
+    def check(self) -> None:
+        if len(self.delay) != 2 or self.delay[0] > self.delay[1]:
+            raise ConfigValueError("delay", self.delay, "(lo, hi) with 0 <= lo <= hi s",
+                                   owner=type(self).__name__)
 
 
 def probes_per_maneuver(cfg: SimConfig) -> int:

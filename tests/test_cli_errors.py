@@ -239,6 +239,8 @@ CASES: list[tuple[list[str], str] | tuple[list[str], str, bool]] = [
     (["bench", "forest", "--paired-label-table", "--conditions", "gain", "gain"],
      "--conditions must name distinct conditions"),
     (["bench", "forest", "--paired-label-table", "--seconds", "0"], "--seconds must be > 0"),
+    (["generate", "--scene", "forest", "--preset", "introspection", "--n", "1", "--set",
+      "frames.seconds=0", "--out", "{dir}/f.h5"], "frames.seconds=0.0 is out of range"),
     (["bench", "forest", "--seconds", "0"], "--seconds must be > 0"),
     (["bench", "forest", "--seconds", "0.01"], "less than one frame at 16 fps"),
     (["bench", "forest", "--seed", "-1"], "--seed must be a non-negative integer"),

@@ -62,6 +62,22 @@ def glare_flight():
     fl.close()
 
 
+@pytest.mark.parametrize("bad", ["frames.seconds=0", "frames.width=0", "failures.window=0",
+                                 "failures.max_seconds=-1", "failures.route=0",
+                                 "failures.keep=0", "failures.delay=[3,1]"])
+def test_dataset_settings_out_of_range_are_refused_by_name(bad: str) -> None:
+    """They were unchecked: frames.seconds=0 stopped the job in h5py's chunking with 'rerun
+    to resume', failures.max_seconds=-1 flew no frame; now the override is refused before
+    any sample, naming the field and its range."""
+    from datagen.forest_jobs import ForestDataConfig
+    from sim.config import ConfigValueError, apply_overrides
+
+    with pytest.raises(ConfigValueError, match=f"{bad.split('=')[0]}=.* is out of range"):
+        apply_overrides(ForestDataConfig(), [bad])
+    assert apply_overrides(ForestDataConfig(), ["failures.delay=[0,0]"]).failures.delay == (
+        0.0, 0.0)
+
+
 def test_counterfactual_frames_replay_bit_exactly(glare_flight) -> None:
     import mujoco
 
