@@ -322,6 +322,30 @@ def _synthetic_doc(tmp_path: Path) -> dict[str, Any]:
     }
 
 
+def test_the_reports_generate_commands_parse_and_name_the_pipelines_overrides() -> None:
+    """The report's dataset commands run as printed: one --set per override (two values
+    after one --set were refused as 'unrecognized arguments'), the pipeline's own."""
+    import argparse
+    import re
+
+    from bench.commands import generate
+    from bench.paper2 import report
+
+    med = SCALES["medium"]
+    doc = {"header": {"command": "x", "scale_config": dataclasses.asdict(med)}}
+    text = "\n".join(report.commands(doc))
+    cmds = re.findall(r"`f2f generate ([^`]*)`", text)
+    assert len(cmds) == 2
+    parser = argparse.ArgumentParser()
+    generate.add_arguments(parser)
+    frames, fails = (parser.parse_args(c.replace("MODEL", "m.pt").replace("--seed S",
+                                                                            "--seed 1610").split())
+                     for c in cmds)
+    # the overrides bench/paper2/data.py gives its jobs
+    assert frames.overrides == [*med.sim, f"frames.seconds={med.frames_seconds}"]
+    assert fails.overrides == [*med.sim, f"failures.max_seconds={med.fail_max_seconds}"]
+    assert frames.seed == 1601 and frames.n == med.frames_train and fails.n == med.chunk
+
 def test_report_and_figures_from_the_analysis(tmp_path: Path) -> None:
     from bench.paper2 import figures, report
 

@@ -55,8 +55,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--no-video", action="store_true", help="skip flight.mp4")
     parser.add_argument("--no-labels", action="store_true",
-                        help="no ground-truth labels (= --set failure.depth_label=false "
-                        "failure.band_quality=false failure.trajectory_label=false): render "
+                        help="no ground-truth labels (= --set failure.depth_label=false --set "
+                        "failure.band_quality=false --set failure.trajectory_label=false): "
+                        "render "
                         "only what the planner needs; needs --policy none")
     parser.add_argument("--max-frames", type=int, default=0, help="stop after this many frames")
     parser.add_argument(

@@ -355,16 +355,22 @@ def checks(doc: dict[str, Any]) -> list[str]:
 def commands(doc: dict[str, Any]) -> list[str]:
     h = doc["header"]
     sc = h["scale_config"]
+
+    def sets(*extra: str) -> str:  # one --set per override (the option takes one value)
+        return " ".join(f"--set {o}" for o in (*sc["sim"], *extra))
+
+    frames_sets = sets(f"frames.seconds={sc['frames_seconds']}")
+    fail_sets = sets(f"failures.max_seconds={sc['fail_max_seconds']}")
     return ["## Commands and seeds", "",
             f"- This report: `{h['command']}`",
             "- The datasets, alone (the names above carry each job's key): `f2f generate "
             f"--scene forest --preset introspection --n {sc['frames_train']} --seed "
-            f"{FRAMES_SEEDS[0]} ...` (held out: --n {sc['frames_test']} --seed "
-            f"{FRAMES_SEEDS[1]}), `f2f generate --scene forest --preset failures "
-            f"--introspection MODEL --n {sc['chunk']} --seed S` for S = {FAIL_TRAIN_SEED0}.."
+            f"{FRAMES_SEEDS[0]} {frames_sets} --out OUT.h5` (held out: --n "
+            f"{sc['frames_test']} --seed {FRAMES_SEEDS[1]}), `f2f generate --scene forest "
+            f"--preset failures --introspection MODEL --n {sc['chunk']} --seed S {fail_sets} "
+            f"--out OUT.h5` for S = {FAIL_TRAIN_SEED0}.."
             f"{FAIL_TRAIN_SEED0 + sc['train_chunks'] - 1} (training) and {FAIL_TEST_SEED0}.."
-            f"{FAIL_TEST_SEED0 + sc['test_chunks'] - 1} (held out), each with `--set` "
-            f"{' '.join(sc['sim'])} failures.max_seconds={sc['fail_max_seconds']}",
+            f"{FAIL_TEST_SEED0 + sc['test_chunks'] - 1} (held out)",
             f"- DAgger forests: job seed {DAGGER_SEED}; Fig. 8 forests: job seed {FIG8_SEED} "
             "(forest seed i = SeedSequence([job seed, i]), situation from the 'flight' "
             "mixture); policy seeds 0.", ""]
