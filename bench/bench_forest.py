@@ -20,7 +20,6 @@ and prints the Markdown table of docs/forest.md.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import time
 from typing import Any
@@ -52,12 +51,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the planner's depth (default semidense) for the throughput run "
                         "(= --set planner.depth_source=..., a --set wins), --label-table and "
                         "--paired-label-table; the others fly on their own depth")
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1],
+                        help="the tables' forests (the throughput run flies --seed)")
     parser.add_argument(
         "--conditions",
         nargs="+",
         default=None,
-        help="conditions for --failure-table (default: all, and every fault family)",
+        help="conditions of the tables (default: every named condition; --failure-table "
+        "adds every fault family, --paired-label-table fault:motion_blur)",
     )
     parser.add_argument("--compare", nargs="*", default=None, metavar="DEPTH",
                         help="throughput of each depth source (default: true stereo "
@@ -67,7 +68,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--skip", type=int, default=16, help="frames skipped at the start")
     parser.add_argument("--json", default="", help="also write the figures to this JSON file")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="config override, e.g. planner.depth_source=true (repeatable)")
+                        help="config override of every flight, applied last (a --set wins), "
+                        "e.g. planner.depth_source=true (repeatable)")
 
 
 def check_runs(conditions: list[str], seeds: list[int], seconds: float, skip: int,
@@ -200,22 +202,23 @@ def compare_table(rows: list[dict[str, Any]]) -> list[str]:
 
 
 def failure_rates(
-    conditions: list[str], seeds: list[int], seconds: float, skip: int
+    conditions: list[str], seeds: list[int], seconds: float, skip: int,
+    sets: list[str] | None = None,
 ) -> dict[str, dict[str, float]]:
-    """Per-frame failure rate of each condition (planner on true depth)."""
+    """Per-frame failure rate of each condition (planner on true depth; ``sets``: config
+    overrides applied after it, a --set wins)."""
     from tqdm import tqdm
 
     from datagen.forest import make_flight
+    from sim.config import apply_overrides
     from sim.forest.config import SimConfig, condition
 
     out: dict[str, dict[str, float]] = {}
     for name in tqdm(conditions, desc="conditions", leave=False):
         flags, errs, covs = [], [], []
         for seed in seeds:
-            cfg = condition(name, SimConfig())
-            cfg = dataclasses.replace(
-                cfg, planner=dataclasses.replace(cfg.planner, depth_source="true")
-            )
+            cfg = apply_overrides(condition(name, SimConfig()),
+                                  ["planner.depth_source=true", *(sets or [])])
             fl = make_flight(cfg, seed=seed, distance=seconds * cfg.flight.speed + 5.0)
             for k in range(skip + int(seconds * cfg.camera.fps)):
                 obs = fl.step(None, record=False)
@@ -234,7 +237,8 @@ def failure_rates(
 
 
 def label_rates(
-    conditions: list[str], seeds: list[int], seconds: float, skip: int, depth: str
+    conditions: list[str], seeds: list[int], seconds: float, skip: int, depth: str,
+    sets: list[str] | None = None,
 ) -> dict[str, dict[str, float]]:
     """Per condition, flying on ``depth`` (no maneuvers): how often the depth-quality label
     and the paper's trajectory label fire, how often both do, and the planner's depth in its
@@ -245,12 +249,17 @@ def label_rates(
     from sim.config import apply_overrides
     from sim.forest.config import SimConfig, condition
 
+    if depth == "true":  # the navigator judges no trajectory: nothing to count
+        raise InvalidParameterError(
+            "--label-table compares the planner's depth with rendered depth: with --depth "
+            "true there is no trajectory label; use semidense, stereo or sparse")
+
     out: dict[str, dict[str, float]] = {}
     for name in tqdm(conditions, desc="conditions", leave=False):
         dq, tr, cov, err = [], [], [], []
         for seed in seeds:
             cfg = apply_overrides(condition(name, SimConfig()),
-                                  [f"planner.depth_source={depth}"])
+                                  [f"planner.depth_source={depth}", *(sets or [])])
             fl = make_flight(cfg, seed=seed, distance=seconds * cfg.flight.speed + 5.0)
             for k in range(skip + int(seconds * cfg.camera.fps)):
                 obs = fl.step(None, record=False)
@@ -276,7 +285,7 @@ def label_rates(
 
 def depth_variants(
     conditions: list[str], seeds: list[int], seconds: float, skip: int,
-    picture: str = "", picture_frame: int = 40,
+    picture: str = "", picture_frame: int = 40, sets: list[str] | None = None,
 ) -> dict[str, dict[str, dict[str, float]]]:
     """Every depth variant on the same frames: the planner flies on rendered depth (so the
     route is the same), and each frame the semi-dense filter, stereo SGBM (the right camera
@@ -300,7 +309,8 @@ def depth_variants(
         acc: dict[str, tuple[list[float], list[float]]] = {
             v: ([], []) for v in ("semidense", "stereo", "sparse")}
         for si, seed in enumerate(seeds):
-            cfg = apply_overrides(condition(name, SimConfig()), ["planner.depth_source=true"])
+            cfg = apply_overrides(condition(name, SimConfig()),
+                                  ["planner.depth_source=true", *(sets or [])])
             fl = make_flight(cfg, seed=seed, distance=seconds * cfg.flight.speed + 5.0)
             K = fl.camera.K
             sd = SemiDenseDepth(cfg.semidense, K, (cfg.camera.height, cfg.camera.width))
@@ -404,7 +414,8 @@ def main(args: argparse.Namespace) -> int:
         output_file(args.picture, "--picture", suffixes=(".png",), parent_must_exist=True)
     if args.depth_table:
         conds = args.conditions or list(CONDITIONS)
-        dv = depth_variants(conds, args.seeds, args.seconds, args.skip, args.picture)
+        dv = depth_variants(conds, args.seeds, args.seconds, args.skip, args.picture,
+                            sets=args.set)
         print("| condition | " + " | ".join(
             f"{v} coverage | {v} rel. error" for v in ("semidense", "stereo", "sparse"))
             + " | frames |")
@@ -436,7 +447,7 @@ def main(args: argparse.Namespace) -> int:
         return 0
     if args.label_table:
         conds = args.conditions or list(CONDITIONS)
-        lr = label_rates(conds, args.seeds, args.seconds, args.skip, depth)
+        lr = label_rates(conds, args.seeds, args.seconds, args.skip, depth, args.set)
         print(f"depth source: {depth}")
         print("| condition | depth-quality label | trajectory label | both | "
               "traj. label when depth ok | band coverage | band median rel. error | frames |")
@@ -449,7 +460,7 @@ def main(args: argparse.Namespace) -> int:
         return 0
     if args.failure_table:
         conds = args.conditions or [*CONDITIONS, *(f"fault:{n}" for n in faults.names())]
-        res = failure_rates(conds, args.seeds, args.seconds, args.skip)
+        res = failure_rates(conds, args.seeds, args.seconds, args.skip, args.set)
         print("| condition | failure rate | median rel. error | mean coverage | frames |")
         print("|---|---|---|---|---|")
         for name, r in res.items():

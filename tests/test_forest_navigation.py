@@ -419,6 +419,23 @@ def test_bench_forest_flies_the_depth_it_is_given(tmp_path):
         assert r["depth_source"] == want and r["frames"] == 1
 
 
+def test_the_tables_fly_the_set_overrides():
+    """--failure-table and --label-table passed --set to no flight (parsed, then dropped)."""
+    from bench.bench_forest import failure_rates, label_rates
+    from f2f.errors import InvalidParameterError
+
+    tiny = ["forest.length=20", "forest.width=12"]
+    at8 = failure_rates(["good"], [0], 0.5, 0, [*tiny, "camera.fps=8"])
+    at16 = failure_rates(["good"], [0], 0.5, 0, tiny)
+    assert at8["good"]["frames"] == 4 and at16["good"]["frames"] == 8
+    lab = label_rates(["good"], [0], 0.5, 0, "stereo", [*tiny, "camera.fps=8"])
+    assert 0 < lab["good"]["frames"] <= 4
+    # on true depth nothing is judged: refused before flying (it was a numpy TypeError
+    # after every flight)
+    with pytest.raises(InvalidParameterError, match="with --depth true there is no"):
+        label_rates(["good"], [0], 0.5, 0, "true")
+
+
 def test_compare_table_pairs_the_label_free_row_with_its_labelled_one():
     from bench.bench_forest import compare_table
 
