@@ -406,6 +406,11 @@ def main(args: argparse.Namespace) -> int:
         raise InvalidParameterError(f"--depth is not used by {own[0]} (it flies on its own "
                                     "depth sources); drop --depth")
     depth = args.depth or "semidense"
+    if args.no_labels and args.compare is None:
+        raise InvalidParameterError("--no-labels is an option of --compare; add --compare")
+    if args.picture and not args.depth_table:
+        raise InvalidParameterError("--picture is an option of --depth-table; add "
+                                    "--depth-table")
     if args.compare:
         if set(args.compare) - set(DEPTH_SOURCES) or len(set(args.compare)) != len(args.compare):
             raise InvalidParameterError(f"--compare takes distinct depth sources of "
