@@ -205,6 +205,8 @@ CASES: list[tuple[list[str], str] | tuple[list[str], str, bool]] = [
     ([*FLY[:-1], "{file}"], "is an existing file"),
     ([*FLY, "--set", "flight.speed=-1"], "flight.speed=-1.0 is out of range; valid: > 0 m/s"),
     ([*FLY, "--workers", "0"], "--workers must be >= 1"),
+    ([*FLY, "--workers", "2"], "give --seeds S1 S2"),
+    ([*FLY, "--seeds", "1", "--ray-address", "auto"], "--ray-address is for --backend ray"),
     ([*FLY, "--seeds", "3", "3"], "--seeds must be distinct non-negative integers"),
     ([*FLY, "--policy", "random", "--no-labels"], "maneuvers trigger on the depth-quality label"),
     ([*FLY, "--seeds", "-2"], "--seeds must be distinct non-negative integers"),

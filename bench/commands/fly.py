@@ -110,6 +110,11 @@ def main(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise InvalidParameterError(f"--workers must be >= 1, got {args.workers}")
     seeds = args.seeds
+    if seeds is None and (args.workers != 1 or args.backend != "local"):
+        raise InvalidParameterError("--workers and --backend fly several forests: give "
+                                    "--seeds S1 S2 ... (one --seed flies in this process)")
+    if args.ray_address and args.backend != "ray":
+        raise InvalidParameterError("--ray-address is for --backend ray; add --backend ray")
     if seeds is not None and (min(seeds) < 0 or len(set(seeds)) != len(seeds)):
         raise InvalidParameterError(f"--seeds must be distinct non-negative integers, got "
                                     f"{seeds}")
