@@ -270,6 +270,43 @@ def test_a_damaged_trajectory_label_file_is_refused_in_one_line(tmp_path: Path) 
     with pytest.raises(DatasetError, match="8.npy is not a readable label file.*flies that"):
         _load_labels(cut)
 
+
+def test_no_generate_without_both_kinds_of_chunk_stops_before_the_re_flights(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """--no-generate on a collection with only a training chunk: refused right after the
+    model is known, before the trajectory step (which would re-fly every recorded flight)."""
+    import h5py
+
+    from bench.paper2 import pipeline
+    from datagen.errors import DatasetError
+    from datagen.forest_jobs import json_key
+    from datagen.layout import ATTR_JOB_KEY
+    from learn.forest.introspection import (
+        IntrospectionConfig,
+        IntrospectionNet,
+        Introspector,
+        LinearScore,
+    )
+
+    cfg = IntrospectionConfig(channels=TINY.intro_channels, fc6=TINY.intro_fc6,
+                              feat=TINY.intro_feat)
+    score = LinearScore(np.zeros(cfg.feat), 0.0, 1.0, 0.0)
+    model = Introspector(IntrospectionNet(cfg), {"depth": score}, "depth", {}).save(
+        tmp_path / "intro.pt")
+    role, seed = next(c for c in D.chunk_order(TINY) if c[0] == "failures_train")
+    spec = D.failure_spec(TINY, seed, model)
+    with h5py.File(D.file_for(tmp_path, spec), "w") as f:  # one complete training chunk
+        f.attrs[ATTR_JOB_KEY] = json_key(spec)
+    monkeypatch.setattr(pipeline, "introspection_step", lambda *a: ({}, model, {}))
+
+    def re_fly(*a: Any) -> None:
+        raise AssertionError("the trajectory step ran")
+
+    monkeypatch.setattr(pipeline, "trajectory_step", re_fly)
+    with pytest.raises(DatasetError, match="1 training and 0 held-out failure files"):
+        pipeline.run(TINY, tmp_path / "out", data_dir=tmp_path, progress=False,
+                     generate=False)
+
 def _synthetic_doc(tmp_path: Path) -> dict[str, Any]:
     """A results document from the real analysis code on synthetic failures and flights."""
     from bench.paper2.pipeline import fig8_summary

@@ -255,15 +255,21 @@ def failure_counts(paths: list[Path]) -> dict[str, int]:
     return {"samples": n, "failures": k, "maneuver_frames": frames, "kept_frames": kept}
 
 
-def policy_step(scale: Scale, failures: list[D.DataFile], out: Path, seed: int = 0
-                ) -> tuple[dict[str, Any], Path]:
-    from learn.forest.response_eval import compare, read_failures
-
+def split_failures(failures: list[D.DataFile]) -> tuple[list[Path], list[Path]]:
+    """(training, held-out) failure files; both are needed (a one-line error else)."""
     tr = [f.path for f in failures if f.role == "failures_train"]
     te = [f.path for f in failures if f.role == "failures_test"]
     if not tr or not te:
         raise DatasetError(f"{len(tr)} training and {len(te)} held-out failure files: both are "
                            "needed; run without --no-generate (or let the collection go on)")
+    return tr, te
+
+
+def policy_step(scale: Scale, failures: list[D.DataFile], out: Path, seed: int = 0
+                ) -> tuple[dict[str, Any], Path]:
+    from learn.forest.response_eval import compare, read_failures
+
+    tr, te = split_failures(failures)
     train, train_frames = read_failures(tr)
     test, _ = read_failures(te)
     res, learned = compare(train, train_frames, test, seed=seed, bandit_reps=scale.bandit_reps,
@@ -527,6 +533,9 @@ def run(scale: Scale, out: Path, *, data_dir: Path | None = None, workers: int =
     t = time.perf_counter()
     frames, model, intro = introspection_step(scale, data_dir, workers, progress, generate)
     t = tick("introspection", t)
+    if not generate:  # a partial collection: refuse one without both kinds of chunk before
+        # the trajectory re-flights (~900 CPU-s at medium scale when not cached)
+        split_failures(D.ensure_failures(scale, model, data_dir, workers, progress, False))
     intro["trajectory"] = trajectory_step(scale, frames, model, data_dir, workers, progress)
     t = tick("trajectory label", t)
     failures = D.ensure_failures(scale, model, data_dir, workers, progress, generate)
