@@ -20,16 +20,16 @@ degree-2 terms, depth-3/4 trees and depth-2 gradient boosting (docs/dataset.md).
 
 Examples::
 
-    python -m bench.fitted_oracle fit cal_motion_*.h5 --param-range length 8 40
-    python -m bench.fitted_oracle fit cal_noise.h5
+    f2f bench fit_oracle cal_motion_*.h5 --param-range length 8 40
+    f2f bench fit_oracle cal_noise.h5
     f2f bench rules eval_motion.h5      # reports `fitted_oracle` beside `oracle`
 """
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -122,7 +122,7 @@ class FittedOracle:
         if list(d.get("features", [])) != list(FEATURES):
             raise DatasetError(f"fitted oracle {d.get('name')!r} was fitted on features "
                                f"{d.get('features')}, this code computes {list(FEATURES)}; "
-                               "refit it with `python -m bench.fitted_oracle fit`")
+                               "refit it with `f2f bench fit_oracle`")
         return cls(str(d["name"]), str(d["fault"]), tuple(d["mean"]), tuple(d["scale"]),
                    tuple(d["coef"]), float(d["intercept"]), float(d["threshold"]),
                    dict(d.get("provenance", {})))
@@ -142,7 +142,7 @@ def load_models(path: Path = DEFAULT_MODEL) -> dict[str, dict[str, FittedOracle]
         return out
     except (KeyError, TypeError, ValueError) as e:
         raise DatasetError(f"{path}: not a fitted-oracle file ({e}); refit it with "
-                           "`python -m bench.fitted_oracle fit`") from None
+                           "`f2f bench fit_oracle`") from None
 
 
 def score(c: RuleColumns, models: dict[str, FittedOracle]) -> np.ndarray | None:
@@ -220,49 +220,27 @@ def _param_mask(paths: Sequence[Path], name: str, lo: float, hi: float) -> np.nd
     return np.asarray(out, dtype=bool)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m bench.fitted_oracle fit ...``; a bad input is one error line (exit 2)."""
-    import sys
-
-    from f2f.errors import F2FError
-
-    try:
-        return _main(argv)
-    except (F2FError, OSError) as e:
-        print(f"bench.fitted_oracle: error: {' '.join(str(e).split())}", file=sys.stderr)
-        return 2
-
-
-def _main(argv: Sequence[str] | None) -> int:  # noqa: PLR0915
+def fit_files(files: Sequence[Path], name: str = DEFAULT_NAME, c_reg: float = 1.0,
+              param_range: Sequence[str] | None = None,
+              out: Path = DEFAULT_MODEL) -> str:
+    """Fit one model on calibration ``files`` (one fault family, sample seeds in
+    :data:`CALIBRATION_SEEDS`, one simulator config; ``param_range``: drop rows whose fault
+    parameter lies outside [lo, hi]), store it under ``name`` in ``out`` beside the models
+    already there, and return a one-line summary (``f2f bench fit_oracle``)."""
     import h5py
 
     from bench.reference_rules import load
     from datagen import layout as L
 
-    ap = argparse.ArgumentParser(prog="python -m bench.fitted_oracle", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    f = sub.add_parser("fit", help="fit one model on calibration files and store it")
-    f.add_argument("files", nargs="+", type=Path)
-    f.add_argument("--name", default=DEFAULT_NAME,
-                   help="model name, e.g. the profile the files were generated under "
-                        "(default: paper)")
-    f.add_argument("--C", type=float, default=1.0, dest="c_reg",
-                   help="inverse L2 strength of the logistic regression")
-    f.add_argument("--param-range", nargs=3, metavar=("PARAM", "LO", "HI"), default=None,
-                   help="drop rows whose fault parameter PARAM lies outside [LO, HI] (a "
-                        "sweep file drew wider than the preset); rows of faults without "
-                        "PARAM are kept")
-    f.add_argument("--out", type=Path, default=DEFAULT_MODEL)
-    args = ap.parse_args(argv)
-    cols = load(args.files)
+    files = list(files)
+    cols = load(files)
     x = features(cols)
     if x is None:
         raise DatasetError("the files lack true_poses / grasp_yaw / pick_xyz / place_xyz; "
                            "generate them with this version")
     seeds = []
     prints = set()
-    for path in args.files:
+    for path in files:
         with h5py.File(path, "r") as h:
             seeds.append(np.asarray(h[L.SAMPLES][L.SEED][:], dtype=np.int64))
         prints.add(physics_fingerprint(path))
@@ -275,35 +253,31 @@ def _main(argv: Sequence[str] | None) -> int:  # noqa: PLR0915
         raise DatasetError(f"the files were generated under {len(prints)} different "
                            "simulator configs; fit one physics at a time")
     keep = np.ones(len(s), bool)
-    if args.param_range is not None:
-        pname, plo, phi = args.param_range[0], float(args.param_range[1]), \
-            float(args.param_range[2])
-        has = _param_mask(args.files, pname, -np.inf, np.inf)
-        keep = ~has | _param_mask(args.files, pname, plo, phi)
+    if param_range is not None:
+        pname, plo, phi = param_range[0], float(param_range[1]), float(param_range[2])
+        has = _param_mask(files, pname, -np.inf, np.inf)
+        keep = ~has | _param_mask(files, pname, plo, phi)
     kinds = sorted(set(cols.fault_type[keep].tolist()))
     if len(kinds) != 1:
         raise DatasetError(f"calibration rows of one fault type per model, got {kinds}; fit "
                            "each fault family on its own files")
     y = cols.failure[keep]
-    prov = {"files": [p.name for p in args.files], "rows": int(keep.sum()),
+    prov = {"files": [p.name for p in files], "rows": int(keep.sum()),
             "failures": int(y.sum()), "sample_seeds": [int(s[keep].min()), int(s[keep].max())],
-            "param_range": args.param_range, "C": args.c_reg, "physics": prints.pop()}
-    model, oof = fit(x[keep], y, args.name, kinds[0], prov, args.c_reg)
+            "param_range": param_range, "C": c_reg, "physics": prints.pop()}
+    model, oof = fit(x[keep], y, name, kinds[0], prov, c_reg)
     from learn.metrics import best_f1_threshold
 
     thr = best_f1_threshold(y, oof)
     pred = oof >= thr
     tp = float(np.sum(pred & y))
     f1 = 2 * tp / (2 * tp + np.sum(pred & ~y) + np.sum(~pred & y))
-    models = load_models(args.out)
-    models.setdefault(args.name, {})[model.fault] = model
+    models = load_models(out)
+    models.setdefault(name, {})[model.fault] = model
     every = [m.to_json() for by_fault in models.values() for m in by_fault.values()]
-    args.out.write_text(json.dumps({"models": every}, indent=1) + "\n")
-    print(f"{args.out}: model {args.name!r} for {model.fault} on {prov['rows']} rows "
-          f"({prov['failures']} failures), out-of-fold F1 {f1:.3f} at threshold "
-          f"{model.threshold:.3f}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    tmp = out.with_name(out.name + ".tmp")  # whole or not at all: the other models live here
+    tmp.write_text(json.dumps({"models": every}, indent=1) + "\n")
+    os.replace(tmp, out)
+    return (f"{out}: model {name!r} for {model.fault} on {prov['rows']} rows "
+            f"({prov['failures']} failures), out-of-fold F1 {f1:.3f} at threshold "
+            f"{model.threshold:.3f}")

@@ -189,10 +189,17 @@ def test_rules_report_the_fitted_oracle_at_its_own_threshold(panda_file: Path,
 
 
 def test_fitting_refuses_rows_outside_the_calibration_seeds(
-        panda_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from bench.fitted_oracle import main
+        panda_file: Path, tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
+    from importlib.metadata import entry_points
 
+    main = entry_points(group="console_scripts")["f2f"].load()
     out = tmp_path / "m.json"
-    assert main(["fit", str(panda_file), "--out", str(out)]) == 2  # hashed job seeds
-    err = capsys.readouterr().err
+    capfd.readouterr()
+    try:
+        rc = main(["bench", "fit_oracle", str(panda_file), "--out", str(out)])
+    except SystemExit as e:
+        rc = e.code
+    assert rc == 2  # hashed job seeds
+    err = capfd.readouterr().err
     assert "0-99999" in err and "\n" not in err.strip() and not out.exists()
+    assert "Traceback" not in err
