@@ -103,3 +103,27 @@ def test_blur_degrades_detection(psim: PandaSim) -> None:
     missed = [c for c, det in res.detections.items() if det is None or det.cube_area_px == 0]
     assert missed, "a 120 px box blur should make detections fail"
     assert res.target_color in missed and res.failure
+
+
+def test_short_contours_are_skipped_exactly_when_they_cannot_reach_the_area() -> None:
+    """measured_contours keeps the same contours as measuring every one (salt-noise masks,
+    blobs of every size, min_px at and around the isoperimetric cut)."""
+    import cv2
+
+    from sim.panda.perception import measured_contours
+
+    rng = np.random.default_rng(0)
+    for trial in range(20):
+        on = (rng.random((60, 80)) < 0.08).astype(np.uint8)
+        for _ in range(6):  # blobs from 1 px to ~20x20
+            r, c = rng.integers(0, 60), rng.integers(0, 80)
+            h, w = rng.integers(1, 20, size=2)
+            on[r : r + h, c : c + w] = 1
+        found, _ = cv2.findContours(on, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        for min_px in (0, 1, 5, 29, 30, 31, 100):
+            naive = [i for i, c in enumerate(found)
+                     if cv2.contourArea(c) >= min_px and cv2.moments(c)["m00"] > 0]
+            kept = measured_contours(found, min_px)
+            ids = [next(i for i, c in enumerate(found) if c is k[0]) for k in kept]
+            assert ids == naive, (trial, min_px)
+            assert all(a == cv2.contourArea(c) for c, a, _ in kept)

@@ -26,7 +26,8 @@ injects faults into the RGB stream only).
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import cv2
@@ -225,6 +226,28 @@ def _detect_blob_centroid(
 _Cand = tuple[np.ndarray, np.ndarray, np.ndarray, float, int]  # contour, uv, xyz, extent, area
 
 
+def measured_contours(found: Sequence[np.ndarray], min_px: float
+                      ) -> list[tuple[np.ndarray, float, dict[str, float]]]:
+    """(contour, area, moments) of each contour of ``found`` (``cv2.findContours`` with
+    ``CHAIN_APPROX_NONE``) whose area is at least ``min_px`` and whose ``m00`` is positive.
+    A closed contour of n 8-connected points has a perimeter of at most n * sqrt(2), so by
+    the isoperimetric inequality an area of at most n^2 / (2 pi): contours shorter than
+    sqrt(2 pi min_px) points cannot qualify and are skipped unmeasured (salt noise leaves
+    ~10^4 of them per mask, and measuring them was ~15 % of a noise sample's CPU)."""
+    n_min = math.sqrt(2 * math.pi * max(min_px, 0.0))
+    out = []
+    for c in found:
+        if len(c) < n_min:
+            continue
+        area = cv2.contourArea(c)
+        if area < min_px:
+            continue
+        m = cv2.moments(c)
+        if m["m00"] > 0:
+            out.append((c, area, m))
+    return out
+
+
 def _contour_roles(
     on: np.ndarray, fr: _Frame, color: str, reasons: dict[str, str]
 ) -> tuple[_Cand | None, _Cand | None]:
@@ -234,11 +257,7 @@ def _contour_roles(
     h_img, w_img = on.shape
     f = float(fr.K[0, 0])
     cands: list[_Cand] = []
-    for c in found:
-        area = cv2.contourArea(c)
-        m = cv2.moments(c)
-        if area < cfg.min_blob_px or m["m00"] <= 0:
-            continue
+    for c, area, m in measured_contours(found, cfg.min_blob_px):
         uv = np.array([m["m10"] / m["m00"], m["m01"] / m["m00"]])
         px = np.rint(uv).astype(np.int64)
         px[0], px[1] = np.clip(px[0], 0, w_img - 1), np.clip(px[1], 0, h_img - 1)
