@@ -183,9 +183,8 @@ def evaluate_label(intro: Introspector, test: Frames, y_test: np.ndarray,
                 if smoothed is None:
                     # the window is chosen on the calibration forests' own time order
                     fcal = train.subset(k_cal)
-                    smoothed = SmoothedScore.fit(x[k_tr], y_train[k_tr], x[k_cal],
-                                                 y_train[k_cal], fcal.prev, windows, C=C,
-                                                 seed=seed)
+                    smoothed = SmoothedScore.calibrate(sc, x[k_cal], y_train[k_cal],
+                                                       fcal.prev, windows)
                 out["smoothed"] = score_metrics(smoothed(feats, test.prev), y_test, test,
                                                 smoothed.threshold, min_run)
                 out["smoothed"].update({

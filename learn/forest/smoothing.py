@@ -92,10 +92,18 @@ class SmoothedScore:
     def fit(x_svm: np.ndarray, y_svm: np.ndarray, x_cal: np.ndarray, y_cal: np.ndarray,
             prev_cal: npt.ArrayLike, windows: Sequence[int] = WINDOWS, C: float = 0.01,
             seed: int = 0) -> SmoothedScore:
-        """The SVM on (x_svm, y_svm) (:meth:`LinearScore.fit`); on the calibration frames
-        (time-ordered, ``prev_cal``; frames the SVM did not see) the window of ``windows``
-        with the highest ROC-AUC of the smoothed decision (ties: the shortest), then Platt's
-        sigmoid and the best-F1 threshold of the smoothed decision there."""
+        """The SVM on (x_svm, y_svm) (:meth:`LinearScore.fit`), then :meth:`calibrate` on
+        the calibration frames (time-ordered, ``prev_cal``; frames the SVM did not see)."""
+        svm = LinearScore.fit(x_svm, y_svm, x_cal, y_cal, C=C, seed=seed)
+        return SmoothedScore.calibrate(svm, x_cal, y_cal, prev_cal, windows)
+
+    @staticmethod
+    def calibrate(svm: LinearScore, x_cal: np.ndarray, y_cal: np.ndarray,
+                  prev_cal: npt.ArrayLike, windows: Sequence[int] = WINDOWS) -> SmoothedScore:
+        """For a fitted per-frame ``svm``, on the calibration frames (time-ordered,
+        ``prev_cal``): the window of ``windows`` with the highest ROC-AUC of the smoothed
+        decision (ties: the shortest), then Platt's sigmoid and the best-F1 threshold of the
+        smoothed decision there."""
         from sklearn.linear_model import LogisticRegression
         from sklearn.metrics import roc_auc_score
 
@@ -103,7 +111,6 @@ class SmoothedScore:
 
         if not windows:
             raise InvalidParameterError("no candidate smoothing windows given")
-        svm = LinearScore.fit(x_svm, y_svm, x_cal, y_cal, C=C, seed=seed)
         dec = np.asarray(x_cal, np.float64) @ svm.w + svm.b
         yc = np.asarray(y_cal).astype(int)
         sel = {int(k): float(roc_auc_score(yc, causal_mean(dec, prev_cal, int(k))))
