@@ -533,12 +533,15 @@ def run(scale: Scale, out: Path, *, data_dir: Path | None = None, workers: int =
     t = time.perf_counter()
     frames, model, intro = introspection_step(scale, data_dir, workers, progress, generate)
     t = tick("introspection", t)
+    found = None
     if not generate:  # a partial collection: refuse one without both kinds of chunk before
         # the trajectory re-flights (~900 CPU-s at medium scale when not cached)
-        split_failures(D.ensure_failures(scale, model, data_dir, workers, progress, False))
+        found = D.ensure_failures(scale, model, data_dir, workers, progress, False)
+        split_failures(found)
     intro["trajectory"] = trajectory_step(scale, frames, model, data_dir, workers, progress)
     t = tick("trajectory label", t)
-    failures = D.ensure_failures(scale, model, data_dir, workers, progress, generate)
+    failures = (found if found is not None
+                else D.ensure_failures(scale, model, data_dir, workers, progress, generate))
     t = tick("failures", t)
     fig7, policy = policy_step(scale, failures, out)
     t = tick("policies", t)
