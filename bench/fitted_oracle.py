@@ -166,7 +166,7 @@ def fit(x: np.ndarray, y: np.ndarray, name: str, fault: str, provenance: dict,  
     threshold is the best F1 of the out-of-fold probabilities (stratified ``folds``-fold,
     no-plan rows 1); returns the model fitted on all rows and those out-of-fold scores."""
     from sklearn.linear_model import LogisticRegression
-    from sklearn.model_selection import StratifiedKFold
+    from sklearn.model_selection import StratifiedKFold, cross_val_predict
 
     from learn.metrics import best_f1_threshold
 
@@ -180,12 +180,10 @@ def fit(x: np.ndarray, y: np.ndarray, name: str, fault: str, provenance: dict,  
     mean, scale = xs.mean(axis=0), xs.std(axis=0)
     scale[scale == 0] = 1.0
     z = (xs - mean) / scale
-    part = np.empty(len(xs))
-    for tr, te in StratifiedKFold(folds, shuffle=True, random_state=seed).split(z, ys):
-        lr = LogisticRegression(C=c_reg, max_iter=5000).fit(z[tr], ys[tr])
-        part[te] = lr.predict_proba(z[te])[:, 1]
     oof = np.ones(len(x))
-    oof[ok] = part
+    oof[ok] = cross_val_predict(
+        LogisticRegression(C=c_reg, max_iter=5000), z, ys, method="predict_proba",
+        cv=StratifiedKFold(folds, shuffle=True, random_state=seed))[:, 1]
     full = LogisticRegression(C=c_reg, max_iter=5000).fit(z, ys)
     model = FittedOracle(name, fault, tuple(map(float, mean)), tuple(map(float, scale)),
                          tuple(map(float, full.coef_[0])), float(full.intercept_[0]),
@@ -266,12 +264,9 @@ def fit_files(files: Sequence[Path], name: str = DEFAULT_NAME, c_reg: float = 1.
             "failures": int(y.sum()), "sample_seeds": [int(s[keep].min()), int(s[keep].max())],
             "param_range": param_range, "C": c_reg, "physics": prints.pop()}
     model, oof = fit(x[keep], y, name, kinds[0], prov, c_reg)
-    from learn.metrics import best_f1_threshold
+    from sklearn.metrics import f1_score
 
-    thr = best_f1_threshold(y, oof)
-    pred = oof >= thr
-    tp = float(np.sum(pred & y))
-    f1 = 2 * tp / (2 * tp + np.sum(pred & ~y) + np.sum(~pred & y))
+    f1 = f1_score(y, oof >= model.threshold)  # at the out-of-fold best-F1 threshold
     models = load_models(out)
     models.setdefault(name, {})[model.fault] = model
     every = [m.to_json() for by_fault in models.values() for m in by_fault.values()]
