@@ -34,6 +34,14 @@ RULE_ORDER = ("severity", "blob_count", "pick_place_px", "missing", "empty_plan"
 FITTED_LABEL = "geometric oracle (fitted on calibration seeds)"
 
 
+def _f1(y: np.ndarray, pred: np.ndarray) -> float:
+    """F1 of boolean predictions ``pred`` for boolean labels ``y`` (0 when neither has a
+    positive)."""
+    tp = float(np.sum(pred & y))
+    den = 2 * tp + np.sum(pred & ~y) + np.sum(~pred & y)
+    return float(2 * tp / den) if den else 0.0
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("files", nargs="+", type=Path, help="generated Panda dataset files")
     parser.add_argument("--resamples", type=int, default=2000, help="bootstrap replicates")
@@ -112,21 +120,15 @@ def evaluate(files: list[Path], resamples: int = 2000, seed: int = 0,  # noqa: P
                 pred = s >= thr
                 res[name] = {"threshold": float(thr)}
                 if name in fixed:
-                    best = s >= best_f1_threshold(yr, s)
-                    tp_b = float(np.sum(best & yr))
-                    res[name]["f1_best_in_sample"] = float(
-                        2 * tp_b / max(2 * tp_b + np.sum(best & ~yr) + np.sum(~best & yr), 1))
+                    res[name]["f1_best_in_sample"] = _f1(yr, s >= best_f1_threshold(yr, s))
                     if physics_note:
                         res[name]["note"] = physics_note
             preds[name] = pred
         if preds and len(yr):
             reps = bootstrap(yr, preds, n_resamples=resamples, rng=np.random.default_rng(seed))
             for name, pred in preds.items():
-                tp = float(np.sum(pred & yr))
-                f1 = 2 * tp / (2 * tp + np.sum(pred & ~yr) + np.sum(~pred & yr)) \
-                    if yr.any() or pred.any() else 0.0
                 lo, hi = percentile_ci(reps[name]["f1"])
-                res[name].update(f1=float(f1), lo=lo, hi=hi)
+                res[name].update(f1=_f1(yr, pred), lo=lo, hi=hi)
         if "oracle" in scores:
             from bench.reference_rules import MARGINS, oracle_margins
 
