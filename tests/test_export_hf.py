@@ -27,8 +27,11 @@ IMAGES = (layout.FAULTY_RGB, layout.CLEAN_RGB, layout.MASK)
 LABELS = (layout.OUTCOME, layout.FAILURE, layout.OUTCOME_CLEAN, layout.FAILURE_CLEAN)
 
 
-def test_load_dataset_reads_identical_images_and_labels(exported: Path, panda40: Path) -> None:
-    ds = datasets.load_dataset(str(exported))
+def test_load_dataset_reads_identical_images_and_labels(exported: Path, panda40: Path,
+                                                        tmp_path: Path) -> None:
+    # A cache of its own: datasets keys its cache of a local directory by the directory's
+    # name, so a ~/.cache from an earlier run of this test served that run's rows.
+    ds = datasets.load_dataset(str(exported), cache_dir=str(tmp_path / "hf_cache"))
     with h5py.File(panda40, "r") as f:
         g = f[layout.SAMPLES]
         masks = {name: f[layout.MASK_GROUP][name][()] for name in layout.SPLITS}
