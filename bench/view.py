@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from sim.panda.config import DEFAULT_PROFILE
+
 if TYPE_CHECKING:
     from sim.panda.episode import PandaSim
 
@@ -38,7 +40,7 @@ def _transform(blur: int = 0, noise: float = 0.0) -> Callable[..., np.ndarray] |
     return faults.FaultSchedule(events).as_transform() if events else None
 
 
-def _sim(profile: str = "calibrated") -> PandaSim:
+def _sim(profile: str = DEFAULT_PROFILE) -> PandaSim:
     from sim.config import apply_overrides
     from sim.panda.config import PandaConfig, profile_overrides
     from sim.panda.episode import PandaSim
@@ -47,7 +49,7 @@ def _sim(profile: str = "calibrated") -> PandaSim:
 
 
 def panda_png(seed: int, out: Path, blur: int = 0, noise: float = 0.0,
-              profile: str = "calibrated") -> str:
+              profile: str = DEFAULT_PROFILE) -> str:
     """Write wrist | overview PNG of one round; returns the outcome name."""
     import cv2
 
@@ -77,7 +79,7 @@ def panda_png(seed: int, out: Path, blur: int = 0, noise: float = 0.0,
 
 
 def panda_mp4(seed: int, out: Path, fps: int = 30, blur: int = 0, noise: float = 0.0,
-              profile: str = "calibrated") -> str:
+              profile: str = DEFAULT_PROFILE) -> str:
     """Write an MP4 of the round from the overview camera; returns the outcome name."""
     import imageio.v2 as imageio
 

@@ -25,7 +25,7 @@ from datagen.presets import NO_FAULT, FaultDraw, get_preset
 from datagen.schema import make_row
 from f2f.errors import InvalidParameterError
 from sim.config import apply_overrides, to_dict
-from sim.panda.config import PandaConfig, profile_overrides
+from sim.panda.config import DEFAULT_PROFILE, PandaConfig, profile_overrides
 from sim.panda.types import Detection, EpisodeResult
 from sim.scenes import check_scene
 
@@ -91,7 +91,7 @@ class JobSpec:
 def make_spec(
     *, scene: str, preset: str, n: int, seed: int, overrides: tuple[str, ...] = (),
     wmax: int = 256, compression: str = "lzf", counterfactual: Counterfactual = "auto",
-    profile: str | None = "calibrated", base: PandaConfig | None = None,
+    profile: str | None = DEFAULT_PROFILE, base: PandaConfig | None = None,
 ) -> JobSpec:
     """Validate the job's options and resolve its Panda config: ``base`` (default
     ``PandaConfig()``; ``f2f generate --config``), then the profile's overrides (none for

@@ -104,7 +104,9 @@ def test_reset_options_are_validated(decision: ColorMatchDecisionEnv) -> None:
 
 
 def test_monitor_continued_to_the_end_is_the_whole_round() -> None:
-    env = ColorMatchMonitorEnv(preset="blur")
+    # Motion blur: the default pipeline's plan-bearing blur (a box blur there mostly removes
+    # the detection, and a round without a plan has no segments to step through).
+    env = ColorMatchMonitorEnv(preset="motion")
     for seed in (5, 8):
         obs, info = env.reset(seed=seed)
         assert obs["segment"] == 0 and np.array_equal(obs["wrist_rgb"],

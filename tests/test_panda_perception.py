@@ -6,13 +6,15 @@ import cv2
 import numpy as np
 import pytest
 
+from sim.panda.config import PandaConfig
 from sim.panda.episode import PandaSim
 from sim.panda.perception import detect
 
 
 @pytest.fixture(scope="module")
 def psim() -> PandaSim:
-    return PandaSim()
+    """The base values (profile calibrated): the depth-band detector these tests pin down."""
+    return PandaSim(PandaConfig())
 
 
 def _errors(psim: PandaSim, seed: int) -> tuple[list[float], list[float], list[float]]:
@@ -51,6 +53,24 @@ def test_clean_detection_error_median_below_2mm(psim: PandaSim) -> None:
     assert np.median(cube) <= 0.002, np.median(cube)
     assert np.median(cyl) <= 0.002, np.median(cyl)
     assert np.percentile(cube, 95) <= 0.005
+    assert np.degrees(np.median(yaw)) < 2.0
+
+
+def test_default_pipeline_clean_detection_error() -> None:
+    """The default pipeline (profile paper): the contour centroid of a cube's visible faces,
+    depth read there, under the camera's noise and tint. Measured on seeds 0-99: cube median
+    4.5 mm (95th percentile 7.2 mm), cylinder 2.5 mm, yaw 0.0 deg; bounds with margin."""
+    cube, cyl, yaw = [], [], []
+    psim = PandaSim()  # None: the default pipeline
+    assert psim.config.perception.method == "contours"
+    for seed in range(0, 100, 2):
+        a, b, c = _errors(psim, seed)
+        cube += a
+        cyl += b
+        yaw += c
+    assert np.median(cube) <= 0.006, np.median(cube)
+    assert np.median(cyl) <= 0.004, np.median(cyl)
+    assert np.percentile(cube, 95) <= 0.010
     assert np.degrees(np.median(yaw)) < 2.0
 
 

@@ -38,7 +38,7 @@ from datagen.jobs import DEFAULT_SHARD_SIZE, run_job
 from datagen.presets import presets
 from datagen.sample import make_spec
 from datagen.writer import COMPRESSIONS
-from sim.panda.config import PROFILES
+from sim.panda.config import DEFAULT_PROFILE, PROFILES
 from sim.scenes import SCENES, check_scene
 
 log = logging.getLogger(__name__)
@@ -70,11 +70,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="print the job's whole configuration as JSON and exit (what the "
                              "dataset would store; feed it back with --config)")
     parser.add_argument("--profile", default=None, choices=sorted(PROFILES),
-                        help="scene profile (sim/panda/config.py PROFILES): calibrated = the "
-                             "paper's Table I; naive_rgb = blob-centroid detection, faults "
-                             "move the grasp (the predictor benchmark's datasets); paper = "
-                             "the paper's pipeline with a real camera's image (issue 12, not "
-                             "calibrated yet); default: calibrated, or none on top of --config")
+                        help="scene profile (sim/panda/config.py PROFILES): paper (the default) = "
+                             "the paper's pipeline end to end with a real camera's image "
+                             "(docs/dataset.md); calibrated = the earlier default, Table I "
+                             "through lost detections; naive_rgb = blob-centroid detection; "
+                             "paper_retry = paper with a low-confidence retry; none on top "
+                             "of --config")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE",
                         help="PandaConfig override, e.g. camera.look_height=0.6 (repeatable)")
@@ -116,7 +117,7 @@ def _resolve(args: argparse.Namespace) -> dict[str, Any] | None:
         if getattr(args, key) is None:
             setattr(args, key, job.get(key, default))
     if args.profile is None and doc is None:
-        args.profile = "calibrated"
+        args.profile = DEFAULT_PROFILE
     return doc
 
 

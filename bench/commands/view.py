@@ -18,6 +18,7 @@ import logging
 
 from f2f.errors import InvalidParameterError
 from f2f.paths import output_file
+from sim.panda.config import DEFAULT_PROFILE
 from sim.scenes import VIEWABLE, check_scene
 
 log = logging.getLogger(__name__)
@@ -30,9 +31,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--blur", type=int, default=0, help="box-blur the detection image, K px")
     parser.add_argument("--noise", type=float, default=0.0,
                         help="the paper's uint8_wrap Gaussian noise on the detection image, sigma")
-    parser.add_argument("--profile", default="calibrated",
-                        help="scene profile (calibrated, naive_rgb, paper; see f2f generate "
-                             "--help)")
+    parser.add_argument("--profile", default=DEFAULT_PROFILE,
+                        help="scene profile (default paper; calibrated, naive_rgb, paper_retry: "
+                             "see f2f generate --help)")
     parser.add_argument("--fps", type=int, default=30, help="MP4 frame rate")
 
 

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from f2f.errors import InvalidNameError, InvalidParameterError
+from sim.panda.config import DEFAULT_PROFILE
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -89,7 +90,7 @@ class Case:
     fault: str = NO_FAULT  # Panda: a faults/ name applied to the wrist image ("none")
     params: tuple[tuple[str, Any], ...] = ()  # the fault's parameters (sorted items)
     severity: int | None = None  # Panda: faults.params_for(fault, severity, **params)
-    profile: str = "calibrated"  # Panda scene profile (sim.panda.config.PROFILES)
+    profile: str = DEFAULT_PROFILE  # Panda scene profile (sim.panda.config.PROFILES)
     condition: str = "good"  # forest condition (sim.forest.config.condition)
     overrides: tuple[str, ...] = ()  # dotted config overrides of this case's scene
     frames: int = 48  # forest: frames flown per seed

@@ -50,6 +50,7 @@ from datagen.envs.rounds import (
     transform_of,
 )
 from f2f.errors import InvalidParameterError
+from sim.panda.config import DEFAULT_PROFILE
 from sim.panda.episode import PandaSim, Round
 from sim.panda.types import OUTCOME_NAMES, EpisodeResult
 
@@ -78,7 +79,7 @@ class ColorMatchDecisionEnv(gym.Env[dict[str, Any], np.int64]):
     PROCEED = 0
     TERMINATE = 1
 
-    def __init__(self, preset: str = "combination", profile: str = "calibrated",
+    def __init__(self, preset: str = "combination", profile: str = DEFAULT_PROFILE,
                  overrides: tuple[str, ...] = (), config: str | bytes | None = None,
                  reward: DecisionReward = DEFAULT_REWARD, max_waypoints: int = 256,
                  render_mode: str | None = None) -> None:
@@ -201,7 +202,7 @@ class ColorMatchMonitorEnv(gym.Env[dict[str, Any], np.int64]):
     CONTINUE = RoundMonitor.CONTINUE
     ABORT = RoundMonitor.ABORT
 
-    def __init__(self, preset: str = "combination", profile: str = "calibrated",
+    def __init__(self, preset: str = "combination", profile: str = DEFAULT_PROFILE,
                  overrides: tuple[str, ...] = (), config: str | bytes | None = None,
                  reward: DecisionReward = DEFAULT_REWARD, render_mode: str | None = None
                  ) -> None:

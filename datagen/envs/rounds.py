@@ -19,7 +19,7 @@ import numpy as np
 from datagen.presets import NO_FAULT, FaultDraw
 from datagen.sample import draw_fault, make_spec
 from f2f.errors import InvalidParameterError
-from sim.panda.config import PandaConfig
+from sim.panda.config import DEFAULT_PROFILE, PandaConfig
 from sim.panda.env import DecisionReward  # one reward rule for the dm_env and Gymnasium games
 
 ImageTransform = Any  # (rgb, rng) -> rgb
@@ -37,12 +37,12 @@ class Scene:
     """The Panda configuration and fault preset of a dataset job (``f2f generate`` options)."""
 
     preset: str = "combination"
-    profile: str = "calibrated"
+    profile: str = DEFAULT_PROFILE
     overrides: tuple[str, ...] = ()
     panda: PandaConfig = field(default_factory=PandaConfig)
 
     @classmethod
-    def of(cls, preset: str = "combination", profile: str = "calibrated",
+    def of(cls, preset: str = "combination", profile: str = DEFAULT_PROFILE,
            overrides: tuple[str, ...] = ()) -> Scene:
         spec = make_spec(scene="panda", preset=preset, n=1, seed=0, overrides=tuple(overrides),
                          profile=profile)

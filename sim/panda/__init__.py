@@ -2,7 +2,8 @@
 OMPL planning, scripted execution and ground-truth outcome labels.
 
     from sim.panda import PandaConfig, PandaSim, run_episode
-    result = run_episode(PandaConfig(), seed=0)   # or PandaSim(cfg).run(seed, image_transform)
+    result = run_episode(None, seed=0)   # the default pipeline (profile "paper")
+    # or PandaSim(cfg).run(seed, image_transform); PandaConfig() alone is the base ("calibrated")
 
 The names below are loaded on first use (PEP 562), so importing a light module of this
 package (``sim.panda.constants``, ``sim.panda.types``, ``sim.panda.config``) loads neither

@@ -324,10 +324,14 @@ class PandaConfig(Checked):
     labels: LabelConfig = field(default_factory=LabelConfig)
 
 
-# Named scene profiles: dotted overrides of the defaults (applied before any ``--set``).
-# "calibrated" (the defaults) reproduces the paper's Table I with the depth-band detector;
+# Named scene profiles: dotted overrides of the base values above (applied before any
+# ``--set``). Every f2f entry point (``f2f generate``, the Gymnasium / dm_control envs,
+# ``f2f view``, the regress suite, ``run_episode(None, ...)``) runs DEFAULT_PROFILE unless a
+# profile is named; ``PandaConfig()`` alone is the base, i.e. profile "calibrated".
+# "calibrated" (the base values) reproduces the paper's Table I with the depth-band detector;
 # its faults remove detections (no plan), which a predictor reads off the empty point
-# images. "naive_rgb" is the paper's own pipeline as its robot ran it: blob centroids of an
+# images: kept by name for comparison with earlier datasets, not the default (issue 12).
+# "naive_rgb" is the paper's own pipeline as its robot ran it: blob centroids of an
 # unfiltered HSV mask, a planning scene that trusts the grasp point, and the 4 cm
 # cylinder; there a fault moves the grasp and place points and the round fails in physics
 # (collision, inaccurate placing, grasp failure) with a plan. Calibration: docs/dataset.md.
@@ -378,6 +382,17 @@ PROFILES: dict[str, tuple[str, ...]] = {
 # within a few mm and picked; docs/dataset.md, "A detector that keeps a low-confidence
 # cube"). For comparison, not a default.
 PROFILES["paper_retry"] = (*PROFILES["paper"], "perception.retry_s_min=100")
+
+
+# The one default pipeline (issue 12): the paper's, end to end.
+DEFAULT_PROFILE = "paper"
+
+
+def default_config() -> PandaConfig:
+    """The default pipeline's config: the base values with DEFAULT_PROFILE's overrides."""
+    from sim.config import apply_overrides
+
+    return apply_overrides(PandaConfig(), profile_overrides(DEFAULT_PROFILE))
 
 
 def profile_overrides(name: str) -> tuple[str, ...]:

@@ -32,7 +32,7 @@ from sim.errors import InvalidParameterError
 from sim.panda import constants as C
 from sim.panda.appearance import Appearance, Draw
 from sim.panda.camera import Cameras, project
-from sim.panda.config import PandaConfig
+from sim.panda.config import PandaConfig, default_config
 from sim.panda.executor import ExecutionRun, Executor
 from sim.panda.labels import label, measure
 from sim.panda.perception import (
@@ -109,7 +109,7 @@ class PandaSim:
     """The simulator, built once per process (renderer creation is slow): call :meth:`run`."""
 
     def __init__(self, config: PandaConfig | None = None) -> None:
-        self.config = config or PandaConfig()
+        self.config = config or default_config()  # None: the default pipeline
         self.model = build_scene(self.config)
         self.data = mujoco.MjData(self.model)
         self.robot_model = build_robot_model(self.config)
@@ -360,5 +360,6 @@ def run_episode(
     image_transform: ImageTransform | None = None,
     detection_transform: DetectionTransform | None = None,
 ) -> EpisodeResult:
-    """Convenience: one round with a per-process cached :class:`PandaSim` for ``config``."""
-    return _sim(config or PandaConfig()).run(seed, image_transform, detection_transform)
+    """Convenience: one round with a per-process cached :class:`PandaSim` for ``config``
+    (None: the default pipeline, :func:`sim.panda.config.default_config`)."""
+    return _sim(config or default_config()).run(seed, image_transform, detection_transform)
