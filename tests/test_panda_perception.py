@@ -43,35 +43,34 @@ def _errors(psim: PandaSim, seed: int) -> tuple[list[float], list[float], list[f
     return cube_err, cyl_err, yaw_err
 
 
-def test_clean_detection_error_median_below_2mm(psim: PandaSim) -> None:
+def _median_errors(psim: PandaSim, seeds: range) -> tuple[float, float, float, float]:
+    """Median cube and cylinder position errors [m], cube 95th percentile [m], median yaw
+    error [deg] of the clean image's detections over ``seeds``."""
     cube, cyl, yaw = [], [], []
-    for seed in range(100):
+    for seed in seeds:
         a, b, c = _errors(psim, seed)
         cube += a
         cyl += b
         yaw += c
-    assert np.median(cube) <= 0.002, np.median(cube)
-    assert np.median(cyl) <= 0.002, np.median(cyl)
-    assert np.percentile(cube, 95) <= 0.005
-    assert np.degrees(np.median(yaw)) < 2.0
+    return (float(np.median(cube)), float(np.median(cyl)), float(np.percentile(cube, 95)),
+            float(np.degrees(np.median(yaw))))
+
+
+def test_clean_detection_error_median_below_2mm(psim: PandaSim) -> None:
+    cube, cyl, cube95, yaw = _median_errors(psim, range(100))
+    assert cube <= 0.002 and cyl <= 0.002, (cube, cyl)
+    assert cube95 <= 0.005 and yaw < 2.0, (cube95, yaw)
 
 
 def test_default_pipeline_clean_detection_error() -> None:
     """The default pipeline (profile paper): the contour centroid of a cube's visible faces,
     depth read there, under the camera's noise and tint. Measured on seeds 0-99: cube median
     4.5 mm (95th percentile 7.2 mm), cylinder 2.5 mm, yaw 0.0 deg; bounds with margin."""
-    cube, cyl, yaw = [], [], []
     psim = PandaSim()  # None: the default pipeline
     assert psim.config.perception.method == "contours"
-    for seed in range(0, 100, 2):
-        a, b, c = _errors(psim, seed)
-        cube += a
-        cyl += b
-        yaw += c
-    assert np.median(cube) <= 0.006, np.median(cube)
-    assert np.median(cyl) <= 0.004, np.median(cyl)
-    assert np.percentile(cube, 95) <= 0.010
-    assert np.degrees(np.median(yaw)) < 2.0
+    cube, cyl, cube95, yaw = _median_errors(psim, range(0, 100, 2))
+    assert cube <= 0.006 and cyl <= 0.004, (cube, cyl)
+    assert cube95 <= 0.010 and yaw < 2.0, (cube95, yaw)
 
 
 def test_masks_and_target_masked_image(psim: PandaSim) -> None:
