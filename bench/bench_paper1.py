@@ -25,6 +25,7 @@ import shlex
 import sys
 from pathlib import Path
 
+from bench.paper1.scales import BLUR_PRESETS
 from f2f.errors import InvalidParameterError
 
 log = logging.getLogger(__name__)
@@ -43,6 +44,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--profile", default=None,
                         help="Panda scene profile (default: the scale's, i.e. the default "
                              "pipeline)")
+    parser.add_argument("--blur-preset", default=None, choices=BLUR_PRESETS,
+                        help="the Blur dataset's preset: blur (the paper's box blur, the "
+                             "default) or motion (a streak whose failures keep their plan "
+                             "under the default pipeline, docs/dataset.md)")
     parser.add_argument("--datasets", nargs="+", default=(),
                         choices=("blur", "noise", "combination"),
                         help="run only these datasets (a partial run, e.g. to time a scale; "
@@ -62,7 +67,8 @@ def main(args: argparse.Namespace) -> int:
     from bench.paper1.pipeline import run
     from bench.paper1.scales import get_scale, restrict
 
-    scale = restrict(get_scale(args.scale), tuple(args.datasets), tuple(args.folds))
+    scale = restrict(get_scale(args.scale), tuple(args.datasets), tuple(args.folds),
+                     args.blur_preset)
     if args.profile is not None:
         scale = dataclasses.replace(scale, profile=args.profile)
     if args.device.startswith("cuda") and not torch.cuda.is_available():

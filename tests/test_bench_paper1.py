@@ -171,3 +171,24 @@ def test_partial_run_plans_only_its_datasets_and_folds(tmp_path: Path) -> None:
         restrict(part, ("snow",))
     with pytest.raises(InvalidParameterError, match="out of range"):
         restrict(part, folds=(5,))
+
+
+def test_blur_dataset_from_the_motion_preset(tmp_path: Path) -> None:
+    """``--blur-preset motion``: the benchmark's Blur file is generated from preset motion
+    (the plan-bearing blur of the default pipeline), still keyed "blur", and the protocol
+    line and report header say so."""
+    import h5py
+
+    from bench.paper1.datasets import ensure_datasets
+    from bench.paper1.scales import restrict
+
+    scale = restrict(get_scale("small"), blur_preset="motion")
+    assert "preset motion" in scale.protocol() and "preset" not in get_scale("small").protocol()
+    with pytest.raises(InvalidNameError, match="available"):
+        restrict(get_scale("small"), blur_preset="snow")
+    data = ensure_datasets(tmp_path, 2, (1301, 1302), workers=1, progress=False,
+                           blur_preset=scale.blur_preset)
+    assert set(data) == {"blur", "noise"}
+    assert (data["blur"].preset, data["noise"].preset) == ("motion", "noise")
+    with h5py.File(data["blur"].path, "r") as f:
+        assert f.attrs["preset"] == "motion"

@@ -57,15 +57,17 @@ class BenchData:
 
 
 def ensure_datasets(data_dir: Path, n: int, seeds: tuple[int, int], profile: str = "",
-                    workers: int = 1, progress: bool = True) -> dict[str, BenchData]:
-    """The Blur and Noise files of ``n`` samples each (job seeds ``seeds``), generated into
-    ``data_dir`` unless a file of the same config hash is there."""
+                    workers: int = 1, progress: bool = True, blur_preset: str = "blur"
+                    ) -> dict[str, BenchData]:
+    """The Blur and Noise files of ``n`` samples each (job seeds ``seeds``; the Blur file
+    from preset ``blur_preset``), keyed "blur" and "noise", generated into ``data_dir``
+    unless a file of the same config hash is there."""
     import time
 
     digest = source_digest()
     out: dict[str, BenchData] = {}
     data_dir.mkdir(parents=True, exist_ok=True)
-    for preset, seed in zip(PRESETS, seeds):
+    for key, preset, seed in zip(PRESETS, (blur_preset, PRESETS[1]), seeds):
         kw = {"profile": profile} if profile else {}
         spec = make_spec(scene="panda", preset=preset, n=n, seed=seed, **kw)  # type: ignore[arg-type]
         h = config_hash(spec, digest)
@@ -77,6 +79,6 @@ def ensure_datasets(data_dir: Path, n: int, seeds: tuple[int, int], profile: str
         else:
             log.info("%s: generating %d samples into %s", preset, n, path)
             run_job(spec, path, workers=workers, progress=progress)
-        out[preset] = BenchData(preset, path, h, file_sha256(path), reused,
+        out[key] = BenchData(preset, path, h, file_sha256(path), reused,
                                 time.perf_counter() - t0)
     return out

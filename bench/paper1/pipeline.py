@@ -199,7 +199,7 @@ def run(scale: Scale, out: Path, *, device: str = "cpu", data_dir: Path | None =
     runs = out / "runs"
     data = external_files(files) if files else ensure_datasets(
         data_dir or out / "data", scale.n_per_fault, scale.data_seeds, scale.profile,
-        workers=max(workers * threads, 1), progress=progress)
+        workers=max(workers * threads, 1), progress=progress, blur_preset=scale.blur_preset)
     stage("datasets")
     sets = dataset_files(data)
     records = run_all(plan(scale, {k: v.path for k, v in data.items()}, runs, device,
@@ -229,6 +229,7 @@ def run(scale: Scale, out: Path, *, device: str = "cpu", data_dir: Path | None =
         "scale": scale.name, "protocol": scale.protocol(), "command": command,
         "device": device_description(device), "commit": commit,
         "profile": scale.profile or f"{default_profile()} (the default)",
+        "blur_preset": scale.blur_preset,
         "started_utc": started,
         "wall_s": time.perf_counter() - t0, "cpu_s": _cpu_seconds() - c0, "stages": stages,
         "load_average": [round(x, 2) for x in os.getloadavg()],

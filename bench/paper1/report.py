@@ -47,7 +47,8 @@ def header(doc: dict[str, Any]) -> list[str]:
              f"| protocol (every model) | {h['protocol']} |",
              f"| device | {h['device']} |",
              f"| commit | `{h['commit']}` |",
-             f"| Panda pipeline | profile `{h['profile']}` |",
+             f"| Panda pipeline | profile `{h['profile']}`, Blur dataset from preset "
+             f"`{h.get('blur_preset', 'blur')}` |",
              f"| started (UTC) | {h['started_utc']} |",
              f"| wall time | {h['wall_s'] / 60:.1f} min (CPU {h['cpu_s'] / 60:.1f} min; load "
              f"average at the end {h['load_average']}) |"]

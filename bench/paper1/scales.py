@@ -30,6 +30,9 @@ from typing import Literal
 from f2f.errors import InvalidNameError, InvalidParameterError
 
 DATASETS = ("blur", "noise", "combination")  # bench.paper1.paper.DATASETS, the paper's order
+# The Blur dataset's preset: the paper's box blur, or the motion streak whose failures keep
+# their plan under the default pipeline (issue 12; docs/dataset.md, "Motion blur").
+BLUR_PRESETS = ("blur", "motion")
 SINGLE = ("mfp", "fino", "paad", "paad_frozen", "cui")  # Table II models, every dataset
 ABLATIONS = ("mfp_rgb", "mfp_rgb_mask", "mfp_rgb_point", "mfp_no_w2i")  # Table III
 
@@ -57,6 +60,7 @@ class Scale:
     aead_epochs: int = 5  # the anomaly detector (clean frames only)
     data_seeds: tuple[int, int] = (1301, 1302)  # job seeds of Blur, Noise (never calibrated on)
     profile: str = ""  # Panda scene profile; "" = the default pipeline
+    blur_preset: str = "blur"  # the Blur dataset's preset (BLUR_PRESETS)
     n_resamples: int = 2000  # bootstrap replicates
     infer_batches: int = 20  # inference benchmark: batches per row at 240x320
     infer_batch_size: int = 64  # ... of this many images (the paper's 64)
@@ -72,6 +76,8 @@ class Scale:
                 f"one fold), validation {self.val_frac:g} of the rest, selection on "
                 f"validation F1 at p = 0.5, init seeds {list(self.seeds)}, autocast "
                 f"{self.amp}, {self.n_per_fault} samples per fault"
+                + ("" if self.blur_preset == "blur" else
+                   f"; Blur dataset from preset {self.blur_preset}")
                 + ("" if self.datasets == DATASETS else
                    f"; partial run: datasets {list(self.datasets)} only"))
 
@@ -95,10 +101,15 @@ def get_scale(name: str) -> Scale:
     return SCALES[name]
 
 
-def restrict(scale: Scale, datasets: tuple[str, ...] = (), folds: tuple[int, ...] = ()
-             ) -> Scale:
-    """``scale`` on a subset of its datasets and folds (a partial run: its report says so);
-    every training setting stays the scale's."""
+def restrict(scale: Scale, datasets: tuple[str, ...] = (), folds: tuple[int, ...] = (),
+             blur_preset: str | None = None) -> Scale:
+    """``scale`` on a subset of its datasets and folds (a partial run: its report says so),
+    with its Blur dataset from ``blur_preset``; every training setting stays the scale's."""
+    if blur_preset is not None:
+        if blur_preset not in BLUR_PRESETS:
+            raise InvalidNameError(f"unknown blur preset {blur_preset!r}; available: "
+                                   f"{list(BLUR_PRESETS)}")
+        scale = dataclasses.replace(scale, blur_preset=blur_preset)
     bad = [d for d in datasets if d not in DATASETS]
     if bad:
         raise InvalidNameError(f"unknown dataset(s) {bad}; available: {list(DATASETS)}")
