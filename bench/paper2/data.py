@@ -128,25 +128,37 @@ def frames_specs(scale: Scale) -> dict[str, ForestJobSpec]:
                                   ("frames_test", scale.frames_test, FRAMES_SEEDS[1]))}
 
 
-def intro_configs(scale: Scale) -> tuple[IntrospectionConfig, TrainConfig]:
+def intro_configs(scale: Scale, flip: bool = True) -> tuple[IntrospectionConfig, TrainConfig]:
+    """The introspection net's configs at ``scale``; ``flip=False``: trained without the
+    left-right mirroring (the response features' second net, :mod:`bench.paper2.noflip`)."""
     from datagen.forest_layout import LABELS
 
     return (IntrospectionConfig(channels=scale.intro_channels, fc6=scale.intro_fc6,
                                 feat=scale.intro_feat, labels=LABELS),
-            TrainConfig(epochs=scale.intro_epochs, seed=0))
+            TrainConfig(epochs=scale.intro_epochs, seed=0, flip=flip))
 
 
-def ensure_introspector(scale: Scale, frames_train: DataFile, data_dir: Path
-                        ) -> tuple[Path, dict[str, Any], bool]:
+def introspector_path(scale: Scale, frames_train: DataFile, data_dir: Path,
+                      flip: bool = True) -> Path:
+    """Where :func:`ensure_introspector` keeps its model: named by the key of its training
+    (the frame file's name, both configs)."""
+    cfg, tc = intro_configs(scale, flip)
+    key = json.dumps({"frames": frames_train.path.name, "net": dataclasses.asdict(cfg),
+                      "train": dataclasses.asdict(tc)}, sort_keys=True)
+    return data_dir / f"introspection_{hashlib.sha256(key.encode()).hexdigest()[:12]}.pt"
+
+
+def ensure_introspector(scale: Scale, frames_train: DataFile, data_dir: Path,
+                        flip: bool = True) -> tuple[Path, dict[str, Any], bool]:
     """The introspection model trained on the training flights (its file, the fit's info,
-    reused?). The trigger label is the first of ``datagen.forest_layout.LABELS``."""
+    reused?). The trigger label is the first of ``datagen.forest_layout.LABELS``. The
+    file's name hashes both configs, so ``flip=False`` is another file (the default's key,
+    and so its name, is unchanged)."""
     from datagen.forest_layout import LABELS
     from learn.forest.introspection_fit import fit_introspector, read_frames
 
-    cfg, tc = intro_configs(scale)
-    key = json.dumps({"frames": frames_train.path.name, "net": dataclasses.asdict(cfg),
-                      "train": dataclasses.asdict(tc)}, sort_keys=True)
-    path = data_dir / f"introspection_{hashlib.sha256(key.encode()).hexdigest()[:12]}.pt"
+    cfg, tc = intro_configs(scale, flip)
+    path = introspector_path(scale, frames_train, data_dir, flip)
     info_path = path.with_suffix(".json")
     if path.is_file() and info_path.is_file():
         return path, read_json(info_path), True
