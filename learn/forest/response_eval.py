@@ -115,7 +115,9 @@ def candidates() -> dict[str, Callable[[float], ResponsePolicy]]:
         "svm_pair_trigger": lambda c: SVMPair(C=c, source="trigger", name="svm_pair_trigger"),
         "per_maneuver": lambda c: PerManeuver(C=c, name="per_maneuver"),
         # fc7 is trained mirror-invariant (TrainConfig.flip); the left-right statistics keep
-        # the side (chosen by forest-grouped CV on the training failures only, docs/paper2.md)
+        # the side (chosen by forest-grouped CV on the training failures only, docs/paper2.md;
+        # fc7 of a net trained without mirroring was measured as two more candidates and
+        # not selected: bench/paper2/noflip.py)
         "svm_pair_side": lambda c: WithSide(SVMPair(C=c, name="svm_pair"), name="svm_pair_side"),
     }
 
