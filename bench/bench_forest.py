@@ -204,21 +204,24 @@ def compare_table(rows: list[dict[str, Any]]) -> list[str]:
 def failure_rates(
     conditions: list[str], seeds: list[int], seconds: float, skip: int,
     sets: list[str] | None = None,
-) -> dict[str, dict[str, float]]:
+) -> dict[str, dict[str, float | None]]:
     """Per-frame failure rate of each condition (planner on true depth; ``sets``: config
-    overrides applied after it, a --set wins)."""
+    overrides applied after it, a --set wins). With ``failure.depth_label`` off the rate,
+    error and coverage are None (not measured), not 0."""
     from tqdm import tqdm
 
     from datagen.forest import make_flight
     from sim.config import apply_overrides
     from sim.forest.config import SimConfig, condition
 
-    out: dict[str, dict[str, float]] = {}
+    out: dict[str, dict[str, float | None]] = {}
     for name in tqdm(conditions, desc="conditions", leave=False):
         flags, errs, covs = [], [], []
+        labelled = True
         for seed in seeds:
             cfg = apply_overrides(condition(name, SimConfig()),
                                   ["planner.depth_source=true", *(sets or [])])
+            labelled = cfg.failure.depth_label
             fl = make_flight(cfg, seed=seed, distance=seconds * cfg.flight.speed + 5.0)
             for k in range(skip + int(seconds * cfg.camera.fps)):
                 obs = fl.step(None, record=False)
@@ -232,17 +235,20 @@ def failure_rates(
             median_rel_error=float(np.nanmedian(errs)) if np.isfinite(errs).any() else float("nan"),
             mean_coverage=float(np.mean(covs)),
             frames=len(flags),
-        )
+        ) if labelled else dict(failure_rate=None, median_rel_error=None, mean_coverage=None,
+                                frames=len(flags))
     return out
 
 
 def label_rates(
     conditions: list[str], seeds: list[int], seconds: float, skip: int, depth: str,
     sets: list[str] | None = None,
-) -> dict[str, dict[str, float]]:
+) -> dict[str, dict[str, float | None]]:
     """Per condition, flying on ``depth`` (no maneuvers): how often the depth-quality label
     and the paper's trajectory label fire, how often both do, and the planner's depth in its
-    band (coverage, median relative error) against rendered depth."""
+    band (coverage, median relative error) against rendered depth. A figure whose label is
+    off (``failure.depth_label``, ``trajectory_label``, ``band_quality``) is None (not
+    measured), not 0; with the trajectory label off every frame after ``skip`` counts."""
     from tqdm import tqdm
 
     from datagen.forest import make_flight
@@ -254,24 +260,25 @@ def label_rates(
             "--label-table compares the planner's depth with rendered depth: with --depth "
             "true there is no trajectory label; use semidense, stereo or sparse")
 
-    out: dict[str, dict[str, float]] = {}
+    out: dict[str, dict[str, float | None]] = {}
     for name in tqdm(conditions, desc="conditions", leave=False):
         dq, tr, cov, err = [], [], [], []
         for seed in seeds:
             cfg = apply_overrides(condition(name, SimConfig()),
                                   [f"planner.depth_source={depth}", *(sets or [])])
+            on = cfg.failure
             fl = make_flight(cfg, seed=seed, distance=seconds * cfg.flight.speed + 5.0)
             for k in range(skip + int(seconds * cfg.camera.fps)):
                 obs = fl.step(None, record=False)
-                if k >= skip and fl.last_traj is not None:
+                if k >= skip and (fl.last_traj is not None or not on.trajectory_label):
                     dq.append(bool(obs.label.failed))
-                    tr.append(bool(fl.last_traj.failed))
+                    tr.append(fl.last_traj is not None and bool(fl.last_traj.failed))
                     if obs.quality is not None:
                         cov.append(obs.quality.coverage)
                         err.append(obs.quality.rel_error)
             fl.close()
-        a, b = np.array(dq), np.array(tr)
-        out[name] = dict(
+        a, b = np.array(dq, bool), np.array(tr, bool)
+        r: dict[str, float | None] = dict(
             depth_label_rate=float(a.mean()),
             trajectory_label_rate=float(b.mean()),
             both_rate=float((a & b).mean()),
@@ -280,6 +287,13 @@ def label_rates(
             band_rel_error=float(np.nanmedian(err)) if np.isfinite(err).any() else float("nan"),
             frames=len(a),
         )
+        off = [*(["depth_label_rate"] if not on.depth_label else []),
+               *(["trajectory_label_rate"] if not on.trajectory_label else []),
+               *(["band_coverage", "band_rel_error"] if not on.band_quality else [])]
+        if not (on.depth_label and on.trajectory_label):
+            off += ["both_rate", "p_traj_given_depth_ok"]  # these need both labels
+        r.update(dict.fromkeys(off))
+        out[name] = r
     return out
 
 
@@ -393,6 +407,7 @@ def _write_json(path: str, figures: object) -> None:
 def main(args: argparse.Namespace) -> int:
     import faults
     from sim.forest.constants import CONDITIONS
+    from sim.forest.record import rate_text
 
     tables = args.depth_table or args.paired_label_table or args.label_table or args.failure_table
     if not tables and args.seed < 0:
@@ -457,10 +472,12 @@ def main(args: argparse.Namespace) -> int:
         print("| condition | depth-quality label | trajectory label | both | "
               "traj. label when depth ok | band coverage | band median rel. error | frames |")
         print("|---|---|---|---|---|---|---|---|")
-        for name, r in lr.items():
-            print(f"| {name} | {r['depth_label_rate']:.2f} | {r['trajectory_label_rate']:.2f} | "
-                  f"{r['both_rate']:.2f} | {r['p_traj_given_depth_ok']:.2f} | "
-                  f"{r['band_coverage']:.2f} | {r['band_rel_error']:.3f} | {r['frames']} |")
+        for name, lab in lr.items():
+            print(f"| {name} | {rate_text(lab['depth_label_rate'])} | "
+                  f"{rate_text(lab['trajectory_label_rate'])} | {rate_text(lab['both_rate'])} | "
+                  f"{rate_text(lab['p_traj_given_depth_ok'])} | "
+                  f"{rate_text(lab['band_coverage'])} | "
+                  f"{rate_text(lab['band_rel_error'], '.3f')} | {lab['frames']} |")
         _write_json(args.json, lr)
         return 0
     if args.failure_table:
@@ -468,10 +485,11 @@ def main(args: argparse.Namespace) -> int:
         res = failure_rates(conds, args.seeds, args.seconds, args.skip, args.set)
         print("| condition | failure rate | median rel. error | mean coverage | frames |")
         print("|---|---|---|---|---|")
-        for name, r in res.items():
+        for name, fr in res.items():
             print(
-                f"| {name} | {r['failure_rate']:.2f} | {r['median_rel_error']:.3f} | "
-                f"{r['mean_coverage']:.2f} | {r['frames']} |"
+                f"| {name} | {rate_text(fr['failure_rate'])} | "
+                f"{rate_text(fr['median_rel_error'], '.3f')} | "
+                f"{rate_text(fr['mean_coverage'])} | {fr['frames']} |"
             )
         _write_json(args.json, res)
         return 0

@@ -158,7 +158,9 @@ def paired_labels(
                     shadows.append(_Shadow(name, cfg, cfg.forest, images,
                                            DepthFromMotion(cfg.perception, sc.camera.K),
                                            rng, nav))
-                    out["conditions"].setdefault(name, dict(route=rkey, **{k: [] for k in KEYS}))
+                    out["conditions"].setdefault(name, dict(
+                        route=rkey, depth_labelled=cfg.failure.depth_label,
+                        band_measured=cfg.failure.band_quality, **{k: [] for k in KEYS}))
                 right = any(s.nav.needs_right for s in shadows)
                 for k in range(skip + n_frames):
                     c0 = time.process_time()
@@ -287,8 +289,11 @@ def summarize(res: dict[str, Any], n_boot: int = 10000) -> dict[str, dict[str, A
             else float("nan"),
             arc_false_alarm=float(np.sum(c["false_alarm"]) / max(
                 n_arcs * len(tr) - colliding.sum(), 1.0)),
-            depth_label_rate=float(np.mean(c["depth_failed"])),
-            band_coverage=float(np.nanmean(cov)) if np.isfinite(cov).any() else float("nan"),
+            # None: that label was off (--set failure.depth_label / band_quality=false)
+            depth_label_rate=(float(np.mean(c["depth_failed"]))
+                              if c.get("depth_labelled", True) else None),
+            band_coverage=(float(np.nanmean(cov)) if np.isfinite(cov).any() else float("nan"))
+            if c.get("band_measured", True) else None,
             diff_vs_good=float(tr.mean() - ref.mean()), diff_ci_low=dlo, diff_ci_high=dhi,
             only_this=int((tr & ~ref).sum()), only_good=int((ref & ~tr).sum()),
             forests_above_good=int(sum(tr[seeds == f].mean() > ref[seeds == f].mean()
@@ -299,6 +304,8 @@ def summarize(res: dict[str, Any], n_boot: int = 10000) -> dict[str, dict[str, A
 
 def table(summary: dict[str, dict[str, float]]) -> list[str]:
     """The Markdown table of :func:`summarize`."""
+    from sim.forest.record import rate_text
+
     lines = [
         "| condition | route | trajectory label (95 % CI over forests) | chosen / best | "
         "frames with a trunk in reach | rate there (95 % CI) | failed off reach | "
@@ -315,6 +322,6 @@ def table(summary: dict[str, dict[str, float]]) -> list[str]:
             f"{r['failed_off_reach']} | {r['diff_vs_good']:+.3f} ({r['diff_ci_low']:+.3f} to "
             f"{r['diff_ci_high']:+.3f}) | {r['only_this']} / {r['only_good']} | "
             f"{r['forests_above_good']} of {r['forests']} | {r['arc_miss']:.2f} | "
-            f"{r['arc_false_alarm']:.3f} | {r['depth_label_rate']:.2f} | "
-            f"{r['band_coverage']:.2f} | {r['frames']} |")
+            f"{r['arc_false_alarm']:.3f} | {rate_text(r['depth_label_rate'])} | "
+            f"{rate_text(r['band_coverage'])} | {r['frames']} |")
     return lines

@@ -28,6 +28,7 @@ import numpy as np
 
 from sim.config import to_dict
 from sim.forest.config import SimConfig
+from sim.forest.record import rate_text
 
 if TYPE_CHECKING:
     from sim.forest.flight import ForestFlight, Policy
@@ -52,9 +53,13 @@ def frame_row(rec: FrameRecord) -> dict[str, Any]:
     is empty with no points and ``p_collision`` empty where the planner did not choose
     (maneuver frames, triggers); ``raw_failed`` is the frame's label, ``failed`` the flag
     the flight acted on (with ``failure.hold_frames``; in a maneuver, the probe's label).
+    With the depth-quality label off (``failure.depth_label``) ``raw_failed`` and
+    ``coverage`` are empty (not measured), ``failed`` is False (nothing to act on);
+    likewise ``traj_*`` and ``band_*`` without their labels.
     """
     lab = rec.label
     q = rec.quality
+    labelled = lab.coverage == lab.coverage  # nan: the depth-quality label was off
     return dict(
         frame=rec.frame,
         t=round(rec.t, 4),
@@ -62,9 +67,9 @@ def frame_row(rec: FrameRecord) -> dict[str, Any]:
         y=round(rec.y, 4),
         z=round(rec.z, 4),
         yaw=round(rec.yaw, 4),
-        raw_failed=bool(lab.failed),
+        raw_failed=bool(lab.failed) if labelled else "",
         rel_error=round(lab.rel_error, 4) if lab.n_points else "",
-        coverage=round(lab.coverage, 4),
+        coverage=round(lab.coverage, 4) if labelled else "",
         n_points=lab.n_points,
         reason=lab.reason,
         render_ms=round(rec.render_ms, 2),
@@ -146,9 +151,12 @@ def overlay(image: np.ndarray, obs: Any, row: dict[str, Any]) -> np.ndarray:
     for (u, v), e in zip(obs.estimate.uv, err):
         col = (0, 255, 0) if e < 0.1 else (255, 0, 0)
         cv2.circle(img, (int(u), int(v)), 2, col, -1)
-    flag = "FAIL" if row.get("failed") else "ok"
     mode = f"{row['mode']} {row.get('maneuver') or ''}"
-    text = f"{mode} f{row['frame']} {flag} cov {row['coverage']:.2f}"
+    if row["coverage"] == "":  # the depth-quality label was off: nothing to show
+        text = f"{mode} f{row['frame']} label n/a"
+    else:
+        flag = "FAIL" if row.get("failed") else "ok"
+        text = f"{mode} f{row['frame']} {flag} cov {row['coverage']:.2f}"
     if row.get("primitive", -1) >= 0:
         text += f" prim {row['primitive']}"
     cv2.rectangle(img, (0, 0), (img.shape[1], 14), (0, 0, 0), -1)
@@ -236,25 +244,27 @@ def fly(
             w = csv.DictWriter(fh, fieldnames=FRAME_COLUMNS)
             w.writeheader()
             w.writerows(rows)
+    stats = flight.stats.as_dict()
     summary = dict(
         seed=seed,
         condition=condition,
         policy=policy_name,
         route=distance,
         depth_source=cfg.planner.depth_source,
-        **flight.stats.as_dict(),
+        **stats,
         intervention_log=flight.intervention_log,
         safety_distance_from_centre=flight.safety_distance,
     )
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    rate = summary["failure_rate"]
     log.info(
-        "flew %.1f m, %d interventions, %d/%d maneuvers recovered, failure rate %s",
+        "flew %.1f m, %d interventions, %d/%d maneuvers recovered, failure rate %s, "
+        "trajectory failure rate %s",
         flight.stats.distance,
         flight.stats.interventions,
         flight.stats.recovered,
         flight.stats.maneuvers,
-        "not measured (labels off)" if rate is None else f"{rate:.2f}",
+        rate_text(stats["failure_rate"]),
+        rate_text(stats["trajectory_failure_rate"]),
     )
     flight.close()
     return summary

@@ -150,6 +150,10 @@ def make_forest_spec(*, preset: str, n: int, seed: int, overrides: tuple[str, ..
         raise InvalidParameterError(f"--seed must be a non-negative integer, got {seed}")
     cfg = apply_overrides(base if base is not None else ForestDataConfig(), overrides)
     cfg.sim.validate()
+    if not cfg.sim.failure.depth_label:  # its column would read 0, "ok", on every frame
+        raise InvalidParameterError(
+            "the forest datasets store the depth-quality label: drop --set "
+            "sim.failure.depth_label=false")
     sha, dims = "", (1, 1)
     if preset == "failures":
         if not introspection:

@@ -456,3 +456,19 @@ def test_a_flight_is_named_by_the_models_its_system_flies_with(tmp_path: Path) -
     assert len(set(a.values())) == 4  # hover and random share the model only
     assert flight_tag("deliberative", get_scale("medium"), files["model"], files["policy"],
                       files["reactive"]) != a["deliberative"]  # the scale is in every tag
+
+
+def test_fig8_failed_frame_rate_is_not_measured_without_the_label() -> None:
+    """With the depth-quality label off (a scale's --set) the flights' failed-frame rate is
+    None, not the 0 that every unlabelled frame would add up to."""
+    from bench.paper2.pipeline import fig8_summary
+
+    row = {"system": "deliberative", "seed": 11, "family": "good", "distance": 20.0,
+           "progress": 20.0, "interventions": 1, "crashes": 1, "too_close": 0,
+           "failed_recoveries": 0, "alarms": 0, "maneuvers": 0, "recovered": 0,
+           "sim_s": 20.0, "frames": 320, "failed_frames": 30, "completed": True,
+           "wall_s": 1.0, "responses": []}
+    on = fig8_summary([row], TINY)["systems"]["deliberative"]
+    assert on["failed_frame_rate"] == 30 / 320
+    off = dataclasses.replace(TINY, sim=(*TINY.sim, "sim.failure.depth_label=false"))
+    assert fig8_summary([row], off)["systems"]["deliberative"]["failed_frame_rate"] is None

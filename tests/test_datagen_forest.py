@@ -231,6 +231,16 @@ def test_forest_job_writes_a_resumable_dataset(tmp_path) -> None:
         make_forest_spec(preset="failures", n=1, seed=0)
 
 
+def test_a_forest_dataset_without_its_label_is_refused() -> None:
+    """With the depth-quality label off every stored label would read 0, "ok"."""
+    from datagen.forest_jobs import make_forest_spec
+    from f2f.errors import InvalidParameterError
+
+    with pytest.raises(InvalidParameterError, match="drop --set sim.failure.depth_label"):
+        make_forest_spec(preset="introspection", n=1, seed=0,
+                         overrides=("sim.failure.depth_label=false",))
+
+
 def test_generate_and_validate_forest_files_from_the_cli(tmp_path, capsys) -> None:
     from bench.cli import main
 

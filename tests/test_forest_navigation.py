@@ -436,6 +436,60 @@ def test_the_tables_fly_the_set_overrides():
         label_rates(["good"], [0], 0.5, 0, "true")
 
 
+def test_the_tables_say_not_measured_when_a_label_is_off(capsys: pytest.CaptureFixture[str]
+                                                         ) -> None:
+    """A label switched off by --set gives its rates as None / "n/a (labels off)", not 0,
+    which read as "perception never failed" (issue 15)."""
+    import json
+
+    from bench.bench_forest import failure_rates, label_rates
+    from bench.cli import main
+    from sim.forest.record import NOT_MEASURED
+
+    tiny = ["forest.length=20", "forest.width=12", "camera.fps=8"]
+    off = failure_rates(["good"], [0], 0.25, 0, [*tiny, "failure.depth_label=false"])["good"]
+    assert (off["failure_rate"], off["median_rel_error"], off["mean_coverage"],
+            off["frames"]) == (None, None, None, 2)
+    on = failure_rates(["good"], [0], 0.25, 0, tiny)["good"]
+    assert isinstance(on["failure_rate"], float) and on["frames"] == 2
+    lab = label_rates(["good"], [0], 0.25, 0, "stereo",
+                      [*tiny, "failure.trajectory_label=false", "failure.band_quality=false"])
+    g = lab["good"]
+    assert g["frames"] == 2 and isinstance(g["depth_label_rate"], float)
+    assert [g[k] for k in ("trajectory_label_rate", "both_rate", "p_traj_given_depth_ok",
+                           "band_coverage", "band_rel_error")] == [None] * 5
+    lab = label_rates(["good"], [0], 0.25, 0, "stereo", [*tiny, "failure.depth_label=false"])
+    assert lab["good"]["depth_label_rate"] is None
+    assert isinstance(lab["good"]["trajectory_label_rate"], float)
+
+    capsys.readouterr()
+    sets = [a for t in tiny for a in ("--set", t)]
+    assert main(["bench", "forest", "--failure-table", "--conditions", "good", "--seeds", "0",
+                 "--seconds", "0.25", "--skip", "0", *sets, "--set",
+                 "failure.depth_label=false"]) == 0
+    row = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("| good")][0]
+    assert row == f"| good | {NOT_MEASURED} | {NOT_MEASURED} | {NOT_MEASURED} | 2 |"
+    assert json.dumps(off).count("null") == 3
+
+
+def test_paired_summary_says_not_measured_for_a_label_that_was_off() -> None:
+    from bench.forest_paired import summarize, table
+    from sim.forest.record import NOT_MEASURED
+
+    n = 4
+    cond = dict(route="main", traj=[False] * n, reason=[""] * n, missed=[0] * n,
+                false_alarm=[0] * n, depth_failed=[False] * n, coverage=[np.nan] * n)
+    raw = dict(conditions={"good": dict(cond, depth_labelled=False, band_measured=False),
+                           "gain": dict(cond, depth_failed=[True] * n, coverage=[0.5] * n)},
+               routes={"main": dict(seed=[1, 1, 2, 2], at_risk=[False] * n,
+                                    colliding=[0] * n)}, arcs=78)
+    s = summarize(raw, n_boot=20)
+    assert (s["good"]["depth_label_rate"], s["good"]["band_coverage"]) == (None, None)
+    assert (s["gain"]["depth_label_rate"], s["gain"]["band_coverage"]) == (1.0, 0.5)
+    good = table(s)[2].split("|")
+    assert [c.strip() for c in good[13:15]] == [NOT_MEASURED, NOT_MEASURED]
+
+
 def test_compare_table_pairs_the_label_free_row_with_its_labelled_one():
     from bench.bench_forest import compare_table
 

@@ -3,7 +3,9 @@ the field's type; one error type per kind of mistake."""
 
 from __future__ import annotations
 
+import csv
 import json
+import logging
 from pathlib import Path
 
 import pytest
@@ -44,11 +46,16 @@ def test_fly_applies_the_condition_then_set(tmp_path: Path) -> None:
     assert cfg["forest"]["sun_elevation"] == 20.0  # glare alone flies at 12 deg
     s = json.loads((out / "summary.json").read_text())  # labels on: both rates measured
     assert s["depth_labelled"] and 0 <= s["failure_rate"] <= 1
-    assert 0 <= s["trajectory_failure_rate"] <= 1
+    assert 0 <= s["trajectory_failure_rate"] <= 1 and s["recovery_rate"] == 0.0
+    row = next(csv.DictReader(open(out / "frames.csv")))
+    assert row["raw_failed"] in ("True", "False") and float(row["coverage"]) >= 0
 
 
-def test_fly_no_labels_switches_every_label_off_and_set_still_wins(tmp_path: Path) -> None:
+def test_fly_no_labels_switches_every_label_off_and_set_still_wins(
+        tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     from bench.cli import main
+
+    caplog.set_level(logging.INFO, logger="datagen.forest")
 
     out = tmp_path / "nl"
     assert main(["fly", "--no-labels", "--depth", "true", "--set", "failure.band_quality=true",
@@ -60,6 +67,12 @@ def test_fly_no_labels_switches_every_label_off_and_set_still_wins(tmp_path: Pat
     s = json.loads((out / "summary.json").read_text())
     assert (s["failure_rate"], s["trajectory_failure_rate"], s["depth_labelled"]) == (
         None, None, False)
+    assert s["recovery_rate"] is None  # no maneuver can fly without the label
+    # frames.csv: the label's cells are empty (not measured), not False / nan
+    row = next(csv.DictReader(open(out / "frames.csv")))
+    assert (row["raw_failed"], row["coverage"], row["failed"]) == ("", "", "False")
+    assert "failure rate n/a (labels off), trajectory failure rate n/a (labels off)" in (
+        caplog.text)
 
 
 

@@ -11,9 +11,10 @@ Examples::
 
 Writes to ``--out``: ``frames.csv`` (one row per frame: pose, failure flags and reasons,
 chosen primitive, maneuver, events), ``summary.json`` (distance, interventions by kind,
-maneuvers and recoveries, failure rate, timings), ``config.json`` (the whole SimConfig) and,
-unless ``--no-video``, ``flight.mp4`` from the camera with overlays (estimated points
-coloured by depth error, failure flag, mode, primitive).
+maneuvers and recoveries, failure rates, timings; a rate whose label is off, as with
+``--no-labels``, is null and the log says ``n/a (labels off)``), ``config.json`` (the
+whole SimConfig) and, unless ``--no-video``, ``flight.mp4`` from the camera with overlays
+(estimated points coloured by depth error, failure flag, mode, primitive).
 Policies: ``random`` (the paper's baseline), ``none`` (no maneuvers: survey the failure
 rate), a maneuver name (always that one), or ``learned:<path.pkl>`` (learn.forest_response).
 """

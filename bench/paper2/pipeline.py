@@ -201,7 +201,8 @@ def trajectory_step(scale: Scale, files: dict[str, D.DataFile], model: Path, dat
     res["joint"] = joint_introspector(scale, files, train, test, labels, data_dir)
     res["flown_again"] = {"flights": len(jobs), "wall_s": time.perf_counter() - t0,
                           "cpu_s_parent": _cpu_seconds() - c0}
-    res["train_failure_rate"] = float(np.nanmean(labels["frames_train"]))
+    y = labels["frames_train"]  # NaN: a frame that planned nothing
+    res["train_failure_rate"] = float(np.nanmean(y)) if np.isfinite(y).any() else None
     return res
 
 
@@ -428,6 +429,7 @@ def fig8_summary(flights: list[dict[str, Any]], scale: Scale, seed: int = 0) -> 
     from learn.forest.systems import distance_per_intervention
 
     rng = np.random.default_rng(seed)
+    labelled = base_config(scale).failure.depth_label
     by: dict[str, list[dict[str, Any]]] = {}
     for r in flights:
         by.setdefault(r["system"], []).append(r)
@@ -437,7 +439,7 @@ def fig8_summary(flights: list[dict[str, Any]], scale: Scale, seed: int = 0) -> 
         rows = sorted(rows, key=lambda r: r["seed"])
         d = np.array([r["distance"] for r in rows])
         k = np.array([r["interventions"] for r in rows])
-        s = distance_per_intervention(d, k, rng, scale.n_resamples)
+        s: dict[str, Any] = dict(distance_per_intervention(d, k, rng, scale.n_resamples))
         s.update({"completed": int(sum(r["completed"] for r in rows)),
                   "crashes": int(sum(r["crashes"] for r in rows)),
                   "too_close": int(sum(r["too_close"] for r in rows)),
@@ -446,8 +448,10 @@ def fig8_summary(flights: list[dict[str, Any]], scale: Scale, seed: int = 0) -> 
                   "maneuvers": int(sum(r["maneuvers"] for r in rows)),
                   "recovered": int(sum(r["recovered"] for r in rows)),
                   "sim_s": float(sum(r["sim_s"] for r in rows)),
+                  # None: the depth-quality label was off (scale.sim), not measured
                   "failed_frame_rate": float(sum(r["failed_frames"] for r in rows)
-                                             / max(sum(r["frames"] for r in rows), 1)),
+                                             / max(sum(r["frames"] for r in rows), 1))
+                  if labelled else None,
                   "wall_s": float(sum(r["wall_s"] for r in rows))})
         out["systems"][name] = s
         if s["maneuvers"]:

@@ -18,6 +18,16 @@ from sim.forest.navigation import TrajectoryLabel
 
 Mode = Literal["fly", "maneuver"]
 
+# How a text table or log line writes a label-derived rate that was not measured (the label
+# was off, or no frame was labelled): JSON carries None (null), never 0, which reads as
+# "perception never failed".
+NOT_MEASURED = "n/a (labels off)"
+
+
+def rate_text(rate: float | None, spec: str = ".2f") -> str:
+    """``rate`` formatted with ``spec``; :data:`NOT_MEASURED` for None."""
+    return NOT_MEASURED if rate is None else format(rate, spec)
+
 
 class FrameRecord(NamedTuple):
     frame: int  # frame counter of the flight
@@ -85,5 +95,8 @@ class FlightStats:
                                         if self.traj_frames else None)
         d["failure_rate"] = (self.failed_frames / max(self.frames, 1)
                              if self.depth_labelled else None)
-        d["recovery_rate"] = self.recovered / max(self.maneuvers, 1)
+        # maneuvers trigger on the depth-quality label and a recovery is judged by it: with
+        # that label off no maneuver flies and the rate is not measured either
+        d["recovery_rate"] = (self.recovered / max(self.maneuvers, 1)
+                              if self.depth_labelled else None)
         return d
