@@ -117,9 +117,7 @@ def throughput(condition_name: str, seed: int, seconds: float,
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     st = fl.stats
     fl.close()
-    f = st.flight_frames or 1
-    render, perc, obs = st.render_ms / f, st.perception_ms / f, st.observe_ms / f
-    c_render, c_perc, c_obs = st.render_cpu_ms / f, st.perception_cpu_ms / f, st.observe_cpu_ms / f
+    st.per_frame()
     return dict(
         condition=condition_name,  # type: ignore[dict-item]
         depth_source=cfg.planner.depth_source,  # type: ignore[dict-item]
@@ -131,19 +129,20 @@ def throughput(condition_name: str, seed: int, seconds: float,
         km_per_cpu_hour=st.distance / 1000.0 / (cpu / 3600.0),
         realtime_factor=n * fl.frame_dt / wall,
         frame_ms=wall / n * 1e3,
-        render_ms=render,
-        perception_ms=perc,
-        map_and_labels_ms=obs - render - perc,  # illumination, map fusion, both labels
-        plan_ms=st.plan_ms / f,
-        physics_ms=st.physics_ms / f,
+        render_ms=st.render_ms,
+        perception_ms=st.perception_ms,
+        # illumination, map fusion, both labels
+        map_and_labels_ms=st.observe_ms - st.render_ms - st.perception_ms,
+        plan_ms=st.plan_ms,
+        physics_ms=st.physics_ms,
         # the same split in the process's CPU time [ms per frame] (llvmpipe's render
         # threads included): what compares on a shared machine
         cpu_frame_ms=cpu / n * 1e3,
-        render_cpu_ms=c_render,
-        perception_cpu_ms=c_perc,
-        map_and_labels_cpu_ms=c_obs - c_render - c_perc,
-        plan_cpu_ms=st.plan_cpu_ms / f,
-        physics_cpu_ms=st.physics_cpu_ms / f,
+        render_cpu_ms=st.render_cpu_ms,
+        perception_cpu_ms=st.perception_cpu_ms,
+        map_and_labels_cpu_ms=st.observe_cpu_ms - st.render_cpu_ms - st.perception_cpu_ms,
+        plan_cpu_ms=st.plan_cpu_ms,
+        physics_cpu_ms=st.physics_cpu_ms,
         frames_per_cpu_s=n / cpu,
         mean_speed=st.distance / (n * fl.frame_dt),  # [m/s] (the cone cap slows semidense)
         interventions=st.interventions,

@@ -92,6 +92,16 @@ def _r4(x: float | None) -> float | str:
     return "" if x is None or x != x else round(x, 4)
 
 
+def run_fields(cfg: SimConfig, condition: str, policy: str, route: float | None = None
+               ) -> dict[str, Any]:
+    """What was flown, as a flight's ``summary.json`` and the ``--seeds`` total
+    (:func:`datagen.forest_fly.fly_many`) record it: condition, policy, the route [m] (a
+    flight's), the planner's depth source."""
+    return dict(condition=condition, policy=policy,
+                **({} if route is None else dict(route=route)),
+                depth_source=cfg.planner.depth_source)
+
+
 def fault_stream(cfg: SimConfig, seed: int) -> FrameTransform | None:
     """The camera stream of ``cfg.fault`` for the flight of ``seed`` (None: no fault).
 
@@ -233,11 +243,7 @@ def fly(
         if writer is not None:
             writer.close()
     flight.stats.wall_s = time.perf_counter() - t0
-    n = max(flight.stats.flight_frames, 1)
-    for k in ("render_ms", "perception_ms", "observe_ms", "plan_ms", "physics_ms",
-              "render_cpu_ms", "perception_cpu_ms", "observe_cpu_ms", "plan_cpu_ms",
-              "physics_cpu_ms"):
-        setattr(flight.stats, k, getattr(flight.stats, k) / n)
+    flight.stats.per_frame()
     rows = [frame_row(r) for r in flight.log]
     if rows:
         with open(out / "frames.csv", "w", newline="") as fh:
@@ -247,10 +253,7 @@ def fly(
     stats = flight.stats.as_dict()
     summary = dict(
         seed=seed,
-        condition=condition,
-        policy=policy_name,
-        route=distance,
-        depth_source=cfg.planner.depth_source,
+        **run_fields(cfg, condition, policy_name, route=distance),
         **stats,
         intervention_log=flight.intervention_log,
         safety_distance_from_centre=flight.safety_distance,

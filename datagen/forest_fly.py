@@ -62,6 +62,7 @@ def fly_many(
     """Fly every seed; write ``out/seed_<seed>/`` and ``out/summary.json``; return the latter."""
     from tqdm import tqdm
 
+    from datagen.forest import run_fields
     from sim.forest.metrics import distance_between_interventions
 
     out.mkdir(parents=True, exist_ok=True)
@@ -105,9 +106,7 @@ def fly_many(
     )
     total = dict(
         seeds=seeds,
-        condition=condition,
-        policy=policy,
-        depth_source=cfg.planner.depth_source,
+        **run_fields(cfg, condition, policy),
         distance=est.distance,
         interventions=est.interventions,
         censored_runs=est.censored_runs,

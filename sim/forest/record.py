@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Literal, NamedTuple
+from typing import ClassVar, Literal, NamedTuple
 
 from sim.forest.depth_quality import DepthQuality
 from sim.forest.failure import FailureLabel
@@ -70,7 +70,8 @@ class FlightStats:
     wall_s: float = 0.0
     render_ms: float = 0.0  # mean
     perception_ms: float = 0.0  # mean: the depth source (and the sparse estimator)
-    # means per flight frame after datagen.forest.fly / bench forest normalise them:
+    # sums over flight frames; means per flight frame after per_frame() (datagen.forest.fly,
+    # bench forest):
     observe_ms: float = 0.0  # render + image + perception + map fusion + labels
     plan_ms: float = 0.0  # obstacle window, clearance field, 78 primitives (x2 with the
     # trajectory label)
@@ -82,6 +83,18 @@ class FlightStats:
     observe_cpu_ms: float = 0.0
     plan_cpu_ms: float = 0.0
     physics_cpu_ms: float = 0.0
+
+    # the stage timings ForestFlight sums per frame and per_frame() turns into means
+    TIMINGS: ClassVar[tuple[str, ...]] = (
+        "render_ms", "perception_ms", "observe_ms", "plan_ms", "physics_ms",
+        "render_cpu_ms", "perception_cpu_ms", "observe_cpu_ms", "plan_cpu_ms",
+        "physics_cpu_ms")
+
+    def per_frame(self) -> None:
+        """Turn the summed stage timings (:data:`TIMINGS`) into means per flight frame."""
+        n = max(self.flight_frames, 1)
+        for k in self.TIMINGS:
+            setattr(self, k, getattr(self, k) / n)
 
     def as_dict(self) -> dict[str, float | None]:
         d = dataclasses.asdict(self)
