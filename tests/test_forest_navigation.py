@@ -266,6 +266,27 @@ def test_no_standstill_at_exactly_stop_at():
         assert plan.free_run[plan.choice] > cfg.stop_at or plan.choice in (0, 77), x
 
 
+def test_no_standstill_when_the_longest_run_is_within_stop_at():
+    """The cheapest arc blocked at 0.75 m and the others at exactly stop_at (1.0 m): every
+    arc stops the vehicle, so it must turn on the spot; taking the longest run instead
+    stood the vehicle still on a straight arc until the stall intervention (held-out
+    stereo seed 6005 at x = 175 m)."""
+    cfg = PlannerConfig()
+    pl = PrimitivePlanner(cfg)
+    n, s = pl.prims.samples.shape[:2]
+    dist = np.full((n, s), 5.0)  # sample clearances [m]
+    dist[:, 3:] = 0.0  # every arc blocked from arc length 1.0 m
+    mid = np.abs(pl.prims.turn) < 0.3 * np.abs(pl.prims.turn).max()
+    dist[mid, 2:] = 0.55  # the straighter ones just inside the radius from 0.75 m
+    plan = pl.score(dist, 0.0, 0.0)
+    assert plan.free_run is not None
+    cheapest = int(np.argmin(plan.cost))
+    assert plan.free_run[cheapest] < plan.free_run.max() == cfg.stop_at  # the case
+    assert plan.choice in (0, n - 1) and plan.escape != 0
+    kept = pl.score(dist, 0.0, 0.0, escape=plan.escape)  # and it keeps that side
+    assert (kept.choice, kept.escape) == (plan.choice, plan.escape)
+
+
 def _integrate_full_map(m: ObstacleMap, P: np.ndarray, origin: np.ndarray) -> np.ndarray:
     """The first version's fusion (counts over the whole map), as a reference for the
     touched-cell counting; the rays' cells come from the map's own ``ray_cells``."""

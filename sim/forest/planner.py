@@ -196,9 +196,13 @@ class PrimitivePlanner:
         i = int(np.argmin(cost))
         side = 0
         if free_run[i] <= cfg.stop_at:  # (the flight stops at a free run of stop_at)
-            # (a vehicle already turning on the spot keeps turning until an arc runs free
-            # beyond stop_at)
-            if free_run.max() > (cfg.stop_at if escape else free_run[i]):
+            # only an arc that runs free beyond stop_at moves the vehicle: a longer run that
+            # is still within stop_at stops it too, and on a near-straight arc it then stood
+            # still until the stall intervention (held-out stereo seed 6005: the cheapest arc
+            # at 0.75 m, the straight ones at exactly 1.0 m, chosen frame after frame); a
+            # vehicle already turning on the spot keeps turning until an arc runs free
+            # beyond stop_at
+            if free_run.max() > cfg.stop_at:
                 # the cheapest arc is blocked within stop_at and the weighted sum cannot tell
                 # the arcs apart (all near the same saturated P): take the longest free run
                 # (ties: the cheapest), which the braking vehicle turns onto
