@@ -12,7 +12,7 @@ from sim.panda.appearance import active
 from sim.panda.config import PandaConfig, profile_overrides
 from sim.panda.episode import PandaSim
 from sim.panda.perception import PerceptionResult, detect
-from sim.panda.scene import Layout
+from sim.panda.scene import Layout, build_scene
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +91,7 @@ def _detect(sim: PandaSim, seed: int, cfg: PandaConfig, k: int = 0,
 
 
 def test_retry_keeps_a_blurred_cube_at_a_lower_saturation_bound(paper: PandaSim) -> None:
-    # Seed 0, K 70: the blue cube's saturation (~120 at its centre) is under s_min 140, so
+    # Seed 0, K 70: the blue cube's saturation at its centre is under the profile's s_min, so
     # the first pass misses it; the retry at s >= 100 finds it, centred, as a rounded blob.
     off = paper.config
     on = apply_overrides(off, ("perception.retry_s_min=100",))
@@ -120,3 +120,43 @@ def test_retry_changes_nothing_when_every_role_is_found(paper: PandaSim) -> None
             assert np.array_equal(det.cube_xyz, other.cube_xyz), (seed, color)
             assert np.array_equal(det.cylinder_xyz, other.cylinder_xyz), (seed, color)
             assert np.array_equal(a.color_masks[color], b.color_masks[color])
+
+
+def _yellow_and_table(sim: PandaSim, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rendered (before the sensor) median RGB of the yellow cube's top face and the table."""
+    import cv2
+
+    from sim.panda.camera import project
+
+    lay, _ = sim.reset(seed)
+    d = sim.data
+    raw = sim.cameras.wrist_rgb(d).astype(np.float64)
+    j = lay.colors.index("yellow")
+    top = np.array([*lay.cube_xy[j], sim.config.scene.table_height + sim.config.scene.cube_size])
+    u, v = np.rint(project(sim.cameras.K, sim.cameras.wrist_pose(d), top)).astype(int)
+    face = np.median(raw[v - 3:v + 4, u - 3:u + 4].reshape(-1, 3), axis=0)
+    low_sat = cv2.cvtColor(raw.astype(np.uint8), cv2.COLOR_RGB2HSV)[..., 1] < 50
+    return face, np.median(raw[low_sat], axis=0)
+
+
+def test_light_scale_is_an_exposure_below_the_clip(paper: PandaSim) -> None:
+    """At the paper profile's scene.light_scale nothing clamps: the yellow face and the
+    textured table scale together with the light (halving it halves both), and the face's
+    R and G stay below 255; at 1.0 (the light sum 1.25-1.5) R and G clip and the table,
+    clamped before its texture, does not follow the light."""
+    scale = paper.config.scene.light_scale
+    assert 0 < scale < 1
+    half = PandaSim(apply_overrides(paper.config, (f"scene.light_scale={scale / 2}",)))
+    full = PandaSim(apply_overrides(paper.config, ("scene.light_scale=1.0",)))
+    plain = build_scene(PandaConfig()).vis.headlight
+    assert np.allclose(full.model.vis.headlight.ambient, plain.ambient)
+    assert np.allclose(paper.model.vis.headlight.diffuse, plain.diffuse * scale)
+    for seed in (0, 1, 2):
+        face, table = _yellow_and_table(paper, seed)
+        face_h, table_h = _yellow_and_table(half, seed)
+        face_f, table_f = _yellow_and_table(full, seed)
+        assert face[0] < 250 and face[1] < 250, face
+        assert np.allclose(face[:2] / face_h[:2], 2.0, rtol=0.04), (face, face_h)
+        assert np.allclose(table / table_h, 2.0, rtol=0.06), (table, table_h)
+        assert face_f[0] >= 254 and face_f[1] >= 254, face_f
+        assert table_f[0] / table[0] < 0.9 / scale, (table_f, table)  # clamped: not 1 / scale

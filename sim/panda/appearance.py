@@ -31,8 +31,8 @@ def active(cfg: PandaConfig) -> bool:
     """True when any appearance option differs from the plain, ideal scene."""
     sc, cc = cfg.scene, cfg.camera
     return bool(sc.table_tint or sc.light_tilt_deg or sc.light_diffuse[0] != sc.light_diffuse[1]
-                or sc.light_diffuse[0] != 0.55 or cc.exposure != 1.0 or cc.white_balance
-                or cc.read_noise or cc.shot_noise)
+                or sc.light_diffuse[0] != 0.55 or sc.light_scale != 1.0 or cc.exposure != 1.0
+                or cc.white_balance or cc.read_noise or cc.shot_noise)
 
 
 @dataclass(frozen=True)
@@ -84,7 +84,7 @@ class Appearance:
             return None
         d = draw(seed, self.cfg.scene, self.cfg.camera)
         m.mat_rgba[self.mat, :3] = np.clip(self.base_rgba[:3] * d.tint, 0.0, 1.0)
-        m.light_diffuse[self.light] = d.light
+        m.light_diffuse[self.light] = d.light * self.cfg.scene.light_scale
         m.light_dir[self.light] = d.light_dir
         return d
 
@@ -101,7 +101,12 @@ class Appearance:
 
 
 def texture_spec(spec: mujoco.MjSpec, sc: SceneConfig) -> None:
-    """Give the table material a procedural texture (``scene.table_texture``)."""
+    """Give the table material a procedural texture (``scene.table_texture``) and scale the
+    headlight by ``scene.light_scale`` (the top light is scaled per seed in ``apply``)."""
+    if sc.light_scale != 1.0:
+        hl = spec.visual.headlight
+        hl.ambient = [float(v) * sc.light_scale for v in hl.ambient]
+        hl.diffuse = [float(v) * sc.light_scale for v in hl.diffuse]
     if not sc.table_texture:
         return
     mat = spec.material(TABLE_MATERIAL)

@@ -65,10 +65,21 @@ class SceneConfig(Checked):
     # its direction tilted from vertical by U(0, light_tilt_deg) at a uniform azimuth [deg].
     light_diffuse: tuple[float, float] = (0.55, 0.55)
     light_tilt_deg: float = 0.0
+    # Every light's intensity (the headlight's ambient and diffuse, the top light's diffuse,
+    # after its per-seed draw) times this [-]: the sensor's exposure, applied to the scene's
+    # radiance before the render clips it. MuJoCo's fixed-function lighting clamps the lit
+    # color at 1 before a texture multiplies it (the table) but an untextured object's lit
+    # color is its final color: with a light sum above 1 (0.35 + 0.45 + the top light's
+    # 0.45-0.7 here) the table saturates at its texture's color while every object's dominant
+    # channels clip at 255, so objects look brighter against the table than their colors
+    # say and a yellow face is (255, 255, B). At or below 1 / (light sum) nothing clamps and
+    # this is a plain exposure. 1.0: the scene as it always rendered.
+    light_scale: float = 1.0
 
     RANGES: ClassVar[dict[str, Range]] = {
         "table_tint": between(0.0, 0.5), "light_diffuse": between(0.0, 2.0),
         "light_tilt_deg": between(0.0, 80.0, "deg"),
+        "light_scale": between(0.0, 4.0, low_open=True),
         "table_height": between(0.0, 2.0, "m"), "cube_size": between(0.0, 0.08, "m",
                                                                       low_open=True),
         "cube_density": positive("kg/m^3"), "cylinder_radius": positive("m"),
@@ -359,10 +370,15 @@ PROFILES: dict[str, tuple[str, ...]] = {
         "camera.white_balance=0.04",
         "camera.read_noise=1.5",
         "camera.shot_noise=0.2",
+        # Every light times 0.55: the sensor's exposure below the render's clip (at 1.0 the
+        # light sum 1.25-1.5 clipped every object's dominant channels, a yellow face read
+        # (255, 255, B) and salt noise on R or G left it yellow). 0.55 and s_min 135 by the
+        # sweep on calibration seeds (docs/dataset.md, "Light below the clip").
+        "scene.light_scale=0.55",
         "perception.method=contours",
         "perception.median_px=0",
         "perception.yaw_from_depth=false",
-        "perception.s_min=140",
+        "perception.s_min=135",
         "planner.approach_ignores_objects=true",
         "planner.approach_prefers_free_yaw=true",
         # A 4.5 cm cylinder (the default is 5 cm): off-centre places become inaccurate places
