@@ -91,7 +91,7 @@ def _detect(sim: PandaSim, seed: int, cfg: PandaConfig, k: int = 0,
 
 
 def test_retry_keeps_a_blurred_cube_at_a_lower_saturation_bound(paper: PandaSim) -> None:
-    # Seed 0, K 70: the blue cube's saturation at its centre is under the profile's s_min, so
+    # Seed 0, K 70: the blue cube's saturation (~120 at its centre) is under s_min 140, so
     # the first pass misses it; the retry at s >= 100 finds it, centred, as a rounded blob.
     off = paper.config
     on = apply_overrides(off, ("perception.retry_s_min=100",))
@@ -140,19 +140,21 @@ def _yellow_and_table(sim: PandaSim, seed: int) -> tuple[np.ndarray, np.ndarray]
 
 
 def test_light_scale_is_an_exposure_below_the_clip(paper: PandaSim) -> None:
-    """At the paper profile's scene.light_scale nothing clamps: the yellow face and the
-    textured table scale together with the light (halving it halves both), and the face's
-    R and G stay below 255; at 1.0 (the light sum 1.25-1.5) R and G clip and the table,
-    clamped before its texture, does not follow the light."""
-    scale = paper.config.scene.light_scale
-    assert 0 < scale < 1
+    """At scene.light_scale 0.55 (the variant of docs/dataset.md, "Light below the clip")
+    nothing clamps: the yellow face and the textured table scale together with the light
+    (halving it halves both), and the face's R and G stay below 255; at 1.0 (the paper
+    profile: the light sum 1.25-1.5) R and G clip and the table, clamped before its
+    texture, does not follow the light."""
+    assert paper.config.scene.light_scale == 1.0
+    scale = 0.55
+    low = PandaSim(apply_overrides(paper.config, (f"scene.light_scale={scale}",)))
     half = PandaSim(apply_overrides(paper.config, (f"scene.light_scale={scale / 2}",)))
-    full = PandaSim(apply_overrides(paper.config, ("scene.light_scale=1.0",)))
+    full = paper
     plain = build_scene(PandaConfig()).vis.headlight
     assert np.allclose(full.model.vis.headlight.ambient, plain.ambient)
-    assert np.allclose(paper.model.vis.headlight.diffuse, plain.diffuse * scale)
+    assert np.allclose(low.model.vis.headlight.diffuse, plain.diffuse * scale)
     for seed in (0, 1, 2):
-        face, table = _yellow_and_table(paper, seed)
+        face, table = _yellow_and_table(low, seed)
         face_h, table_h = _yellow_and_table(half, seed)
         face_f, table_f = _yellow_and_table(full, seed)
         assert face[0] < 250 and face[1] < 250, face

@@ -370,15 +370,14 @@ PROFILES: dict[str, tuple[str, ...]] = {
         "camera.white_balance=0.04",
         "camera.read_noise=1.5",
         "camera.shot_noise=0.2",
-        # Every light times 0.55: the sensor's exposure below the render's clip (at 1.0 the
-        # light sum 1.25-1.5 clipped every object's dominant channels, a yellow face read
-        # (255, 255, B) and salt noise on R or G left it yellow). 0.55 and s_min 135 by the
-        # sweep on calibration seeds (docs/dataset.md, "Light below the clip").
-        "scene.light_scale=0.55",
+        # scene.light_scale stays 1.0 (objects' dominant channels clip in the render): the
+        # variant below the clip (0.55, s_min 135) meets Noise's top bin but moves rules (b),
+        # (c), the Combination mix and the noise CPU (docs/dataset.md, "Light below the
+        # clip"); a decision for the issue, not taken here.
         "perception.method=contours",
         "perception.median_px=0",
         "perception.yaw_from_depth=false",
-        "perception.s_min=135",
+        "perception.s_min=140",
         "planner.approach_ignores_objects=true",
         "planner.approach_prefers_free_yaw=true",
         # A 4.5 cm cylinder (the default is 5 cm): off-centre places become inaccurate places
