@@ -162,3 +162,12 @@ def test_light_scale_is_an_exposure_below_the_clip(paper: PandaSim) -> None:
         assert np.allclose(table / table_h, 2.0, rtol=0.06), (table, table_h)
         assert face_f[0] >= 254 and face_f[1] >= 254, face_f
         assert table_f[0] / table[0] < 0.9 / scale, (table_f, table)  # clamped: not 1 / scale
+
+
+def test_paper_unclipped_is_paper_with_the_evaluated_overrides(paper: PandaSim) -> None:
+    """The named variant resolves to the config the evaluation ran with (`--profile paper
+    --set scene.light_scale=0.55 --set perception.s_min=135`)."""
+    named = apply_overrides(PandaConfig(), profile_overrides("paper_unclipped"))
+    assert named == apply_overrides(paper.config, ("scene.light_scale=0.55",
+                                                   "perception.s_min=135"))
+    assert named.scene.light_scale == 0.55 and named.perception.s_min == 135

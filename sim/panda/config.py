@@ -397,6 +397,11 @@ PROFILES: dict[str, tuple[str, ...]] = {
 # within a few mm and picked; docs/dataset.md, "A detector that keeps a low-confidence
 # cube"). For comparison, not a default.
 PROFILES["paper_retry"] = (*PROFILES["paper"], "perception.retry_s_min=100")
+# "paper" with every light x 0.55 so no object's colour clips in the render, and s_min 135
+# (issue 12: Noise's top bin in Table I's range, rules (b) / (c) and the Combination mix
+# worse; docs/dataset.md, "Light below the clip"). For comparison, not a default.
+PROFILES["paper_unclipped"] = (*PROFILES["paper"], "scene.light_scale=0.55",
+                               "perception.s_min=135")
 
 
 # The one default pipeline (issue 12): the paper's, end to end.
