@@ -74,8 +74,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the paper's pipeline end to end with a real camera's image "
                              "(docs/dataset.md); calibrated = the earlier default, Table I "
                              "through lost detections; naive_rgb = blob-centroid detection; "
-                             "paper_retry = paper with a low-confidence retry; none on top "
-                             "of --config")
+                             "paper_retry = paper with a low-confidence retry; "
+                             "paper_unclipped = paper lit below the render's clip; none on "
+                             "top of --config")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE",
                         help="PandaConfig override, e.g. camera.look_height=0.6 (repeatable)")
