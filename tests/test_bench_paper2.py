@@ -52,6 +52,16 @@ class _AlwaysAlarm:
         return np.ones((len(th), 3), np.float32)
 
 
+class _NeverAlarm(_AlwaysAlarm):
+    """The same interface, never alarming."""
+
+    def push(self, image: np.ndarray) -> float:
+        return 0.0
+
+    def alarm(self, score: float) -> bool:
+        return False
+
+
 @pytest.fixture(scope="module")
 def parts() -> Components:
     import torch
@@ -62,8 +72,10 @@ def parts() -> Components:
 
     torch.manual_seed(0)
     intro = type("I", (), {"cfg": IntrospectionConfig()})()
+    # the model's own trigger alarms on every frame, the trajectory trigger never
     return Components(detector=_AlwaysAlarm(intro), choose_learned=lambda x, th: np.full(len(x), 2),
-                      reactive=ReactiveNet(reactive_config(TINY)).eval())
+                      reactive=ReactiveNet(reactive_config(TINY)).eval(),
+                      triggers={"trajectory": _NeverAlarm(intro)})
 
 
 @pytest.fixture(scope="module")
@@ -86,6 +98,12 @@ def test_every_system_flies_the_same_forest(parts: Components, forest: tuple[int
     assert {m for m, _ in out["introspection_hover"].responses} == {"hover"}
     assert {m for m, _ in out["learned_response"].responses} == {"rotate_right"}
     assert out["learned_response"].maneuvers == len(out["learned_response"].responses)
+    # a system with its own trigger source responds to that detector, not the model's
+    for name in ("introspection_hover_trajectory", "learned_response_trajectory"):
+        assert out[name].alarms == 0 == out[name].maneuvers, name
+    with pytest.raises(InvalidParameterError, match="'trajectory' trigger's detector"):
+        fly_system("learned_response_trajectory", sit, seed, 1.0, 1.0,
+                   dataclasses.replace(parts, triggers={}))
     again = fly_system("deliberative", sit, seed, TINY.route, TINY.max_seconds, parts)
     assert again.distance == out["deliberative"].distance  # the same forest, bit for bit
     with pytest.raises(InvalidNameError, match="unknown system"):
@@ -472,3 +490,44 @@ def test_fig8_failed_frame_rate_is_not_measured_without_the_label() -> None:
     assert on["failed_frame_rate"] == 30 / 320
     off = dataclasses.replace(TINY, sim=(*TINY.sim, "sim.failure.depth_label=false"))
     assert fig8_summary([row], off)["systems"]["deliberative"]["failed_frame_rate"] is None
+
+
+def test_a_trigger_file_re_flies_only_the_systems_it_triggers(tmp_path: Path) -> None:
+    from bench.paper2.pipeline import flight_tag, load_trigger, trajectory_trigger
+    from datagen.errors import DatasetError
+    from learn.forest.introspection import LinearScore
+    from learn.forest.systems import TRIGGERED
+
+    medium = get_scale("medium")
+    assert set(medium.trigger_systems) == set(TRIGGERED) and medium.systems == FIG8
+    files = {n: tmp_path / f"{n}.bin" for n in ("model", "policy", "reactive", "policy2")}
+    for i, f in enumerate(files.values()):
+        f.write_bytes(bytes([i]) * 8)
+    score = LinearScore(np.ones(4), 0.5, 1.0, 0.0, 0.3)
+    t1 = trajectory_trigger(score.to_dict(), "key", tmp_path)
+    t2 = trajectory_trigger({**score.to_dict(), "threshold": 0.4}, "key2", tmp_path)
+    assert load_trigger(t1).threshold == 0.3 and load_trigger(t2).threshold == 0.4
+    assert trajectory_trigger({}, "key", tmp_path) == t1 and load_trigger(t1).threshold == 0.3
+
+    def tags(trigger: Path, policy: str = "policy",
+             scale: Any = medium) -> dict[str, str]:
+        return {s: flight_tag(s, scale, files["model"], files[policy], files["reactive"],
+                              trigger if s in TRIGGERED else None)
+                for s in (*FIG8, *TRIGGERED)}
+
+    a = tags(t1)
+    # a new trigger re-flies the two systems it triggers and nothing else
+    assert sorted(s for s, t in tags(t2).items() if t != a[s]) == sorted(TRIGGERED)
+    # a new policy re-flies both learned responses
+    assert sorted(s for s, t in tags(t1, "policy2").items() if t != a[s]) == [
+        "learned_response", "learned_response_trajectory"]
+    # which systems a scale flies beside its own is not in any tag: the medium flights
+    # flown before the trigger systems existed keep their names
+    assert tags(t1, scale=dataclasses.replace(medium, trigger_systems=())) == a
+    assert len(set(a.values())) == len(a)  # the trigger source tells the flights apart
+    with pytest.raises(InvalidParameterError, match="needs its 'trajectory' trigger file"):
+        flight_tag("learned_response_trajectory", medium, files["model"], files["policy"],
+                   files["reactive"])
+    t1.write_text('{"label": "trajectory"}')
+    with pytest.raises(DatasetError, match="not a trigger file"):
+        load_trigger(t1)

@@ -289,6 +289,26 @@ def test_introspector_online_matches_batch_and_round_trips(introspector, tmp_pat
         Introspector.load(tmp_path / "missing.pt")
 
 
+def test_a_label_detector_alarms_on_its_own_score_not_the_models_trigger(introspector) -> None:
+    from learn.forest.introspection import IntrospectionDetector, LabelDetector
+
+    intro, _, _ = introspector
+    test = synthetic_frames(1, 20, np.random.default_rng(7))
+    f, _ = embed(intro.net, test)
+    own = intro.scores["trajectory"]
+    other = LinearScore(-own.w, -own.b, own.a, own.c, threshold=0.5)  # alarms the other way
+    det = LabelDetector(intro, other, "other")
+    det.reset()
+    got = [det.push(im) for im in test.images]
+    assert np.allclose(got, other(f), atol=1e-5) and not np.allclose(got, own(f), atol=1e-3)
+    assert [det.alarm(s) for s in got] == [bool(s >= 0.5) for s in other(f)]
+    base = IntrospectionDetector(intro)  # the same network, the same response features
+    th = test.images[:2]
+    assert np.array_equal(det.response_features(th), base.response_features(th))
+    with pytest.raises(InvalidParameterError, match="fit it on this model's features"):
+        LabelDetector(intro, LinearScore(np.zeros(3), 0.0, 1.0, 0.0), "other")
+
+
 def test_a_label_the_net_was_not_fitted_on_is_scored_both_ways(introspector) -> None:
     from learn.forest.introspection_fit import evaluate_label
 
@@ -303,6 +323,12 @@ def test_a_label_the_net_was_not_fitted_on_is_scored_both_ways(introspector) -> 
         assert res[key]["overall"]["roc_auc"] > 0.9
         assert res[key]["lead"]["onsets"] == 6 and "s" in res[key]["per_condition"]
     assert res["svm"]["train_frames"] + res["svm"]["calibration_frames"] == len(train.images)
+    # the fitted per-frame score is returned (a flight's trigger) and scores as reported
+    feats, _ = embed(intro.net, test)
+    sc = LinearScore.from_dict(res["svm"]["score"])
+    known = ~np.isnan(y_te)
+    assert roc_auc_score(y_te[known], sc(feats)[known]) == pytest.approx(
+        res["svm"]["overall"]["roc_auc"])
     assert res["smoothed"]["window"] in (1, 3) and set(res["smoothed"]["selection"]) == {1, 3}
     from learn.forest.smoothing import SmoothedScore
 

@@ -198,12 +198,41 @@ def trajectory_step(scale: Scale, files: dict[str, D.DataFile], model: Path, dat
         D.write_json(sm_path, res["smoothed"]["score"])
     if "smoothed" in res:
         res["smoothed"]["model"] = str(sm_path)
+    if "score" in res.get("svm", {}):
+        res["trigger_file"] = str(trajectory_trigger(res["svm"]["score"], key, data_dir))
     res["joint"] = joint_introspector(scale, files, train, test, labels, data_dir)
     res["flown_again"] = {"flights": len(jobs), "wall_s": time.perf_counter() - t0,
                           "cpu_s_parent": _cpu_seconds() - c0}
     y = labels["frames_train"]  # NaN: a frame that planned nothing
     res["train_failure_rate"] = float(np.nanmean(y)) if np.isfinite(y).any() else None
     return res
+
+
+def trajectory_trigger(score: dict[str, Any], key: str, data_dir: Path) -> Path:
+    """The trajectory-label trigger of the ``*_trajectory`` Fig. 8 systems
+    (:data:`learn.forest.systems.TRIGGERED`), written once and reused by its key: the per-frame
+    fc7 SVM fitted to the trajectory label on the training forests, Platt-scaled, its
+    threshold the best F1 on the calibration forests (``LinearScore.fit``'s operating point,
+    the rule the depth-label trigger of the introspection model was chosen by; issue 16's
+    Fig. 8 variant). A flight's tag hashes this file."""
+    path = data_dir / ("trajectory_trigger_"
+                       f"{hashlib.sha256((key + '|per_frame').encode()).hexdigest()[:12]}.json")
+    if not path.is_file():
+        D.write_json(path, {"label": "trajectory", "kind": "per-frame fc7 SVM, best-F1 "
+                            "threshold on the calibration forests", "score": score})
+    return path
+
+
+def load_trigger(path: Path) -> Any:
+    """The :class:`~learn.forest.introspection.LinearScore` of a trigger file
+    (:func:`trajectory_trigger`); a damaged one is refused in one line."""
+    from learn.forest.introspection import LinearScore
+
+    try:
+        return LinearScore.from_dict(D.read_json(path)["score"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise DatasetError(f"{path} is not a trigger file ({type(e).__name__}: {e}); move or "
+                           "delete it and rerun: the benchmark writes it again") from None
 
 
 def joint_introspector(scale: Scale, files: dict[str, D.DataFile], train: Any, test: Any,
@@ -355,78 +384,109 @@ def load_reactive(scale: Scale, path: Path) -> Any:
 _PARTS: dict[str, Any] = {}
 
 
-def _parts(scale: Scale, model: str, policy: str, reactive: str) -> Any:
-    key = f"{model}|{policy}|{reactive}"
+def _parts(scale: Scale, model: str, policy: str, reactive: str, trigger: str) -> Any:
+    key = f"{model}|{policy}|{reactive}|{trigger}"
     if key not in _PARTS:
-        from learn.forest.introspection import load_detector
+        from learn.forest.introspection import Introspector, LabelDetector, load_detector
         from learn.forest.policies import choose
         from learn.forest.side import side_features
         from learn.forest.systems import Components
 
         pol = pickle.loads(Path(policy).read_bytes())
+        triggers = ({"trajectory": LabelDetector(Introspector.load(model),
+                                                 load_trigger(Path(trigger)), "trajectory")}
+                    if trigger else {})
         _PARTS[key] = Components(detector=load_detector(model),
                                  choose_learned=lambda x, th: choose(pol, x,
                                                                      side_features(th)),
-                                 reactive=load_reactive(scale, Path(reactive)))
+                                 reactive=load_reactive(scale, Path(reactive)),
+                                 triggers=triggers)
     return _PARTS[key]
 
 
-def _fly_one(job: tuple[Scale, str, int, int, str, str, str, str]) -> dict[str, Any]:
+def _fly_one(job: tuple[Scale, str, int, int, str, str, str, str, str]) -> dict[str, Any]:
     import torch
 
     from learn.forest.systems import fly_system
 
-    scale, system, index, seed, model, policy, reactive, out = job
+    scale, system, index, seed, model, policy, reactive, trigger, out = job
     torch.set_num_threads(1)
     sit = dict(situations(FIG8_SEED, index + 1, scale))[seed]
     res = fly_system(system, sit, seed, scale.route, scale.max_seconds,
-                     _parts(scale, model, policy, reactive)).as_dict()
+                     _parts(scale, model, policy, reactive, trigger)).as_dict()
     D.write_json(Path(out), res)
     return res
 
 
-def flight_tag(system: str, scale: Scale, model: Path, policy: Path, reactive: Path) -> str:
+# Scale fields a flight's tag leaves out: they choose which flights are flown, not how one
+# flies (added after the medium flights were named, so those keep their names)
+_UNTAGGED = ("trigger_systems",)
+
+
+def flight_tag(system: str, scale: Scale, model: Path, policy: Path, reactive: Path,
+               trigger: Path | None = None) -> str:
     """The hash a Fig. 8 flight's file is named by: the scale and the models ``system``
     flies with, only those (``fly_system``: the deliberative planner uses none, the
     reactive controller its network, the responding systems the introspection model, the
-    learned response also the policy), so a new policy re-flies the learned response alone."""
-    from learn.forest.systems import RESPONDING
+    learned response also the policy, and a system with its own trigger source
+    (:data:`learn.forest.systems.TRIGGERED`) also its trigger file), so a new policy re-flies
+    the learned responses alone and a new trigger only the systems it triggers."""
+    from learn.forest.systems import RESPONDING, response_of
 
+    response, source = response_of(system)
     used = {"reactive": [reactive], "learned_response": [model, policy]}.get(
-        system, [model] if system in RESPONDING else [])
+        response, [model] if response in RESPONDING else [])
+    if source is not None:
+        if trigger is None:
+            raise InvalidParameterError(f"system {system!r} needs its {source!r} trigger file")
+        used = [*used, trigger]
+    sc = {k: v for k, v in dataclasses.asdict(scale).items() if k not in _UNTAGGED}
     return hashlib.sha256("|".join(D.sha_prefix(p) for p in used).encode()
-                          + json.dumps(dataclasses.asdict(scale), sort_keys=True).encode()
-                          ).hexdigest()[:10]
+                          + json.dumps(sc, sort_keys=True).encode()).hexdigest()[:10]
 
 
 def flights_step(scale: Scale, out: Path, model: Path, policy: Path, reactive: Path,
-                 workers: int, progress: bool) -> list[dict[str, Any]]:
-    """Every system through every Fig. 8 forest; one JSON per flight under OUT/flights/,
-    named by the hashes of the models that system flies with (:func:`flight_tag`; reused on
-    a rerun)."""
+                 workers: int, progress: bool, trigger: Path | None = None
+                 ) -> list[dict[str, Any]]:
+    """Every system (``scale.systems``, then ``scale.trigger_systems``, those with the
+    trigger file ``trigger``) through every Fig. 8 forest; one JSON per flight under
+    OUT/flights/, named by the hashes of the models that system flies with
+    (:func:`flight_tag`; reused on a rerun)."""
     d = out / "flights"
     d.mkdir(parents=True, exist_ok=True)
     seeds = [s for s, _ in situations(FIG8_SEED, scale.fig8_forests, scale)]
+    systems = (*scale.systems, *scale.trigger_systems)
+    if scale.trigger_systems and trigger is None:
+        raise DatasetError(f"{list(scale.trigger_systems)} need the trajectory-label trigger, "
+                           "which this run did not fit (no trajectory label on both classes "
+                           "of the training and calibration forests)")
     jobs, done = [], []
-    for system in scale.systems:
+    for system in systems:
+        tag = flight_tag(system, scale, model, policy, reactive,
+                         trigger if system in scale.trigger_systems else None)
         for i, s in enumerate(seeds):
-            f = d / f"{system}_{s}_{flight_tag(system, scale, model, policy, reactive)}.json"
+            f = d / f"{system}_{s}_{tag}.json"
             if f.is_file():
                 done.append(D.read_json(f))
             else:
                 jobs.append((scale, system, i, s, str(model), str(policy), str(reactive),
-                             str(f)))
+                             str(trigger or ""), str(f)))
+    if jobs:
+        log.info("flights: %d to fly (%s), %d reused", len(jobs),
+                 ", ".join(sorted({j[1] for j in jobs})), len(done))
     # longest first: the responding systems fly maneuvers
     jobs.sort(key=lambda j: j[1] == "deliberative")
     done += pool_map(_fly_one, jobs, workers, progress, "flights")
-    order = {s: i for i, s in enumerate(scale.systems)}
+    order = {s: i for i, s in enumerate(systems)}
     return sorted(done, key=lambda r: (order[r["system"]], seeds.index(r["seed"])))
 
 
 def fig8_summary(flights: list[dict[str, Any]], scale: Scale, seed: int = 0) -> dict[str, Any]:
     """Distance per intervention per system (censored-aware, bootstrap over forests), paired
-    ratios against the learned response on the same forests, in-flight recovery rates."""
-    from learn.forest.systems import distance_per_intervention
+    ratios on the same forests (the learned response over each system; a system with its own
+    trigger over the deliberative planner and over its model-triggered version), alarms per
+    km, in-flight recovery rates."""
+    from learn.forest.systems import TRIGGERED, distance_per_intervention
 
     rng = np.random.default_rng(seed)
     labelled = base_config(scale).failure.depth_label
@@ -453,6 +513,7 @@ def fig8_summary(flights: list[dict[str, Any]], scale: Scale, seed: int = 0) -> 
                                              / max(sum(r["frames"] for r in rows), 1))
                   if labelled else None,
                   "wall_s": float(sum(r["wall_s"] for r in rows))})
+        s["alarms_per_km"] = float(1000.0 * s["alarms"] / s["distance"]) if s["distance"] else 0.0
         out["systems"][name] = s
         if s["maneuvers"]:
             m = np.array([r["maneuvers"] for r in rows], float)
@@ -464,30 +525,32 @@ def fig8_summary(flights: list[dict[str, Any]], scale: Scale, seed: int = 0) -> 
             out["flight_recovery"][name] = {
                 "mean": float(ok.sum() / m.sum()), "lo": float(np.quantile(boot, 0.025)),
                 "hi": float(np.quantile(boot, 0.975)), "n": int(m.sum())}
-    ref = by.get("learned_response")
-    if ref is not None:
-        a = {r["seed"]: r for r in ref}
-        for name, rows in by.items():
-            if name == "learned_response":
-                continue
-            b = {r["seed"]: r for r in rows}
-            common = [s for s in seeds if s in a and s in b]
-            if not common:
-                continue
-            da = np.array([a[s]["distance"] for s in common])
-            ka = np.array([a[s]["interventions"] for s in common], float)
-            db = np.array([b[s]["distance"] for s in common])
-            kb = np.array([b[s]["interventions"] for s in common], float)
-            idx = rng.integers(0, len(common), (scale.n_resamples, len(common)))
-            # ratio of the two systems' distance per intervention (+1 intervention each:
-            # finite when a resample has none; the point estimate uses the same rule)
-            ra = da[idx].sum(1) / (ka[idx].sum(1) + 1)
-            rb = db[idx].sum(1) / (kb[idx].sum(1) + 1)
-            r = ra / np.maximum(rb, 1e-9)
-            out["paired"][f"learned_response/{name}"] = {
-                "mean": float((da.sum() / (ka.sum() + 1)) / max(db.sum() / (kb.sum() + 1), 1e-9)),
-                "lo": float(np.quantile(r, 0.025)), "hi": float(np.quantile(r, 0.975)),
-                "n": len(common), "rule": "(total distance / (interventions + 1)) ratio"}
+    # the learned response over every other system; each system with its own trigger over
+    # the deliberative planner and over its model-triggered version
+    pairs = [("learned_response", name) for name in by
+             if name != "learned_response" and name not in TRIGGERED]
+    pairs += [(name, other) for name in by if name in TRIGGERED
+              for other in ("deliberative", TRIGGERED[name][0]) if other in by]
+    for num, name in pairs:
+        a = {r["seed"]: r for r in by[num]}
+        b = {r["seed"]: r for r in by[name]}
+        common = [s for s in seeds if s in a and s in b]
+        if not common:
+            continue
+        da = np.array([a[s]["distance"] for s in common])
+        ka = np.array([a[s]["interventions"] for s in common], float)
+        db = np.array([b[s]["distance"] for s in common])
+        kb = np.array([b[s]["interventions"] for s in common], float)
+        idx = rng.integers(0, len(common), (scale.n_resamples, len(common)))
+        # ratio of the two systems' distance per intervention (+1 intervention each:
+        # finite when a resample has none; the point estimate uses the same rule)
+        ra = da[idx].sum(1) / (ka[idx].sum(1) + 1)
+        rb = db[idx].sum(1) / (kb[idx].sum(1) + 1)
+        r = ra / np.maximum(rb, 1e-9)
+        out["paired"][f"{num}/{name}"] = {
+            "mean": float((da.sum() / (ka.sum() + 1)) / max(db.sum() / (kb.sum() + 1), 1e-9)),
+            "lo": float(np.quantile(r, 0.025)), "hi": float(np.quantile(r, 0.975)),
+            "n": len(common), "rule": "(total distance / (interventions + 1)) ratio"}
     return out
 
 
@@ -551,7 +614,9 @@ def run(scale: Scale, out: Path, *, data_dir: Path | None = None, workers: int =
     t = tick("policies", t)
     reactive, dagger = reactive_step(scale, data_dir)
     t = tick("reactive", t)
-    flights = flights_step(scale, out, model, policy, reactive, workers, progress)
+    trig = intro["trajectory"].get("trigger_file")
+    flights = flights_step(scale, out, model, policy, reactive, workers, progress,
+                           Path(trig) if trig else None)
     t = tick("flights", t)
     doc: dict[str, Any] = {
         "header": {

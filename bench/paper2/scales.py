@@ -15,7 +15,8 @@
 - ``medium``: ``full``'s data (the same recorded flights, introspection net, maneuvers and
   failure chunks, so its files are ``full``'s first 14 + 7 chunks and a later ``full`` run
   reuses them), 1,050 failure samples (>= 1,000 failures at >= 96 % alarms), with a smaller
-  DAgger and Fig. 8 (Fig. 8's four systems on 6 held-out forests x 60 m). Measured
+  DAgger and Fig. 8 (Fig. 8's four systems on 6 held-out forests x 60 m, and hover-and-wait
+  and the learned response triggered by the trajectory-label score, docs/paper2.md). Measured
   2026-12-24 (second session): ~13 CPU-s per failure sample with its four replays, so its
   1,050 samples need ~14,000 CPU-s (~2 h of 2 quiet cores) and Fig. 8 ~2,000 more;
   ``--no-generate`` reports on the chunks complete so far.
@@ -31,7 +32,7 @@ from __future__ import annotations
 import dataclasses
 
 from f2f.errors import InvalidNameError
-from learn.forest.systems import FIG8, SYSTEMS
+from learn.forest.systems import BASE_SYSTEMS, FIG8, TRIGGERED
 
 FRAMES_SEEDS = (1601, 1602)
 FAIL_TRAIN_SEED0 = 1610
@@ -64,7 +65,11 @@ class Scale:
     fig8_forests: int  # held-out forests every system flies
     route: float  # [m] along +x
     max_seconds: float  # simulated cap per Fig. 8 flight [s]
-    systems: tuple[str, ...] = SYSTEMS
+    systems: tuple[str, ...] = BASE_SYSTEMS
+    # flown beside ``systems``: the responding systems triggered by another score than the
+    # introspection model's own label (learn.forest.systems.TRIGGERED); not part of a
+    # flight's tag (which systems are flown changes no flight), so adding them re-flies none
+    trigger_systems: tuple[str, ...] = ()
     bandit_reps: int = 20
     n_resamples: int = 2000
     c_grid: tuple[float, ...] = (0.001, 0.01, 0.1, 1.0)
@@ -103,7 +108,7 @@ SCALES: dict[str, Scale] = {
 SCALES["medium"] = dataclasses.replace(
     SCALES["full"], name="medium", train_chunks=14, test_chunks=7, dagger_forests=4,
     dagger_seconds=20.0, dagger_iterations=3, fig8_forests=6, route=60.0, max_seconds=200.0,
-    systems=FIG8)
+    systems=FIG8, trigger_systems=tuple(TRIGGERED))
 
 
 def get_scale(name: str) -> Scale:

@@ -527,6 +527,29 @@ class IntrospectionDetector:
         return np.asarray(f.numpy(), np.float32)
 
 
+class LabelDetector(IntrospectionDetector):
+    """An :class:`IntrospectionDetector` whose alarm is another per-frame score on the same
+    network's features: ``score`` (a :class:`LinearScore` on the full fc7 features, e.g. the
+    SVM fitted to the trajectory label by :func:`learn.forest.introspection_fit.evaluate_label`)
+    and its ``threshold``, in place of the model's own trigger label. The network, its
+    motion stream and the response features are the model's."""
+
+    def __init__(self, intro: Introspector, score: LinearScore, label: str) -> None:
+        super().__init__(intro)
+        if len(score.w) != self.feature_dim:
+            raise InvalidParameterError(
+                f"the {label!r} score has {len(score.w)} weights but the introspection model's "
+                f"features have {self.feature_dim}; fit it on this model's features")
+        self.score, self.label = score, label
+
+    def push(self, image: np.ndarray) -> float:
+        self.intro.push(image)  # the network's features of the newest frame
+        return float(self.score(self.intro.last_features[None])[0])
+
+    def alarm(self, score: float) -> bool:
+        return score >= self.score.threshold
+
+
 def load_detector(path: str) -> IntrospectionDetector:
     """The detector of a saved :class:`Introspector` (picklable as
     ``functools.partial(load_detector, path)``, for worker processes)."""

@@ -179,6 +179,7 @@ def evaluate_label(intro: Introspector, test: Frames, y_test: np.ndarray,
             out["svm"] = score_metrics(sc(feats), y_test, test, sc.threshold, min_run)
             out["svm"]["train_frames"] = int(len(k_tr))
             out["svm"]["calibration_frames"] = int(len(k_cal))
+            out["svm"]["score"] = sc.to_dict()  # the fitted score (a flight's trigger)
             if windows or smoothed is not None:
                 if smoothed is None:
                     # the window is chosen on the calibration forests' own time order

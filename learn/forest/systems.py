@@ -17,7 +17,11 @@ successive failed recoveries; after one the vehicle is put back on a clear spot 
   (hover and wait: recovered when a probe succeeds);
 * ``learned_response`` -- introspection and the learned failure response: the maneuver the
   policy picks from the alarm frame's response features;
-* ``random_response`` -- introspection and a uniformly drawn maneuver (Fig. 7b's baseline).
+* ``random_response`` -- introspection and a uniformly drawn maneuver (Fig. 7b's baseline);
+* ``introspection_hover_trajectory``, ``learned_response_trajectory`` -- the same two
+  responses triggered by another score on the introspection network's features (the
+  paper's trigger: the failure of the trajectory label, :data:`TRIGGERED`), taken from
+  ``Components.triggers``; everything else as their model-triggered versions.
 
 Only public methods of :class:`~sim.forest.flight.ForestFlight` are called, plus the
 post-maneuver resume that ``ForestFlight.step`` does (:func:`_resume`) and the navigator's
@@ -44,11 +48,24 @@ from sim.forest.constants import MANEUVERS
 
 log = logging.getLogger(__name__)
 
-SYSTEMS: tuple[str, ...] = ("reactive", "deliberative", "introspection_hover",
-                            "learned_response", "random_response")
-FIG8: tuple[str, ...] = SYSTEMS[:4]  # the paper's four bars
-RESPONDING = ("introspection_hover", "learned_response", "random_response")
+BASE_SYSTEMS: tuple[str, ...] = ("reactive", "deliberative", "introspection_hover",
+                                 "learned_response", "random_response")
+FIG8: tuple[str, ...] = BASE_SYSTEMS[:4]  # the paper's four bars
+# system -> (the response it flies, the trigger source it responds to): the trigger's
+# detector is ``Components.triggers[source]`` (same network, another alarm score)
+TRIGGERED: dict[str, tuple[str, str]] = {
+    "introspection_hover_trajectory": ("introspection_hover", "trajectory"),
+    "learned_response_trajectory": ("learned_response", "trajectory"),
+}
+SYSTEMS: tuple[str, ...] = (*BASE_SYSTEMS, *TRIGGERED)
+RESPONDING = ("introspection_hover", "learned_response", "random_response", *TRIGGERED)
 HOVER = "hover"
+
+
+def response_of(system: str) -> tuple[str, str | None]:
+    """(the response system ``system`` flies, its trigger source; None: the introspection
+    model's own trigger label)."""
+    return TRIGGERED.get(system, (system, None))
 
 
 class FlightOutcome(NamedTuple):
@@ -234,11 +251,14 @@ def respond(fl: Any, obs: Any, choose: Chooser, log_: list[tuple[str, bool]]) ->
 class Components:
     """What the systems need: the introspection detector (``datagen.forest_failures``'s
     Detector protocol), the learned policy (response features (n, d) and thumbnails
-    (n, h, w, 3) -> maneuver indices) and the reactive network."""
+    (n, h, w, 3) -> maneuver indices), the reactive network, and the detectors of other
+    trigger sources by name (:data:`TRIGGERED`; e.g.
+    :class:`learn.forest.introspection.LabelDetector` on the trajectory label)."""
 
     detector: Any = None
     choose_learned: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
     reactive: ReactiveNet | None = None
+    triggers: dict[str, Any] = field(default_factory=dict)
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -249,19 +269,24 @@ def fly_system(system: str, situation: Any, seed: int, route: float, max_seconds
 
     if system not in SYSTEMS:
         raise InvalidNameError(f"unknown system {system!r}; use one of {list(SYSTEMS)}")
+    response, source = response_of(system)
     if system in RESPONDING and parts.detector is None:
         raise InvalidParameterError(f"system {system!r} needs the introspection detector")
-    if system == "learned_response" and parts.choose_learned is None:
-        raise InvalidParameterError("system 'learned_response' needs the learned policy")
+    if source is not None and source not in parts.triggers:
+        raise InvalidParameterError(f"system {system!r} needs the {source!r} trigger's "
+                                    f"detector (have {sorted(parts.triggers)})")
+    if response == "learned_response" and parts.choose_learned is None:
+        raise InvalidParameterError(f"system {system!r} needs the learned policy")
     if system == "reactive" and parts.reactive is None:
         raise InvalidParameterError("system 'reactive' needs the reactive network")
     t0 = time.perf_counter()
     cfg = situation.cfg
     fl = make_flight(situation, seed, route)
-    det = parts.detector if system in RESPONDING else None
+    det = (None if system not in RESPONDING else parts.detector if source is None
+           else parts.triggers[source])
     ctrl = OnlineReactive(parts.reactive) if system == "reactive" else None  # type: ignore[arg-type]
     wrap = reactive_flight(fl) if ctrl is not None else None
-    choose = _chooser(system, parts)
+    choose = _chooser(response, det, parts)
     responses: list[tuple[str, bool]] = []
     alarms = 0
     try:
@@ -307,13 +332,15 @@ def fly_system(system: str, situation: Any, seed: int, route: float, max_seconds
         fl.close()
 
 
-def _chooser(system: str, parts: Components) -> Chooser:
+def _chooser(system: str, det: Any, parts: Components) -> Chooser:
+    """The response choice of ``system`` (a response system, :func:`response_of`), on the
+    response features of ``det``, the detector that triggered it."""
     if system == "introspection_hover":
         return lambda fl, obs: HOVER
     if system == "random_response":
         return lambda fl, obs: str(fl.policy_rng.choice(MANEUVERS))
     if system == "learned_response":
-        det, pick = parts.detector, parts.choose_learned
+        pick = parts.choose_learned
         assert det is not None and pick is not None
 
         def learned(fl: Any, obs: Any) -> str:
