@@ -451,6 +451,44 @@ def test_report_and_figures_from_the_analysis(tmp_path: Path) -> None:
     assert "all four systems on the same held-out forests with CIs: holds" in text
 
 
+def test_trigger_systems_add_rows_and_leave_the_four_untouched(tmp_path: Path) -> None:
+    from bench.paper2 import figures, report
+    from bench.paper2.pipeline import fig8_summary
+    from learn.forest.systems import TRIGGERED
+
+    doc = _synthetic_doc(tmp_path)
+    extra = [{**r, "system": f"{r['system']}_trajectory", "distance": r["distance"] + 5.0,
+              "alarms": 1, "interventions": 1, "crashes": 1}
+             for r in doc["flights"] if r["system"] in ("introspection_hover", "learned_response")]
+    both = fig8_summary(doc["flights"] + extra, TINY)
+    # the four systems' numbers and their pairs are the same draws as without the new ones
+    for name, r in doc["fig8"]["systems"].items():
+        assert both["systems"][name] == r, name
+    for k, v in doc["fig8"]["paired"].items():
+        assert both["paired"][k] == v, k
+    assert sorted(k for k in both["paired"] if k not in doc["fig8"]["paired"]) == [
+        "introspection_hover_trajectory/deliberative",
+        "introspection_hover_trajectory/introspection_hover",
+        "learned_response_trajectory/deliberative",
+        "learned_response_trajectory/learned_response"]
+    lr = both["systems"]["learned_response_trajectory"]
+    assert lr["alarms_per_km"] == pytest.approx(1000 * 3 / lr["distance"])
+    doc["flights"] += extra
+    doc["fig8"] = both
+    doc["introspection"]["fit"]["thresholds"] = {"depth": 0.2}
+    doc["introspection"]["trajectory"] = {
+        "svm": {"score": {"threshold": 0.366}}, "trigger_file": "/d/trajectory_trigger_x.json"}
+    text = report.fig8(doc)
+    joined = "\n".join(text)
+    for name in TRIGGERED:
+        assert f"| {report.LABELS[name]} | 3 |" in joined
+    assert "threshold 0.366 the best F1 on the calibration forests" in joined
+    assert "threshold depth 0.200" in joined and "`trajectory_trigger_x.json`" in joined
+    assert "| learned response, trajectory-label trigger / deliberative [14] |" in joined
+    figures.all_figures(doc, tmp_path)
+    assert (tmp_path / "fig8.png").stat().st_size > 10_000
+
+
 def test_a_flight_is_named_by_the_models_its_system_flies_with(tmp_path: Path) -> None:
     from bench.paper2.pipeline import flight_tag
 

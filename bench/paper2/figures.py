@@ -21,6 +21,11 @@ FIGURES = {
                   "over stream orders); a uniformly random choice for reference",
 }
 
+FIG8_ORDER = ("reactive", "deliberative", "introspection_hover", "learned_response",
+              "random_response", "introspection_hover_trajectory", "learned_response_trajectory")
+FIG8_COLOURS = {"reactive": "C0", "deliberative": "C1", "introspection_hover": "C2",
+                "learned_response": "C3", "random_response": "C4"}
+
 FIG7_ORDER = ("learned", "svm_pair_paper", "svm_pair", "svm_pair_trigger", "per_maneuver",
               "svm_pair_side", "linucb", "thompson", "random", "best_constant", "oracle")
 
@@ -72,12 +77,13 @@ def fig7(doc: dict[str, Any], path: Path) -> None:
     a.set_title(f"(a) held-out counterfactual failures (n = {f7['n_test']}; "
                 f"trained on {f7['n_train']})", fontsize=10)
     fr = doc["fig8"]["flight_recovery"]
-    names = [n for n in ("learned_response", "random_response", "introspection_hover")
+    names = [n for n in ("learned_response", "random_response", "introspection_hover",
+                         "learned_response_trajectory", "introspection_hover_trajectory")
              if n in fr]
     for i, n in enumerate(names):
         r = fr[n]
         b.bar(i, 100 * r["mean"], 0.7, color="C3" if n == "learned_response" else "0.6",
-              edgecolor="0.3")
+              edgecolor="0.3", hatch=".." if n.endswith("_trajectory") else None)
         b.errorbar(i, 100 * r["mean"], yerr=[[100 * (r["mean"] - r["lo"])],
                                               [100 * (r["hi"] - r["mean"])]], color="k",
                    capsize=3, lw=1)
@@ -86,7 +92,7 @@ def fig7(doc: dict[str, Any], path: Path) -> None:
         if paper is not None:
             b.plot(i, 100 * paper, "kd", ms=7)
     b.set_xticks(range(len(names)), [n.replace("_", "\n") + f"\n(n={fr[n]['n']})"
-                                     for n in names], fontsize=8)
+                                     for n in names], fontsize=8 if len(names) < 4 else 6)
     b.set_ylim(0, 105)
     b.set_title("(b) in flight: responses that recovered", fontsize=10)
     fig.tight_layout()
@@ -97,15 +103,16 @@ def fig7(doc: dict[str, Any], path: Path) -> None:
 def fig8(doc: dict[str, Any], path: Path) -> None:
     plt = _plt()
     s = doc["fig8"]["systems"]
-    names = [n for n in ("reactive", "deliberative", "introspection_hover", "learned_response",
-                         "random_response") if n in s]
-    fig, ax = plt.subplots(figsize=(8.5, 4.8))
+    names = [n for n in FIG8_ORDER if n in s]
+    fig, ax = plt.subplots(figsize=(8.5 if len(names) < 6 else 10.5, 4.8))
     top = 1.0
     for i, n in enumerate(names):
         r = s[n]
         finite = math.isfinite(r["hi"])
         top = max(top, r["hi"] if finite else r["mean"], r["mean"])
-        ax.bar(i, r["mean"], 0.7, color="C3" if n == "learned_response" else f"C{i}",
+        # a trajectory-triggered system: its model-triggered version's colour, lighter
+        ax.bar(i, r["mean"], 0.7, color=FIG8_COLOURS[n.removesuffix("_trajectory")],
+               alpha=0.45 if n.endswith("_trajectory") else 1.0,
                edgecolor="0.3", hatch="//" if r["lower_bound"] else None)
         lo = r["lo"] if math.isfinite(r["lo"]) else r["mean"]
         ax.errorbar(i, r["mean"], yerr=[[r["mean"] - lo], [r["hi"] - r["mean"] if finite

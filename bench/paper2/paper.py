@@ -25,6 +25,8 @@ LABELS: Final[dict[str, str]] = {
     "introspection_hover": "deliberative + introspection, hover-and-wait [2]",
     "learned_response": "deliberative + introspection + learned response (ours)",
     "random_response": "deliberative + introspection + random maneuver",
+    "introspection_hover_trajectory": "hover-and-wait, trajectory-label trigger",
+    "learned_response_trajectory": "learned response, trajectory-label trigger",
     "learned": "learned (CV-selected)",
     "svm_pair_paper": "SVM pair, executed only (paper)",
     "svm_pair": "SVM pair, counterfactual frames",

@@ -490,16 +490,20 @@ def fig8_summary(flights: list[dict[str, Any]], scale: Scale, seed: int = 0) -> 
 
     rng = np.random.default_rng(seed)
     labelled = base_config(scale).failure.depth_label
+    # the trigger systems' resamples come from a stream of their own, so that adding them
+    # leaves every other system's and pair's interval as it was
+    rng_trig = np.random.default_rng([seed, 1])
     by: dict[str, list[dict[str, Any]]] = {}
     for r in flights:
         by.setdefault(r["system"], []).append(r)
     out: dict[str, Any] = {"systems": {}, "paired": {}, "flight_recovery": {}}
     seeds = sorted({r["seed"] for r in flights})
     for name, rows in by.items():
+        g = rng_trig if name in TRIGGERED else rng
         rows = sorted(rows, key=lambda r: r["seed"])
         d = np.array([r["distance"] for r in rows])
         k = np.array([r["interventions"] for r in rows])
-        s: dict[str, Any] = dict(distance_per_intervention(d, k, rng, scale.n_resamples))
+        s: dict[str, Any] = dict(distance_per_intervention(d, k, g, scale.n_resamples))
         s.update({"completed": int(sum(r["completed"] for r in rows)),
                   "crashes": int(sum(r["crashes"] for r in rows)),
                   "too_close": int(sum(r["too_close"] for r in rows)),
@@ -518,7 +522,7 @@ def fig8_summary(flights: list[dict[str, Any]], scale: Scale, seed: int = 0) -> 
         if s["maneuvers"]:
             m = np.array([r["maneuvers"] for r in rows], float)
             ok = np.array([r["recovered"] for r in rows], float)
-            idx = rng.integers(0, len(rows), (scale.n_resamples, len(rows)))
+            idx = g.integers(0, len(rows), (scale.n_resamples, len(rows)))
             with np.errstate(invalid="ignore", divide="ignore"):
                 boot = ok[idx].sum(1) / m[idx].sum(1)
             boot = boot[np.isfinite(boot)]
@@ -541,7 +545,8 @@ def fig8_summary(flights: list[dict[str, Any]], scale: Scale, seed: int = 0) -> 
         ka = np.array([a[s]["interventions"] for s in common], float)
         db = np.array([b[s]["distance"] for s in common])
         kb = np.array([b[s]["interventions"] for s in common], float)
-        idx = rng.integers(0, len(common), (scale.n_resamples, len(common)))
+        g = rng_trig if num in TRIGGERED else rng
+        idx = g.integers(0, len(common), (scale.n_resamples, len(common)))
         # ratio of the two systems' distance per intervention (+1 intervention each:
         # finite when a resample has none; the point estimate uses the same rule)
         ra = da[idx].sum(1) / (ka[idx].sum(1) + 1)

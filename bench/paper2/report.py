@@ -255,26 +255,51 @@ def fig8(doc: dict[str, Any]) -> list[str]:
              "successive failed responses.", ""]
     lines += table(
         ("system", "forests", "reached the end", "distance [m]",
-         "interventions (crash / too close / failed responses)", "alarms",
+         "interventions (crash / too close / failed responses)", "alarms", "alarms per km",
          "distance per intervention [m] (95 % CI)", "paper [m]"),
         ((LABELS.get(n, n), r["n"], r["completed"], f"{r['distance']:.0f}",
           f"{r['interventions']} ({r['crashes']} / {r['too_close']} / "
           f"{r['failed_recoveries']})", r["alarms"],
+          f"{1000 * r['alarms'] / r['distance']:.0f}" if r["distance"] else "-",
           f"≥ {r['mean']:.0f} (no intervention)" if r["lower_bound"] else ci(r, 1.0, 0),
           paper.get(n, "")) for n, r in s.items()))
     lines += ["", f"The paper: {FIG8_TEXT}.", ""]
+    lines += trigger_note(doc)
     pr = doc["fig8"]["paired"]
     if pr:
-        lines += ["Paired on the same forests: ratio of distance per intervention, learned "
-                  "response over each system (distance / (interventions + 1) per system, so "
-                  "that a resample without interventions stays finite), 95 % bootstrap CI "
-                  "over forests:", ""]
-        lines += table(("ratio", "mean [95 % CI]"), ((k, ci(v, 1.0, 2)) for k, v in pr.items()))
+        lines += ["Paired on the same forests: ratio of distance per intervention, system A "
+                  "over system B (distance / (interventions + 1) per system, so that a "
+                  "resample without interventions stays finite), 95 % bootstrap CI over "
+                  "forests:", ""]
+        lines += table(("A / B", "mean [95 % CI]"),
+                       ((" / ".join(LABELS.get(x, x) for x in k.split("/")), ci(v, 1.0, 2))
+                        for k, v in pr.items()))
         lines.append("")
     order = sorted(s, key=lambda n: -s[n]["mean"])
     lines += ["Ordering by the estimate: " + " > ".join(LABELS.get(n, n) for n in order) + ".",
               ""]
     return lines
+
+
+def trigger_note(doc: dict[str, Any]) -> list[str]:
+    """What the trajectory-triggered systems respond to, when they were flown."""
+    from learn.forest.systems import TRIGGERED
+
+    s = doc["fig8"]["systems"]
+    flown = [n for n in TRIGGERED if n in s]
+    tr = doc["introspection"].get("trajectory") or {}
+    if not flown or "score" not in tr.get("svm", {}):
+        return []
+    depth = doc["introspection"]["fit"].get("thresholds", {})
+    dth = ", ".join(f"{k} {v:.3f}" for k, v in depth.items())
+    return [f"{', '.join(LABELS.get(n, n) for n in flown)}: the same response, policy, "
+            "trigger length, intervention rule and forests as the model-triggered version, "
+            "but the alarm is the per-frame fc7 SVM fitted to the trajectory label on the "
+            "training forests (the 'trajectory (fc7 SVM)' row above), its threshold "
+            f"{tr['svm']['score']['threshold']:.3f} the best F1 on the calibration forests "
+            f"(the model's own trigger: threshold {dth}, chosen by the same rule; file "
+            f"`{tr.get('trigger_file', '').rsplit('/', 1)[-1]}`). The rule was declared "
+            "before these flights were flown (docs/paper2.md).", ""]
 
 
 def bandits(doc: dict[str, Any]) -> list[str]:
