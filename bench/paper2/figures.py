@@ -57,6 +57,7 @@ def fig7_rows(doc: dict[str, Any]) -> list[tuple[str, float, float, float]]:
 
 def fig7(doc: dict[str, Any], path: Path) -> None:
     plt = _plt()
+    from matplotlib.colors import to_rgba
     fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.6), gridspec_kw={"width_ratios": [3, 1]})
     rows = fig7_rows(doc)
     for i, (n, m, lo, hi) in enumerate(rows):
@@ -82,8 +83,10 @@ def fig7(doc: dict[str, Any], path: Path) -> None:
              if n in fr]
     for i, n in enumerate(names):
         r = fr[n]
-        b.bar(i, 100 * r["mean"], 0.7, color="C3" if n == "learned_response" else "0.6",
-              edgecolor="0.3", hatch=".." if n.endswith("_trajectory") else None)
+        b.bar(i, 100 * r["mean"], 0.7, edgecolor="0.3",
+              color=to_rgba("C3" if n.startswith("learned_response") else "0.6",
+                            0.45 if n.endswith("_trajectory") else 1.0),
+              hatch=".." if n.endswith("_trajectory") else None)
         b.errorbar(i, 100 * r["mean"], yerr=[[100 * (r["mean"] - r["lo"])],
                                               [100 * (r["hi"] - r["mean"])]], color="k",
                    capsize=3, lw=1)
@@ -102,6 +105,7 @@ def fig7(doc: dict[str, Any], path: Path) -> None:
 
 def fig8(doc: dict[str, Any], path: Path) -> None:
     plt = _plt()
+    from matplotlib.colors import to_rgba
     s = doc["fig8"]["systems"]
     names = [n for n in FIG8_ORDER if n in s]
     fig, ax = plt.subplots(figsize=(8.5 if len(names) < 6 else 10.5, 4.8))
@@ -111,9 +115,10 @@ def fig8(doc: dict[str, Any], path: Path) -> None:
         finite = math.isfinite(r["hi"])
         top = max(top, r["hi"] if finite else r["mean"], r["mean"])
         # a trajectory-triggered system: its model-triggered version's colour, lighter
-        ax.bar(i, r["mean"], 0.7, color=FIG8_COLOURS[n.removesuffix("_trajectory")],
-               alpha=0.45 if n.endswith("_trajectory") else 1.0,
-               edgecolor="0.3", hatch="//" if r["lower_bound"] else None)
+        colour = to_rgba(FIG8_COLOURS[n.removesuffix("_trajectory")],
+                         0.45 if n.endswith("_trajectory") else 1.0)
+        ax.bar(i, r["mean"], 0.7, color=colour, edgecolor="0.3",
+               hatch="//" if r["lower_bound"] else None)
         lo = r["lo"] if math.isfinite(r["lo"]) else r["mean"]
         ax.errorbar(i, r["mean"], yerr=[[r["mean"] - lo], [r["hi"] - r["mean"] if finite
                                                            else 0.0]], color="k", capsize=3,
@@ -133,7 +138,8 @@ def fig8(doc: dict[str, Any], path: Path) -> None:
         if n in paper:  # filled: the paper's number; hollow: an upper bound from its ratios
             ax.plot(i, paper[n], "kd", ms=7, mfc="k" if n == "learned_response" else "none")
     ax.set_yscale("log")
-    ax.set_ylim(1, max(top, FIG8_LEARNED_M) * 2)
+    los = [s[n]["lo"] for n in names if math.isfinite(s[n]["lo"]) and s[n]["lo"] > 0]
+    ax.set_ylim(min([1.0, *(0.7 * lo for lo in los)]), max(top, FIG8_LEARNED_M) * 2)
     ax.set_xticks(range(len(names)), [LABELS.get(n, n) for n in names], rotation=20,
                   ha="right", fontsize=8)
     ax.set_ylabel("distance per intervention [m] (log)")
