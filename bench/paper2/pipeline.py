@@ -531,8 +531,8 @@ def fig8_summary(flights: list[dict[str, Any]], scale: Scale, seed: int = 0) -> 
                 "hi": float(np.quantile(boot, 0.975)), "n": int(m.sum())}
     # the learned response over every other system; each system with its own trigger over
     # the deliberative planner and over its model-triggered version
-    pairs = [("learned_response", name) for name in by
-             if name != "learned_response" and name not in TRIGGERED]
+    pairs = [("learned_response", name) for name in by if "learned_response" in by
+             and name != "learned_response" and name not in TRIGGERED]
     pairs += [(name, other) for name in by if name in TRIGGERED
               for other in ("deliberative", TRIGGERED[name][0]) if other in by]
     for num, name in pairs:
