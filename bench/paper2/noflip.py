@@ -14,9 +14,9 @@ new features (``svm_pair_noflip``: the SVM pair on them; ``svm_pair_noflip_side`
 left-right statistics of :mod:`learn.forest.side` beside them). The held-out failures are
 read only by ``eval``, after ``cv`` has been run and its choice written down.
 
-    python -m bench.paper2.noflip train --data-dir /work/data/paper2 --work-dir W
-    python -m bench.paper2.noflip cv    --data-dir /work/data/paper2 --work-dir W
-    python -m bench.paper2.noflip eval  --data-dir /work/data/paper2 --work-dir W
+    f2f bench paper2_noflip train --data-dir /work/data/paper2 --work-dir W
+    f2f bench paper2_noflip cv    --data-dir /work/data/paper2 --work-dir W
+    f2f bench paper2_noflip eval  --data-dir /work/data/paper2 --work-dir W
 
 ``--data-dir`` is only read (frames and failure chunks of ``--scale``); the net, the
 feature cache and the results go to ``--work-dir``. Also measured on the training failures
@@ -27,8 +27,6 @@ net's features move when the image is mirrored.
 
 from __future__ import annotations
 
-import argparse
-import json
 import logging
 import time
 from collections.abc import Callable
@@ -278,26 +276,20 @@ def evaluate(sets_tr: dict[str, tuple[FailureSet, FrameSet]],
                         "test": sorted(set(test.group.tolist()))}}
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("step", choices=("train", "cv", "eval"))
-    p.add_argument("--scale", default="medium")
-    p.add_argument("--data-dir", type=Path, required=True, help="read only")
-    p.add_argument("--work-dir", type=Path, required=True)
-    a = p.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    scale = get_scale(a.scale)
+def run(step: str, scale_name: str, data_dir: Path, work_dir: Path) -> dict[str, Any]:
+    """One step (``train``, ``cv`` or ``eval``; ``f2f bench paper2_noflip``): its summary,
+    also written to ``work_dir`` (``cv``, ``eval``)."""
+    scale = get_scale(scale_name)
     t0, c0 = time.perf_counter(), _cpu()
-    base, noflip = models(scale, a.data_dir, a.work_dir)
+    base, noflip = models(scale, data_dir, work_dir)
     out: dict[str, Any] = {"base_model": str(base), "noflip_model": str(noflip),
                            "noflip_sha256": D.sha_prefix(noflip)}
-    if a.step != "train":
-        tr, te = failure_paths(scale, a.data_dir, base)
-        sets_tr, checks = read_both(tr, base, noflip, a.work_dir)
+    if step != "train":
+        tr, te = failure_paths(scale, data_dir, base)
+        sets_tr, checks = read_both(tr, base, noflip, work_dir)
         out["checks_train"] = checks
-        sel_path = a.work_dir / "noflip_cv.json"
-        if a.step == "cv":
+        sel_path = work_dir / "noflip_cv.json"
+        if step == "cv":
             out["selection"] = select(sets_tr, scale.c_grid)
             out["side_auc"] = side_auc(sets_tr, scale.c_grid)
             out["train_chunks"] = [x.name for x in tr]
@@ -306,15 +298,10 @@ def main(argv: list[str] | None = None) -> int:
             if not sel_path.is_file():
                 raise DatasetError(f"{sel_path} is missing: run the cv step first")
             sel = D.read_json(sel_path)["selection"]
-            sets_te, checks_te = read_both(te, base, noflip, a.work_dir)
+            sets_te, checks_te = read_both(te, base, noflip, work_dir)
             out["checks_test"] = checks_te
             out["heldout"] = evaluate(sets_tr, sets_te, sel)
             out["test_chunks"] = [x.name for x in te]
-            D.write_json(a.work_dir / "noflip_eval.json", out, indent=1, default=float)
+            D.write_json(work_dir / "noflip_eval.json", out, indent=1, default=float)
     out["wall_s"], out["cpu_s"] = time.perf_counter() - t0, _cpu() - c0
-    print(json.dumps(out, indent=1, default=float))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    return out
