@@ -125,8 +125,8 @@ def throughput(condition_name: str, seed: int, seconds: float,
         sim_s=n * fl.frame_dt,
         wall_s=wall,
         cpu_s=cpu,
-        km_per_wall_hour=st.distance / 1000.0 / (wall / 3600.0),
-        km_per_cpu_hour=st.distance / 1000.0 / (cpu / 3600.0),
+        km_per_wall_hour=st.distance_flown / 1000.0 / (wall / 3600.0),
+        km_per_cpu_hour=st.distance_flown / 1000.0 / (cpu / 3600.0),
         realtime_factor=n * fl.frame_dt / wall,
         frame_ms=wall / n * 1e3,
         render_ms=st.render_ms,
@@ -144,7 +144,7 @@ def throughput(condition_name: str, seed: int, seconds: float,
         plan_cpu_ms=st.plan_cpu_ms,
         physics_cpu_ms=st.physics_cpu_ms,
         frames_per_cpu_s=n / cpu,
-        mean_speed=st.distance / (n * fl.frame_dt),  # [m/s] (the cone cap slows semidense)
+        mean_speed=st.distance_flown / (n * fl.frame_dt),  # [m/s] (the cone cap slows semidense)
         interventions=st.interventions,
     )
 

@@ -260,9 +260,10 @@ def fly(
     )
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     log.info(
-        "flew %.1f m, %d interventions, %d/%d maneuvers recovered, failure rate %s, "
-        "trajectory failure rate %s",
+        "flew %.1f m in the forest (%.1f m beyond its edge), %d interventions, %d/%d "
+        "maneuvers recovered, failure rate %s, trajectory failure rate %s",
         flight.stats.distance,
+        flight.stats.outside_distance,
         flight.stats.interventions,
         flight.stats.recovered,
         flight.stats.maneuvers,

@@ -107,10 +107,12 @@ def fly_many(
     total = dict(
         seeds=seeds,
         **run_fields(cfg, condition, policy),
-        distance=est.distance,
+        distance=est.distance,  # flown in the forest (FlightStats.distance)
+        outside_distance=sum(float(r.get("outside_distance", 0.0)) for r in runs),
         interventions=est.interventions,
         censored_runs=est.censored_runs,
-        estimator="sum(distance) / sum(interventions), runs without one censored",
+        estimator="sum(distance in the forest) / sum(interventions), runs without one "
+                  "censored",
         distance_between_interventions=est.mean,
         ci95_bootstrap_over_forests=list(est.ci_bootstrap),
         ci95_poisson=list(est.ci_poisson),

@@ -289,3 +289,50 @@ def _rate(name: str, frames: int = 40, skip: int = 16) -> float:
 def test_failure_rate_low_in_good_light_high_when_overexposed():
     assert _rate("good") <= 0.10
     assert _rate("gain") >= 0.60
+
+
+def test_goal_on_the_centre_line_ahead():
+    """The planner steers for a point flight.goal_lookahead ahead on y = 0, so a vehicle
+    off the centre line is pulled back (the first goal, the route's end + 50 m, pulled a
+    vehicle at the forest's edge back by ~1 deg and flights flew along the edge)."""
+    from sim.forest.flight import ForestFlight
+
+    cfg = SimConfig(forest=SMALL)
+    fl = ForestFlight(cfg, seed=3, distance=20.0)
+    try:
+        fl.place(np.array([5.0, 6.0, 1.5]), 0.0)
+        assert fl.plan_heading() == pytest.approx(math.atan2(-6.0, 30.0))
+        fl.cfg = dataclasses.replace(cfg, flight=dataclasses.replace(cfg.flight,
+                                                                     goal_lookahead=0.0))
+        assert fl.plan_heading() == pytest.approx(math.atan2(-6.0, 20.0 + 50.0 - 5.0))
+    finally:
+        fl.close()
+
+
+def test_distance_counts_only_inside_the_forest():
+    """Distance between interventions counts the metres flown inside the trees' band
+    (|y| <= width / 2 - edge_margin); beyond it the metres go to outside_distance."""
+    from sim.forest.flight import ForestFlight
+
+    cfg = SimConfig(forest=SMALL)
+    cfg = dataclasses.replace(
+        cfg, planner=dataclasses.replace(cfg.planner, depth_source="true"),
+        failure=dataclasses.replace(cfg.failure, depth_label=False, band_quality=False,
+                                    trajectory_label=False))
+    fl = ForestFlight(cfg, seed=3, distance=20.0)
+    try:
+        fl.place(np.array([2.0, SMALL.width / 2.0 + 1.0, 1.5]), 0.0)  # beside the trees
+        for _ in range(40):
+            fl.step(None, record=False)
+        st = fl.stats
+        assert st.distance == 0.0 and st.outside_distance > 0.2
+        assert st.distance_flown == st.outside_distance
+        out = st.outside_distance
+        fl.place(np.array([2.0, 0.0, 1.5]), 0.0)
+        for _ in range(40):
+            fl.step(None, record=False)
+        assert st.distance > 0.2 and st.outside_distance == out
+        assert st.distance_flown == pytest.approx(st.distance + st.outside_distance)
+        assert fl.stats.as_dict()["distance"] == st.distance
+    finally:
+        fl.close()

@@ -83,7 +83,9 @@ def make_policy(spec: str) -> Any:
 def distance_line(tot: dict[str, Any]) -> str:
     """The one-line result of ``--seeds``; with no intervention the mean is infinite and
     the exact interval's lower bound says what was measured (``sim.forest.metrics``)."""
-    head = f"{len(tot['seeds'])} forests, {tot['distance']:.0f} m, "
+    head = f"{len(tot['seeds'])} forests, {tot['distance']:.0f} m in the forest"
+    out = float(tot.get("outside_distance", 0.0))
+    head += f" ({out:.0f} m beyond its edge, not counted), " if out else ", "
     if not tot["interventions"]:
         return (head + "no intervention: more than "
                 f"{tot['ci95_poisson'][0]:.0f} m between interventions (95% lower bound)")

@@ -259,12 +259,17 @@ class MapConfig(Checked):
     cone_range: float = 3.5  # to this far [m]
     cone_speed: float = 0.3  # flying into it: at least this fraction of the flight speed
     window: float = 10.0  # half size of the planner's window [m]
+    # How far the map reaches beyond the trees' band |y| <= forest.width / 2 [m]. Beyond
+    # the map counts as occupied, so this is the flight area's fence: the first versions had
+    # 2 m, a free strip beside the last trees that flights drifted into and followed
+    # (docs/forest.md, "Inside the forest").
+    beyond_edge: float = 0.0
 
     RANGES: ClassVar[dict[str, Range]] = {
         "resolution": positive("m"), "stride": at_least(1), "hit": positive(),
         "free": positive(), "clamp": positive(), "max_free_range": positive("m"),
         "cone_deg": between(0, 60, "deg"), "cone_range": at_least(0, "m"),
-        "window": positive("m"),
+        "window": positive("m"), "beyond_edge": at_least(0, "m"),
     }
 
 
@@ -316,10 +321,20 @@ class FlightConfig(Checked):
     yaw_weave_deg: float = 0.0  # camera yaw weave amplitude (fast_yaw condition) [deg]
     yaw_weave_period: float = 1.5  # [s]
     warmup_frames: int = 16  # frames flown before failures may trigger (speed ramp)
+    # The goal the planner steers for: a point this far ahead of the vehicle on the forest's
+    # centre line y = 0 [m]. 0: the first versions' goal, (route + 50 m, 0), which pulls a
+    # vehicle at the forest's edge back by ~1 deg, so flights drifted out of the trees
+    # (|y| > width / 2) and flew along the edge (docs/forest.md, "Inside the forest").
+    goal_lookahead: float = 30.0
+    # Distance counts as flown *in the forest* (what distance between interventions uses)
+    # only while the body centre is at least this far inside the trees' band,
+    # |y| <= forest.width / 2 - edge_margin [m]; the rest is logged as outside_distance.
+    edge_margin: float = 1.0
 
     RANGES: ClassVar[dict[str, Range]] = {
         "speed": positive("m/s"), "altitude": positive("m"), "trigger_frames": at_least(1),
-        "yaw_weave_period": positive("s"),
+        "yaw_weave_period": positive("s"), "goal_lookahead": at_least(0.0, "m"),
+        "edge_margin": at_least(0.0, "m"),
     }
 
 

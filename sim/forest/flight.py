@@ -151,9 +151,11 @@ class ForestFlight:
         self.log: list[FrameRecord] = []
         self.on_frame: Callable[[Observation, FrameRecord], None] | None = None
         self.reference = ReferencePath(np.zeros(3), 0.0)
-        half = fcfg.width / 2.0 + 2.0
+        half = fcfg.width / 2.0 + cfg.map.beyond_edge  # beyond it: occupied (the fence)
         # (x range, y range) [m] of the obstacle maps: the whole forest and a margin
         self.map_extent = ((-5.0, fcfg.length + 10.0), (-half, half))
+        # |y| up to which a frame's distance counts as flown in the forest [m]
+        self.inside_y = fcfg.width / 2.0 - cfg.flight.edge_margin
         self.nav = Navigator(cfg, self.camera.K, (cfg.camera.height, cfg.camera.width),
                              *self.map_extent, truth_map=cfg.failure.trajectory_label)
         self.tip_radius = S.rotor_tip_radius(self.model)
@@ -325,7 +327,10 @@ class ForestFlight:
         p = self.pos()
         if np.linalg.norm(self.ref_pos[:2] - p[:2]) > 1.0:  # knocked off: re-anchor
             self.ref_pos = p.copy()
-        goal = np.array([self.route + 50.0, 0.0])
+        ahead = self.cfg.flight.goal_lookahead
+        # a point ``ahead`` on the centre line (0: the route's end + 50 m, the first goal)
+        goal = (np.array([self.ref_pos[0] + ahead, 0.0]) if ahead > 0
+                else np.array([self.route + 50.0, 0.0]))
         return math.atan2(goal[1] - self.ref_pos[1], goal[0] - self.ref_pos[0])
 
     def fly_frame(self, obs: Observation) -> tuple[int, float]:
@@ -354,7 +359,13 @@ class ForestFlight:
             self.quad.step(self.data, self._fly_reference())
         self.stats.physics_ms += (time.perf_counter() - t1) * 1e3
         self.stats.physics_cpu_ms += (time.process_time() - c1) * 1e3
-        self.stats.distance += float(np.linalg.norm(self.pos()[:2] - p[:2]))
+        q = self.pos()
+        step = float(np.linalg.norm(q[:2] - p[:2]))
+        self.stats.distance_flown += step
+        if abs(float(q[1])) <= self.inside_y:
+            self.stats.distance += step
+        else:
+            self.stats.outside_distance += step
         self.frame += 1
         return plan.choice, float(plan.p_collision[plan.choice])
 

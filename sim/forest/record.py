@@ -54,7 +54,11 @@ class FlightStats:
     frames: int = 0
     flight_frames: int = 0
     failed_frames: int = 0
-    distance: float = 0.0  # flown in flight mode [m]
+    # flown in flight mode inside the forest (flight.edge_margin inside the trees' band),
+    # what distance between interventions counts [m]
+    distance: float = 0.0
+    outside_distance: float = 0.0  # flown in flight mode beyond that band [m]
+    distance_flown: float = 0.0  # both (throughput: km per hour) [m]
     maneuvers: int = 0
     recovered: int = 0
     interventions: int = 0
