@@ -300,6 +300,7 @@ def test_goal_on_the_centre_line_ahead():
     cfg = SimConfig(forest=SMALL)
     fl = ForestFlight(cfg, seed=3, distance=20.0)
     try:
+        assert fl.map_extent[1] == (-SMALL.width / 2.0, SMALL.width / 2.0)  # the fence
         fl.place(np.array([5.0, 6.0, 1.5]), 0.0)
         assert fl.plan_heading() == pytest.approx(math.atan2(-6.0, 30.0))
         fl.cfg = dataclasses.replace(cfg, flight=dataclasses.replace(cfg.flight,
@@ -318,10 +319,12 @@ def test_distance_counts_only_inside_the_forest():
     cfg = dataclasses.replace(
         cfg, planner=dataclasses.replace(cfg.planner, depth_source="true"),
         failure=dataclasses.replace(cfg.failure, depth_label=False, band_quality=False,
-                                    trajectory_label=False))
+                                    trajectory_label=False),
+        flight=dataclasses.replace(cfg.flight, edge_margin=2.0))
     fl = ForestFlight(cfg, seed=3, distance=20.0)
     try:
-        fl.place(np.array([2.0, SMALL.width / 2.0 + 1.0, 1.5]), 0.0)  # beside the trees
+        # in the outermost 2 m of the trees' band (the map, and so the fence, ends at it)
+        fl.place(np.array([2.0, SMALL.width / 2.0 - 0.6, 1.5]), 0.0)
         for _ in range(40):
             fl.step(None, record=False)
         st = fl.stats

@@ -177,7 +177,10 @@ def test_fly_seeds_reports_a_lower_bound_when_no_intervention_happened():
     none = distance_line(tot([100.0, 200.0], [0, 0]))
     assert "inf" not in none and "no intervention: more than 81 m" in none  # 600 / chi2(2)
     some = distance_line(tot([100.0, 200.0], [1, 2]))
-    assert some.startswith("2 forests, 300 m, 3 interventions: 100 m between")
+    assert some.startswith("2 forests, 300 m in the forest, 3 interventions: 100 m between")
+    edge = distance_line({**tot([100.0, 200.0], [1, 2]), "outside_distance": 42.0})
+    assert edge.startswith("2 forests, 300 m in the forest (42 m beyond its edge, not "
+                           "counted), 3 interventions")
 
 
 def test_fly_many_same_logs_serial_pool_and_ray(tmp_path):
