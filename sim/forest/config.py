@@ -34,7 +34,11 @@ class ForestConfig(Checked):
     """A procedural forest patch; the route runs along +x from x=0 to x=length."""
 
     length: float = 120.0  # route length the trees cover [m]
-    width: float = 24.0  # patch width, centred on y=0 [m]
+    # patch width, centred on y = 0 [m]. 48 since 2026-12-24 (24 before): with the goal on
+    # the centre line flights wander up to ~10 m off it in 500 m, and a vehicle boxed in
+    # against the map's edge (the fence) has to turn back, which an unbounded forest never
+    # asks (docs/forest.md, "Inside the forest")
+    width: float = 48.0
     density: float = 2.0 / 16.0  # trees per m^2 (the paper: ~2 trees per 4 m x 4 m)
     min_spacing: float = 1.6  # Poisson-disc minimum trunk distance [m]
     trunk_radius: tuple[float, float] = (0.10, 0.25)  # =U(lo, hi) [m]
