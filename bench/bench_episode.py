@@ -14,13 +14,14 @@ too: wall times on a shared machine are only comparable at similar load.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import os
 import time
 
 import numpy as np
 from tqdm import tqdm
+
+from f2f import jsonio
 
 log = logging.getLogger(__name__)
 
@@ -97,5 +98,5 @@ def main(args: argparse.Namespace) -> int:
         print(f"{k:<{width}}  {v:10.3f}")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump(res, f, indent=2)
+            jsonio.dump(res, f, indent=2)
     return 0

@@ -20,12 +20,12 @@ and prints the Markdown table of docs/forest.md.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from typing import Any
 
 import numpy as np
 
+from f2f import jsonio
 from f2f.errors import InvalidParameterError
 from f2f.paths import output_file
 from sim.forest.constants import DEPTH_SOURCES
@@ -400,7 +400,7 @@ def _write_json(path: str, figures: object) -> None:
     """``--json``: also write the figures to ``path`` (nothing when it is empty)."""
     if path:
         with open(path, "w") as fh:
-            json.dump(figures, fh, indent=1)
+            jsonio.dump(figures, fh, indent=1)
 
 
 def main(args: argparse.Namespace) -> int:

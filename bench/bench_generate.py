@@ -16,7 +16,6 @@ each filter and reports ratio and compress/decompress time per image.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import tempfile
@@ -30,6 +29,7 @@ from datagen import layout as L
 from datagen.jobs import run_job
 from datagen.sample import make_spec
 from datagen.writer import COMPRESSIONS, filter_kwargs
+from f2f import jsonio
 
 REPEATS = 3
 
@@ -93,7 +93,7 @@ def main(args: argparse.Namespace) -> int:
             print(f"{r['filter']:<6} {r['ratio']:>6.2f} {r['kB_per_image']:>8.1f} "
                   f"{r['write_ms_per_image']:>13.2f} {r['read_ms_per_image']:>12.2f}")
         if args.json:
-            args.json.write_text(json.dumps(table, indent=2))
+            args.json.write_text(jsonio.dumps(table, indent=2))
         return 0
     spec = make_spec(scene="panda", preset=args.preset, n=args.n, seed=args.seed,
                      overrides=tuple(args.overrides), compression=args.compression)
@@ -118,5 +118,5 @@ def main(args: argparse.Namespace) -> int:
     for k, v in figures.items():
         print(f"{k:<28} {v:.4g}" if isinstance(v, float) else f"{k:<28} {v}")
     if args.json:
-        args.json.write_text(json.dumps(figures, indent=2))
+        args.json.write_text(jsonio.dumps(figures, indent=2))
     return 0

@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
-import json
 import logging
 import math
 import sys
@@ -39,6 +38,8 @@ from typing import Any
 
 import cv2
 import numpy as np
+
+from f2f import jsonio
 
 log = logging.getLogger(__name__)
 
@@ -246,7 +247,7 @@ def main(args: argparse.Namespace) -> int:
     print(f"{len(rows) - len(bad)} of {len(rows)} within tolerance")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps([{**r.__dict__, "diff_db": r.diff_db,
+        args.json.write_text(jsonio.dumps([{**r.__dict__, "diff_db": r.diff_db,
                                           "tolerance_db": r.tolerance_db, "ok": r.ok}
                                          for r in rows], indent=1))
     return 0 if not bad else 1

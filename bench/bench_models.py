@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import json
 import logging
 import os
 import time
@@ -33,6 +32,7 @@ from typing import Any
 
 import torch
 
+from f2f import jsonio
 from f2f.errors import InvalidParameterError
 from learn.inference import APPLIED, FORMS, inference_form
 from learn.models import build_model, example_inputs
@@ -168,5 +168,5 @@ def main(args: argparse.Namespace) -> int:
     print(format_rows(summary))
     if args.json:
         with open(args.json, "w") as f:
-            json.dump(summary, f, indent=2)
+            jsonio.dump(summary, f, indent=2)
     return 0

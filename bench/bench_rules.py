@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from f2f import jsonio
+
 RULE_ORDER = ("severity", "blob_count", "pick_place_px", "missing", "empty_plan", "oracle",
               "fitted_oracle")
 FITTED_LABEL = "geometric oracle (fitted on calibration seeds)"
@@ -260,6 +262,6 @@ def main(args: argparse.Namespace) -> int:
                    fitted_file=args.fitted_oracle_file)
     print(format_results(res))
     if args.json:
-        Path(args.json).write_text(json.dumps(res, indent=2, sort_keys=True))
+        Path(args.json).write_text(jsonio.dumps(res, indent=2, sort_keys=True))
         print(f"json: {args.json}")
     return 0

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 import cv2
 import numpy as np
 
+from f2f import jsonio
 from sim.config import to_dict
 from sim.forest.config import SimConfig
 from sim.forest.record import rate_text
@@ -258,7 +259,7 @@ def fly(
         intervention_log=flight.intervention_log,
         safety_distance_from_centre=flight.safety_distance,
     )
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    (out / "summary.json").write_text(jsonio.dumps(summary, indent=1))
     log.info(
         "flew %.1f m in the forest (%.1f m beyond its edge), %d interventions, %d/%d "
         "maneuvers recovered, failure rate %s, trajectory failure rate %s",

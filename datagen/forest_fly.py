@@ -21,6 +21,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
+from f2f import jsonio
 from sim.forest.config import SimConfig
 
 TIMING_COLUMNS = ("render_ms", "perception_ms")
@@ -118,5 +119,5 @@ def fly_many(
         ci95_poisson=list(est.ci_poisson),
         runs=runs,
     )
-    (out / "summary.json").write_text(json.dumps(total, indent=1))
+    (out / "summary.json").write_text(jsonio.dumps(total, indent=1))
     return total

@@ -13,12 +13,14 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import math
 import statistics
 import textwrap
 import time
 from pathlib import Path
 from typing import Any, ClassVar, Literal
 
+from f2f import jsonio
 from f2f.errors import InvalidParameterError
 from learn.dataset import ConcatF2F, DataConfig, F2FDataset
 from learn.train import TrainConfig, train
@@ -59,7 +61,7 @@ def summarize(results: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, fl
             rs = [r for r in results if r["dataset"] == ds and r["model"] == m]
             s: dict[str, float] = {"n": len(rs)}
             for k in ("precision", "recall", "f1", "roc_auc", "pr_auc"):
-                v = [float(r[k]) for r in rs]
+                v = [math.nan if r[k] is None else float(r[k]) for r in rs]  # None: JSON null
                 s[f"{k}_mean"] = statistics.fmean(v)
                 s[f"{k}_std"] = statistics.stdev(v) if len(v) > 1 else 0.0
             if all("by_outcome" in r for r in rs):  # runs of older versions lack it
@@ -158,7 +160,7 @@ def merge(dirs: list[str], out: Path, plot: Path | None = None) -> str:
     protocol = f"{protocols.pop()}, seeds {seeds}"
     out.mkdir(parents=True, exist_ok=True)
     summary = summarize(runs)
-    (out / "summary.json").write_text(json.dumps({"protocol": protocol, "summary": summary,
+    (out / "summary.json").write_text(jsonio.dumps({"protocol": protocol, "summary": summary,
                                                   "runs": runs}, indent=2, default=str))
     md = to_markdown(summary, protocol)
     (out / "summary.md").write_text(md + "\n")
@@ -235,7 +237,7 @@ def run(cfg: ProtocolConfig, data_paths: list[str], out: Path, plot: Path | None
                 log.info("%s %s seed %d: F1 %.4f (%.0f s)", name, model, seed, r["f1"],
                          r["seconds"])
                 summary = summarize(results)
-                summary_path.write_text(json.dumps({"protocol": protocol, "summary": summary,
+                summary_path.write_text(jsonio.dumps({"protocol": protocol, "summary": summary,
                                                     "runs": results}, indent=2, default=str))
                 (out / "summary.md").write_text(to_markdown(summary, protocol) + "\n")
     for d in opened.values():

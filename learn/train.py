@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import json
 import logging
 import os
 import time
@@ -44,6 +43,7 @@ from torch.utils.data import DataLoader, Subset
 from tqdm import tqdm
 
 from datagen import splits
+from f2f import jsonio
 from f2f.errors import InvalidParameterError
 from learn import constants as C
 from learn.checkpoint import save_checkpoint
@@ -327,7 +327,7 @@ def train(cfg: TrainConfig, data_path: str | os.PathLike[str], out: str | os.Pat
                   epochs=cfg.epochs, height=cfg.data.height, width=cfg.data.width,
                   n_train=len(split["train"]), n_val=len(split["val"]),
                   n_test=len(split["test"]), config=cfg_dict)
-    (out / "test_metrics.json").write_text(json.dumps(result, indent=2))
+    (out / "test_metrics.json").write_text(jsonio.dumps(result, indent=2))
     if dataset is None:
         ds.close()
     return result

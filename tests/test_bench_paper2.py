@@ -451,6 +451,38 @@ def test_report_and_figures_from_the_analysis(tmp_path: Path) -> None:
     assert "all four systems on the same held-out forests with CIs: holds" in text
 
 
+
+def test_results_json_is_strict_json_and_renders_again(tmp_path: Path) -> None:
+    """A condition without labelled frames (NaN failure rate), no detected onset (NaN median
+    lead) and a Fig. 8 interval open upwards (inf) are written as null, which strict parsers
+    read; the report and the figures render again from that file (``render``)."""
+    import json
+
+    from bench.paper2 import pipeline, report
+
+    doc = _synthetic_doc(tmp_path)
+    ev = doc["introspection"]["eval"]["depth"]
+    ev["per_condition"]["dark"] = {"n": 0, "failure_rate": math.nan, "precision": 0.0,
+                                   "recall": 0.0, "roc_auc": math.nan}
+    ev["lead"].update(median_frames=math.nan, median_s=math.nan)
+    assert math.isinf(doc["fig8"]["systems"]["learned_response"]["hi"])
+    first = report.render(doc)
+    D.write_json(tmp_path / "results.json", doc, indent=1, default=float)
+
+    def refuse(name: str) -> Any:
+        raise ValueError(f"not JSON: {name}")
+
+    saved = json.loads((tmp_path / "results.json").read_text(), parse_constant=refuse)
+    assert saved["introspection"]["eval"]["depth"]["per_condition"]["dark"][
+        "failure_rate"] is None
+    assert saved["fig8"]["systems"]["learned_response"]["hi"] is None
+    again = pipeline.render(tmp_path)
+    assert again["introspection"]["eval"]["depth"]["lead"]["median_frames"] is None
+    text = (tmp_path / "report.md").read_text()
+    assert text == first  # the same report from the document and from its file
+    assert "| depth | dark | 0 | - % |" in text and "| - (-) |" in text
+    assert (tmp_path / "fig8.png").stat().st_size > 10_000
+
 def test_trigger_systems_add_rows_and_leave_the_four_untouched(tmp_path: Path) -> None:
     from bench.paper2 import figures, report
     from bench.paper2.pipeline import fig8_summary

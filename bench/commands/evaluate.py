@@ -21,11 +21,11 @@ of one batch of 64 over 100 batches, on CPU and on CUDA when present
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import torch
 
+from f2f import jsonio
 from f2f.errors import InvalidParameterError
 from f2f.paths import input_file, output_file
 from learn.checkpoint import load_checkpoint
@@ -77,7 +77,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"  inference {dev:<9} {t['mean_ms']:.2f} ms per batch of 64 "
               f"(mean of {t['n_batches']}, median {t['median_ms']:.2f})")
     path = Path(args.json) if args.json else Path(args.checkpoint) / "eval.json"
-    path.write_text(json.dumps(result, indent=2))
-    print(json.dumps({k: result[k] for k in ("precision", "recall", "f1", "roc_auc", "pr_auc",
+    path.write_text(jsonio.dumps(result, indent=2))
+    print(jsonio.dumps({k: result[k] for k in ("precision", "recall", "f1", "roc_auc", "pr_auc",
                                              "confusion_matrix")}))
     return 0

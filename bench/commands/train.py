@@ -32,6 +32,7 @@ import argparse
 import json
 from typing import Any
 
+from f2f import jsonio
 from f2f.paths import input_file, output_dir
 from learn.dataset import DataConfig, joined_path
 from learn.metrics import format_table
@@ -107,6 +108,6 @@ def main(args: argparse.Namespace) -> int:
     result = train(cfg, data, args.out, progress=not args.no_progress)
     print(format_table(result, f"{cfg.model} on {data}: test split "
                                f"(epoch {result['selected_epoch']} selected on validation)"))
-    print(json.dumps({k: result[k] for k in ("precision", "recall", "f1", "roc_auc", "pr_auc",
+    print(jsonio.dumps({k: result[k] for k in ("precision", "recall", "f1", "roc_auc", "pr_auc",
                                              "confusion_matrix")}))
     return 0

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import os
 import platform
 import resource
@@ -29,6 +30,7 @@ from bench.paper1.references import STRATIFIED, fit_and_shift, rule_scores, stra
 from bench.paper1.runner import load_predictions, plan, run_all, run_dir
 from bench.paper1.scales import Scale
 from datagen.provenance import git_commit
+from f2f import jsonio
 from learn.dataset import kfold_split, open_dataset
 from learn.stats import bootstrap, percentile_ci
 
@@ -117,7 +119,7 @@ def aead_summary(runs: Path, dataset: str, scale: Scale, n_resamples: int) -> di
         keep = np.unique(np.linspace(0, len(fpr) - 1, min(len(fpr), 200)).astype(int))
         pred = s > thr
         curves.append({"fold": fold, "fpr": fpr[keep].tolist(), "tpr": tpr[keep].tolist(),
-                       "roc_auc": float(res["roc_auc"]),
+                       "roc_auc": math.nan if res["roc_auc"] is None else float(res["roc_auc"]),
                        "point_fpr": float(pred[y == 0].mean()) if (y == 0).any() else 0.0,
                        "point_tpr": float(pred[y == 1].mean()) if (y == 1).any() else 0.0})
         ys.append(y)
@@ -244,13 +246,13 @@ def run(scale: Scale, out: Path, *, device: str = "cpu", data_dir: Path | None =
     stage("report")  # figures and report.md: after the header, so in results.json only
     doc["header"]["wall_s"], doc["header"]["cpu_s"] = (time.perf_counter() - t0,
                                                        _cpu_seconds() - c0)
-    (out / "results.json").write_text(json.dumps(doc, indent=1, default=float))
+    (out / "results.json").write_text(jsonio.dumps(doc, indent=1, default=float))
     return doc
 
 
 def write(doc: dict[str, Any], out: Path) -> None:
     """results.json, the figures and report.md from the results document."""
-    (out / "results.json").write_text(json.dumps(doc, indent=1, default=float))
+    (out / "results.json").write_text(jsonio.dumps(doc, indent=1, default=float))
     from bench.table1 import plot as table1_plot
     from bench.table1 import table
 

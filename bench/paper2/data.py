@@ -32,6 +32,7 @@ from bench.paper2.scales import (
 )
 from datagen.forest_jobs import ForestJobSpec, file_sha256, json_key, make_forest_spec
 from datagen.jobs import run_job
+from f2f import jsonio
 from learn.forest.introspection import IntrospectionConfig, TrainConfig
 
 log = logging.getLogger(__name__)
@@ -58,7 +59,7 @@ def write_json(path: Path, obj: Any, **dumps: Any) -> None:
     """``obj`` as JSON in ``path``, written whole or not at all (a killed run leaves no
     half-written cache behind)."""
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(obj, **dumps))
+    tmp.write_text(jsonio.dumps(obj, **dumps))
     os.replace(tmp, path)
 
 

@@ -103,6 +103,12 @@ def fig7(doc: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
+def _finite(x: float | None) -> bool:
+    """A finite number (``results.json`` holds null for NaN and infinity: an interval open
+    upwards, read back by ``--render``)."""
+    return x is not None and math.isfinite(x)
+
+
 def fig8(doc: dict[str, Any], path: Path) -> None:
     plt = _plt()
     from matplotlib.colors import to_rgba
@@ -112,14 +118,14 @@ def fig8(doc: dict[str, Any], path: Path) -> None:
     top = 1.0
     for i, n in enumerate(names):
         r = s[n]
-        finite = math.isfinite(r["hi"])
+        finite = _finite(r["hi"])
         top = max(top, r["hi"] if finite else r["mean"], r["mean"])
         # a trajectory-triggered system: its model-triggered version's colour, lighter
         colour = to_rgba(FIG8_COLOURS[n.removesuffix("_trajectory")],
                          0.45 if n.endswith("_trajectory") else 1.0)
         ax.bar(i, r["mean"], 0.7, color=colour, edgecolor="0.3",
                hatch="//" if r["lower_bound"] else None)
-        lo = r["lo"] if math.isfinite(r["lo"]) else r["mean"]
+        lo = r["lo"] if _finite(r["lo"]) else r["mean"]
         ax.errorbar(i, r["mean"], yerr=[[r["mean"] - lo], [r["hi"] - r["mean"] if finite
                                                            else 0.0]], color="k", capsize=3,
                     lw=1)
@@ -138,7 +144,7 @@ def fig8(doc: dict[str, Any], path: Path) -> None:
         if n in paper:  # filled: the paper's number; hollow: an upper bound from its ratios
             ax.plot(i, paper[n], "kd", ms=7, mfc="k" if n == "learned_response" else "none")
     ax.set_yscale("log")
-    los = [s[n]["lo"] for n in names if math.isfinite(s[n]["lo"]) and s[n]["lo"] > 0]
+    los = [s[n]["lo"] for n in names if _finite(s[n]["lo"]) and s[n]["lo"] > 0]
     ax.set_ylim(min([1.0, *(0.7 * lo for lo in los)]), max(top, FIG8_LEARNED_M) * 2)
     ax.set_xticks(range(len(names)), [LABELS.get(n, n) for n in names], rotation=20,
                   ha="right", fontsize=8)

@@ -26,9 +26,15 @@ def pct(x: float | None) -> str:
     return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.1f}"
 
 
+def num(x: float | None, spec: str) -> str:
+    """``x`` formatted by ``spec``; "-" where it is not measured (None: NaN or infinity in
+    ``results.json``, which writes them as null; or NaN)."""
+    return "-" if x is None or math.isnan(x) else f"{x:{spec}}"
+
+
 def ci(m: dict[str, Any], scale: float = 100.0, digits: int = 1) -> str:
-    def f(v: float) -> str:
-        return "inf" if not math.isfinite(v) else f"{scale * v:.{digits}f}"
+    def f(v: float | None) -> str:  # None: results.json's null for an unbounded end
+        return "inf" if v is None or not math.isfinite(v) else f"{scale * v:.{digits}f}"
 
     return f"{f(m['mean'])} [{f(m['lo'])}, {f(m['hi'])}]"
 
@@ -68,7 +74,7 @@ def header(doc: dict[str, Any]) -> list[str]:
 
 def auc_ci(r: dict[str, Any]) -> str:
     ci = r.get("roc_auc_ci")
-    return f" [{ci['lo']:.3f}, {ci['hi']:.3f}]" if ci else ""
+    return f" [{num(ci['lo'], '.3f')}, {num(ci['hi'], '.3f')}]" if ci else ""
 
 
 def label_rows(intro: dict[str, Any]) -> dict[str, Any]:
@@ -125,9 +131,9 @@ def introspection(doc: dict[str, Any]) -> list[str]:
          "PR-AUC", "threshold", "onsets", "detected", "fired before onset",
          "median lead [frames (s)]"),
         ((name, o["n"], f"{pct(o['n_positive'] / max(o['n'], 1))} %", pct(o["precision"]),
-          pct(o["recall"]), f"{o['roc_auc']:.3f}" + auc_ci(r), f"{o['pr_auc']:.3f}",
+          pct(o["recall"]), num(o["roc_auc"], ".3f") + auc_ci(r), num(o["pr_auc"], ".3f"),
           f"{o['threshold']:.3f}", ld["onsets"], ld["detected"], ld["before_onset"],
-          f"{ld['median_frames']:.1f} ({ld['median_s']:.2f})")
+          f"{num(ld['median_frames'], '.1f')} ({num(ld['median_s'], '.2f')})")
          for name, r, o, ld in ((n, r, r["overall"], r["lead"]) for n, r in ev.items())))
     lines += ["", "ROC-AUC intervals: percentile bootstrap over held-out forests (1,000 "
               "resamples); the median lead counts detected onsets only, and an alarm that is on "
@@ -367,11 +373,12 @@ def checks(doc: dict[str, Any]) -> list[str]:
              f"{ci(p['learned-oracle'])} points).",
              "- Introspection ROC-AUC >= 0.85 on held-out forests for the trajectory label: "
              + ("not measured in this run (depth label ROC-AUC "
-                f"{ev[next(iter(ev))]['overall']['roc_auc']:.3f}, median lead "
-                f"{ev[next(iter(ev))]['lead']['median_frames']:.1f} frames)" if traj is None
-                else f"{mark(traj[1]['overall']['roc_auc'] >= 0.85)} (row "
-                f"'{traj[0]}': ROC-AUC {traj[1]['overall']['roc_auc']:.3f}{auc_ci(traj[1])}, "
-                f"median lead {traj[1]['lead']['median_frames']:.1f} frames)") + ".",
+                f"{num(ev[next(iter(ev))]['overall']['roc_auc'], '.3f')}, median lead "
+                f"{num(ev[next(iter(ev))]['lead']['median_frames'], '.1f')} frames)"
+                if traj is None
+                else f"{mark((traj[1]['overall']['roc_auc'] or 0.0) >= 0.85)} (row '{traj[0]}': "
+                f"ROC-AUC {num(traj[1]['overall']['roc_auc'], '.3f')}{auc_ci(traj[1])}, "
+                f"median lead {num(traj[1]['lead']['median_frames'], '.1f')} frames)") + ".",
              f"- Fig. 8 has all four systems on the same held-out forests with CIs: "
              f"{mark(four and same)}.", ""]
     return lines
