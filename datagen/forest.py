@@ -19,6 +19,7 @@ from __future__ import annotations
 import csv
 import json
 import logging
+import math
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -60,7 +61,7 @@ def frame_row(rec: FrameRecord) -> dict[str, Any]:
     """
     lab = rec.label
     q = rec.quality
-    labelled = lab.coverage == lab.coverage  # nan: the depth-quality label was off
+    labelled = not math.isnan(lab.coverage)  # nan: the depth-quality label was off
     return dict(
         frame=rec.frame,
         t=round(rec.t, 4),
@@ -90,7 +91,7 @@ def frame_row(rec: FrameRecord) -> dict[str, Any]:
 
 def _r4(x: float | None) -> float | str:
     """4 decimals; empty for None or nan."""
-    return "" if x is None or x != x else round(x, 4)
+    return "" if x is None or math.isnan(x) else round(x, 4)
 
 
 def run_fields(cfg: SimConfig, condition: str, policy: str, route: float | None = None

@@ -176,6 +176,10 @@ def test_frame_row_rounds_and_leaves_cells_empty_where_a_field_does_not_apply() 
     flown = frame_row(rec._replace(label=lab._replace(rel_error=0.061234, n_points=40),
                                    mode="fly", p_collision=0.123456, primitive=3))
     assert flown["rel_error"] == 0.0612 and flown["p_collision"] == 0.1235
+    # the depth-quality label off (coverage NaN): its cells are empty, not False / nan
+    off = frame_row(rec._replace(label=lab._replace(coverage=float("nan"))))
+    assert off["raw_failed"] == "" and off["coverage"] == ""
+    assert row["coverage"] == 0.1235 and row["band_coverage"] == ""
 
 
 def test_recorded_flight_row_matches_its_columns() -> None:

@@ -23,7 +23,7 @@ from sim.forest.perception import DepthEstimate
 class FailureLabel(NamedTuple):
     failed: bool
     rel_error: float  # median relative depth error (nan with no points)
-    coverage: float  # 0..1
+    coverage: float  # 0..1 (nan: not measured, the depth-quality label was off)
     n_points: int
     reason: str  # "", "error", "coverage", "points" (first reason that applies)
 
