@@ -50,6 +50,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-generate", action="store_true",
                         help="generate no datasets (recorded flights, failures): use the "
                         "complete files in --data-dir (models and flights are still made)")
+    parser.add_argument("--refly-stale", action="store_true",
+                        help="fly again the cached Fig. 8 flights flown under another (or an "
+                        "unrecorded) forest simulator than this checkout's, instead of "
+                        "reusing them (the report counts them either way)")
     parser.add_argument("--no-progress", action="store_true")
 
 
@@ -66,7 +70,8 @@ def main(args: argparse.Namespace) -> int:
                if len(sys.argv) > 2 and sys.argv[1:3] == ["bench", "paper2"] else
                f"f2f bench paper2 --scale {args.scale} --out {args.out}")
     doc = run(scale, args.out, data_dir=args.data_dir, workers=args.workers,
-              progress=not args.no_progress, command=command, generate=not args.no_generate)
+              progress=not args.no_progress, command=command, generate=not args.no_generate,
+              refly_stale=args.refly_stale)
     h = doc["header"]
     print(f"report: {args.out / 'report.md'} ({h['wall_s'] / 60:.1f} min wall, "
           f"{h['cpu_s'] / 60:.1f} min CPU)")

@@ -3,6 +3,7 @@ commit, the scene's MJCF and the whole configuration (the HDF5 file attributes).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import subprocess
 from datetime import datetime, timezone
@@ -40,6 +41,25 @@ def package_versions() -> dict[str, str]:
             pass
     out["hdf5"] = h5py.version.hdf5_version
     return out
+
+
+# the source files a digest reads: code, models, meshes, textures
+SOURCE_SUFFIXES = (".py", ".xml", ".png", ".obj", ".stl", ".json")
+
+
+def source_digest(parts: tuple[str, ...], root: Path | None = None) -> str:
+    """SHA-256 (hex) over the paths and bytes of the source files (``SOURCE_SUFFIXES``)
+    under the folders ``parts`` of the repository ``root`` (default: this checkout), in
+    sorted order: what a cache names or records so that a change of the code that made it
+    shows."""
+    root = root or Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for part in parts:
+        for p in sorted((root / part).rglob("*")):
+            if p.is_file() and p.suffix in SOURCE_SUFFIXES:
+                h.update(str(p.relative_to(root)).encode())
+                h.update(p.read_bytes())
+    return h.hexdigest()
 
 
 def git_commit() -> str:

@@ -601,3 +601,73 @@ def test_a_trigger_file_re_flies_only_the_systems_it_triggers(tmp_path: Path) ->
     t1.write_text('{"label": "trajectory"}')
     with pytest.raises(DatasetError, match="not a trigger file"):
         load_trigger(t1)
+
+
+def test_flights_flown_under_an_older_simulator_are_counted_and_re_flown_on_request(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A cached Fig. 8 flight is reused by its models' tag whatever simulator flew it; each
+    flight flown records the forest simulator's fingerprint, the report counts the cached
+    ones flown under another or an unrecorded one, and --refly-stale flies those (and only
+    those) again. A synthetic cache: no flight is flown (``pool_map`` stands in)."""
+    from bench.paper2 import pipeline as P
+    from bench.paper2 import report
+    from bench.paper2.scales import FIG8_SEED
+
+    fp = P.sim_fingerprint()
+    assert len(fp) == 16 and P.sim_fingerprint() is fp  # once per process
+    model, policy, reactive = (tmp_path / n for n in ("m.pt", "p.pkl", "r.pt"))
+    for p in (model, policy, reactive):
+        p.write_bytes(p.name.encode())
+    seeds = [s for s, _ in P.situations(FIG8_SEED, TINY.fig8_forests, TINY)]
+    (tmp_path / "flights").mkdir()
+    marks = [fp, "0" * 16, None]  # this simulator's, an older one, not recorded (old caches)
+    stale = set()
+    for i, system in enumerate(TINY.systems):
+        tag = P.flight_tag(system, TINY, model, policy, reactive)
+        for j, s in enumerate(seeds):
+            rec: dict[str, Any] = {"system": system, "seed": s, "distance": 1.0}
+            if (mark := marks[(i + j) % 3]) is not None:
+                rec["sim_fingerprint"] = mark
+            if mark != fp:
+                stale.add((system, s))
+            D.write_json(tmp_path / "flights" / f"{system}_{s}_{tag}.json", rec)
+    flown: list[tuple[str, int]] = []
+
+    def fly(fn: Any, jobs: list[Any], *args: Any) -> list[dict[str, Any]]:
+        flown.extend((j[1], j[3]) for j in jobs)
+        return [{"system": j[1], "seed": j[3], "distance": 2.0, "sim_fingerprint": fp}
+                for j in jobs]
+
+    monkeypatch.setattr(P, "pool_map", fly)
+    reused = P.flights_step(TINY, tmp_path, model, policy, reactive, 1, False)
+    assert flown == [] and len(reused) == len(TINY.systems) * len(seeds)
+    sim = P.simulator_summary(reused)
+    n_older = sum(r.get("sim_fingerprint") == "0" * 16 for r in reused)
+    assert sim == {"fingerprint": fp, "flights": len(reused), "older": n_older,
+                   "unknown": len(stale) - n_older}
+    doc = {"header": {"command": "f2f bench paper2 --scale small --no-generate"},
+           "fig8": {"simulator": sim}}
+    note = "\n".join(report.simulator_note(doc))
+    assert f"Flown under an older simulator: {len(stale)} of {len(reused)} flights" in note
+    assert "`f2f bench paper2 --scale small --no-generate --refly-stale`" in note
+    assert report.simulator_note({"fig8": {}}) == []  # a results.json from before
+    again = P.flights_step(TINY, tmp_path, model, policy, reactive, 1, False,
+                           refly_stale=True)
+    assert set(flown) == stale and len(flown) == len(stale)
+    assert P.simulator_summary(again)["older"] == P.simulator_summary(again)["unknown"] == 0
+    doc["fig8"]["simulator"] = P.simulator_summary(again)
+    assert "Every one of the" in "\n".join(report.simulator_note(doc))
+    assert report.simulator_note(doc, short=True) == []
+
+    # a flight flown records the fingerprint in its cached file
+    import learn.forest.systems as systems
+
+    class Flight:
+        def as_dict(self) -> dict[str, Any]:
+            return {"system": "deliberative", "distance": 3.0}
+
+    monkeypatch.setattr(systems, "fly_system", lambda *a: Flight())
+    monkeypatch.setattr(P, "_parts", lambda *a: None)
+    out = tmp_path / "one.json"
+    P._fly_one((TINY, "deliberative", 0, seeds[0], "", "", "", "", str(out)))
+    assert D.read_json(out) == {"system": "deliberative", "distance": 3.0, "sim_fingerprint": fp}

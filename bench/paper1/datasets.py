@@ -16,6 +16,7 @@ import logging
 from dataclasses import dataclass
 from pathlib import Path
 
+from datagen import provenance
 from datagen.jobs import run_job
 from datagen.sample import JobSpec, make_spec
 from learn.dataset import file_sha256
@@ -28,14 +29,7 @@ PRESETS = ("blur", "noise")
 
 def source_digest(root: Path | None = None) -> str:
     """SHA-256 over the paths and bytes of the simulator's source files (``UPSTREAM``)."""
-    root = root or Path(__file__).resolve().parents[2]
-    h = hashlib.sha256()
-    for pkg in UPSTREAM:
-        for p in sorted((root / pkg).rglob("*")):
-            if p.is_file() and p.suffix in (".py", ".xml", ".png", ".obj", ".stl", ".json"):
-                h.update(str(p.relative_to(root)).encode())
-                h.update(p.read_bytes())
-    return h.hexdigest()
+    return provenance.source_digest(UPSTREAM, root)
 
 
 def config_hash(spec: JobSpec, digest: str) -> str:

@@ -21,6 +21,7 @@ Steps (each reused when its inputs are unchanged, so a killed run resumes):
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import logging
@@ -38,7 +39,7 @@ import numpy as np
 from bench.paper2 import data as D
 from bench.paper2.scales import DAGGER_SEED, FIG8_SEED, Scale
 from datagen.errors import DatasetError
-from datagen.provenance import git_commit
+from datagen.provenance import git_commit, source_digest
 from f2f.errors import InvalidParameterError
 
 log = logging.getLogger(__name__)
@@ -383,6 +384,32 @@ def load_reactive(scale: Scale, path: Path) -> Any:
 # -- step 5: flights ---------------------------------------------------------------------------
 _PARTS: dict[str, Any] = {}
 
+# What a Fig. 8 flight's simulator is: its fingerprint is recorded in every flight flown
+# (not in the flight's name, so that a change here does not silently re-fly hours of flights)
+SIM_SOURCE = ("sim/forest", "assets/forest")
+
+
+@functools.cache
+def sim_fingerprint() -> str:
+    """16 hex digits of the SHA-256 over the forest simulator's source (``SIM_SOURCE``),
+    computed once per process."""
+    return source_digest(SIM_SOURCE)[:16]
+
+
+def stale(flight: dict[str, Any]) -> bool:
+    """A cached flight flown under another simulator than this checkout's, or under one
+    not recorded (flights cached before the fingerprint was)."""
+    return flight.get("sim_fingerprint") != sim_fingerprint()
+
+
+def simulator_summary(flights: list[dict[str, Any]]) -> dict[str, Any]:
+    """How many flights were flown under this checkout's simulator and how many under an
+    older (other) or unknown one: results.json's ``fig8.simulator``."""
+    fps = [f.get("sim_fingerprint") for f in flights]
+    return {"fingerprint": sim_fingerprint(), "flights": len(fps),
+            "older": sum(fp is not None and fp != sim_fingerprint() for fp in fps),
+            "unknown": sum(fp is None for fp in fps)}
+
 
 def _parts(scale: Scale, model: str, policy: str, reactive: str, trigger: str) -> Any:
     key = f"{model}|{policy}|{reactive}|{trigger}"
@@ -414,6 +441,7 @@ def _fly_one(job: tuple[Scale, str, int, int, str, str, str, str, str]) -> dict[
     sit = dict(situations(FIG8_SEED, index + 1, scale))[seed]
     res = fly_system(system, sit, seed, scale.route, scale.max_seconds,
                      _parts(scale, model, policy, reactive, trigger)).as_dict()
+    res["sim_fingerprint"] = sim_fingerprint()
     D.write_json(Path(out), res)
     return res
 
@@ -446,12 +474,13 @@ def flight_tag(system: str, scale: Scale, model: Path, policy: Path, reactive: P
 
 
 def flights_step(scale: Scale, out: Path, model: Path, policy: Path, reactive: Path,
-                 workers: int, progress: bool, trigger: Path | None = None
-                 ) -> list[dict[str, Any]]:
+                 workers: int, progress: bool, trigger: Path | None = None,
+                 refly_stale: bool = False) -> list[dict[str, Any]]:
     """Every system (``scale.systems``, then ``scale.trigger_systems``, those with the
     trigger file ``trigger``) through every Fig. 8 forest; one JSON per flight under
     OUT/flights/, named by the hashes of the models that system flies with
-    (:func:`flight_tag`; reused on a rerun)."""
+    (:func:`flight_tag`; reused on a rerun, also one flown under another simulator
+    (:func:`stale`) unless ``refly_stale``: then that one is flown again and replaced)."""
     d = out / "flights"
     d.mkdir(parents=True, exist_ok=True)
     seeds = [s for s, _ in situations(FIG8_SEED, scale.fig8_forests, scale)]
@@ -466,14 +495,19 @@ def flights_step(scale: Scale, out: Path, model: Path, policy: Path, reactive: P
                          trigger if system in scale.trigger_systems else None)
         for i, s in enumerate(seeds):
             f = d / f"{system}_{s}_{tag}.json"
-            if f.is_file():
-                done.append(D.read_json(f))
+            cached = D.read_json(f) if f.is_file() else None
+            if cached is not None and not (refly_stale and stale(cached)):
+                done.append(cached)
             else:
                 jobs.append((scale, system, i, s, str(model), str(policy), str(reactive),
                              str(trigger or ""), str(f)))
     if jobs:
         log.info("flights: %d to fly (%s), %d reused", len(jobs),
                  ", ".join(sorted({j[1] for j in jobs})), len(done))
+    old = sum(stale(r) for r in done)
+    if old:
+        log.warning("flights: %d of %d reused flights were flown under an older or unknown "
+                    "simulator; re-fly them with --refly-stale", old, len(done))
     # longest first: the responding systems fly maneuvers
     jobs.sort(key=lambda j: j[1] == "deliberative")
     done += pool_map(_fly_one, jobs, workers, progress, "flights")
@@ -583,8 +617,10 @@ def check_disjoint(doc: dict[str, Any], scale: Scale) -> dict[str, Any]:
 
 
 def run(scale: Scale, out: Path, *, data_dir: Path | None = None, workers: int = 1,
-        progress: bool = True, command: str = "", generate: bool = True) -> dict[str, Any]:
-    """The benchmark (module doc); returns the ``results.json`` document."""
+        progress: bool = True, command: str = "", generate: bool = True,
+        refly_stale: bool = False) -> dict[str, Any]:
+    """The benchmark (module doc); returns the ``results.json`` document. ``refly_stale``:
+    fly again the cached Fig. 8 flights flown under another simulator (:func:`stale`)."""
     from bench.paper2 import figures, report
 
     if workers < 1:
@@ -621,7 +657,7 @@ def run(scale: Scale, out: Path, *, data_dir: Path | None = None, workers: int =
     t = tick("reactive", t)
     trig = intro["trajectory"].get("trigger_file")
     flights = flights_step(scale, out, model, policy, reactive, workers, progress,
-                           Path(trig) if trig else None)
+                           Path(trig) if trig else None, refly_stale)
     t = tick("flights", t)
     doc: dict[str, Any] = {
         "header": {
@@ -633,7 +669,7 @@ def run(scale: Scale, out: Path, *, data_dir: Path | None = None, workers: int =
             "files": [f.as_dict() for f in (*frames.values(), *failures)],
         },
         "introspection": intro, "fig7": fig7, "dagger": dagger, "flights": flights,
-        "fig8": fig8_summary(flights, scale),
+        "fig8": {**fig8_summary(flights, scale), "simulator": simulator_summary(flights)},
     }
     doc["disjoint"] = check_disjoint(doc, scale)
     doc["header"].update({"wall_s": time.perf_counter() - t0, "cpu_s": _cpu_seconds() - c0,

@@ -244,7 +244,31 @@ def fig7(doc: dict[str, Any]) -> list[str]:
     lines += table(("system", "responses", "recovered [%] (95 % CI)", "paper (flight)"),
                    ((LABELS.get(n, n), r["n"], ci(r), paper_pct(flown.get(n)))
                     for n, r in fr.items()))
-    return lines + [""]
+    return lines + [""] + simulator_note(doc, short=True)
+
+
+def simulator_note(doc: dict[str, Any], short: bool = False) -> list[str]:
+    """Whether the Fig. 8 flights (and so Fig. 7(b)'s responses) were flown under this
+    checkout's forest simulator: a flight is cached by the models it flies with, so a rerun
+    reuses one flown before a simulator change (``fig8.simulator``; none in a results.json
+    written before it was recorded)."""
+    sim = doc["fig8"].get("simulator")
+    if not sim:
+        return []
+    old = sim["older"] + sim["unknown"]
+    if short:  # Fig. 7(b): a pointer to Fig. 8's note, only when there is something to say
+        return ([f"Flown under an older simulator: {old} of {sim['flights']} flights (see "
+                 "Fig. 8).", ""] if old else [])
+    if not old:
+        return [f"Every one of the {sim['flights']} flights was flown under this checkout's "
+                f"simulator (fingerprint `{sim['fingerprint']}` of sim/forest, assets/forest).",
+                ""]
+    command = doc["header"].get("command") or "f2f bench paper2 ..."
+    return [f"**Flown under an older simulator: {old} of {sim['flights']} flights** "
+            f"({sim['older']} under another fingerprint, {sim['unknown']} unknown: cached "
+            "before the fingerprint was recorded; this checkout's is "
+            f"`{sim['fingerprint']}`): their rows are the older simulator's. Re-fly them with "
+            f"`{command} --refly-stale`.", ""]
 
 
 def fig8(doc: dict[str, Any]) -> list[str]:
@@ -270,6 +294,7 @@ def fig8(doc: dict[str, Any]) -> list[str]:
           f"≥ {r['mean']:.0f} (no intervention)" if r["lower_bound"] else ci(r, 1.0, 0),
           paper.get(n, "")) for n, r in s.items()))
     lines += ["", f"The paper: {FIG8_TEXT}.", ""]
+    lines += simulator_note(doc)
     lines += trigger_note(doc)
     pr = doc["fig8"]["paired"]
     if pr:
