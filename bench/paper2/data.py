@@ -150,7 +150,8 @@ def introspector_path(scale: Scale, frames_train: DataFile, data_dir: Path,
 
 
 def ensure_introspector(scale: Scale, frames_train: DataFile, data_dir: Path,
-                        flip: bool = True) -> tuple[Path, dict[str, Any], bool]:
+                        flip: bool = True, progress: bool = True
+                        ) -> tuple[Path, dict[str, Any], bool]:
     """The introspection model trained on the training flights (its file, the fit's info,
     reused?). The trigger label is the first of ``datagen.forest_layout.LABELS``. The
     file's name hashes both configs, so ``flip=False`` is another file (the default's key,
@@ -164,7 +165,7 @@ def ensure_introspector(scale: Scale, frames_train: DataFile, data_dir: Path,
     if path.is_file() and info_path.is_file():
         return path, read_json(info_path), True
     frames = read_frames([frames_train.path])
-    intro, info = fit_introspector(frames, cfg, tc, trigger=LABELS[0])
+    intro, info = fit_introspector(frames, cfg, tc, trigger=LABELS[0], progress=progress)
     intro.save(path)
     write_json(info_path, info, default=float)
     return path, info, False

@@ -85,7 +85,8 @@ def introspection_step(scale: Scale, data_dir: Path, workers: int, progress: boo
             raise DatasetError(f"{role}: {D.file_for(data_dir, spec)} is missing; run without "
                                "--no-generate to generate it")
         files[role] = f
-    model, fit_info, reused = D.ensure_introspector(scale, files["frames_train"], data_dir)
+    model, fit_info, reused = D.ensure_introspector(scale, files["frames_train"], data_dir,
+                                                    progress=progress)
     ev_path = model.with_name(model.stem + f"_eval_{files['frames_test'].key_hash}.json")
     if ev_path.is_file():
         ev = D.read_json(ev_path)

@@ -236,9 +236,12 @@ class History(NamedTuple):
 
 
 def train_net(frames: Frames, cfg: IntrospectionConfig, tc: TrainConfig,
-              flows: np.ndarray | None = None) -> tuple[IntrospectionNet, History]:
+              flows: np.ndarray | None = None, progress: bool = True
+              ) -> tuple[IntrospectionNet, History]:
     """Train an :class:`IntrospectionNet` on ``frames`` (BCE per label, labels weighted
-    to balance their classes, NaN labels masked); returns it in eval mode."""
+    to balance their classes, NaN labels masked); returns it in eval mode. ``progress``: a
+    progress bar over the batches of every epoch (the epoch and the last epoch's loss in
+    it), as ``learn.train`` shows."""
     import time
 
     from tqdm import tqdm
@@ -250,8 +253,11 @@ def train_net(frames: Frames, cfg: IntrospectionConfig, tc: TrainConfig,
     threads = torch.get_num_threads()
     torch.set_num_threads(tc.threads)
     t0 = time.perf_counter()
+    bar = tqdm(total=tc.epochs * math.ceil(len(frames.images) / tc.batch), unit="batch",
+               desc="introspection flow input", leave=False, disable=not progress)
     try:
         flo = torch.from_numpy(temporal_input(frames, cfg) if flows is None else flows)
+        bar.reset()  # the batches' rate and time left from here
         y = torch.from_numpy(np.nan_to_num(frames.labels, nan=0.0).astype(np.float32))
         known = torch.from_numpy(~np.isnan(frames.labels))
         pos = (y * known).sum(0)
@@ -264,12 +270,14 @@ def train_net(frames: Frames, cfg: IntrospectionConfig, tc: TrainConfig,
         gen = torch.Generator().manual_seed(tc.seed)
         bce = nn.BCEWithLogitsLoss(pos_weight=pos_weight, reduction="none")
         losses: list[float] = []
-        for _ in tqdm(range(tc.epochs), desc="introspection epochs", leave=False):
+        for epoch in range(tc.epochs):
+            bar.set_description(f"introspection epoch {epoch + 1}/{tc.epochs}")
             net.train()
             perm = torch.randperm(len(y), generator=gen)
             total, count = 0.0, 0
             for s in range(0, len(perm), tc.batch):
                 b = perm[s : s + tc.batch]
+                bar.update(1)
                 if len(b) < 2:
                     continue
                 rgb = torch.from_numpy(spatial_input(frames.images[b.numpy()]))
@@ -286,7 +294,9 @@ def train_net(frames: Frames, cfg: IntrospectionConfig, tc: TrainConfig,
                 total += float(loss.detach()) * len(b)
                 count += len(b)
             losses.append(total / max(count, 1))
+            bar.set_postfix(loss=f"{losses[-1]:.4f}")
     finally:
+        bar.close()
         torch.set_num_threads(threads)
     net.eval()
     return net, History(losses, time.perf_counter() - t0)

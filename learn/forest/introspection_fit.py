@@ -82,12 +82,13 @@ def split_forests(frames: Frames, cal_frac: float, seed: int) -> tuple[np.ndarra
 
 def fit_introspector(
     frames: Frames, cfg: IntrospectionConfig, tc: TrainConfig, trigger: str,
-    cal_frac: float = 0.2, C: float = 0.01,
+    cal_frac: float = 0.2, C: float = 0.01, progress: bool = True,
 ) -> tuple[Introspector, dict[str, Any]]:
-    """Train the network, then one :class:`LinearScore` per label (module doc)."""
+    """Train the network (``progress``: its progress bar), then one :class:`LinearScore`
+    per label (module doc)."""
     tr, cal = split_forests(frames, cal_frac, tc.seed)
     ftr, fcal = frames.subset(tr), frames.subset(cal)
-    net, hist = train_net(ftr, cfg, tc)
+    net, hist = train_net(ftr, cfg, tc, progress=progress)
     x_tr, _ = embed(net, ftr)
     x_cal, _ = embed(net, fcal)
     scores = {}
