@@ -87,11 +87,7 @@ def evaluate(files: list[Path], resamples: int = 2000, seed: int = 0,  # noqa: P
             scores["fitted_oracle"] = fs
             fixed["fitted_oracle"] = 0.0  # the score is probability minus its threshold
             used = [m for f, m in models[fitted].items() if np.any(extra.fault_type == f)]
-            want = {str(m.provenance.get("physics")) for m in used}
-            have = {fo.physics_fingerprint(p) for p in files}
-            if "None" not in want and have != want:
-                physics_note = (f"fitted under another simulator config ({', '.join(want)}; "
-                                f"these files: {', '.join(sorted(have))})")
+            physics_note = fo.physics_note(used, files)
         elif fitted not in models and models:
             from f2f.errors import InvalidParameterError
 

@@ -191,17 +191,70 @@ def fit(x: np.ndarray, y: np.ndarray, name: str, fault: str, provenance: dict,  
     return model, oof
 
 
-def physics_fingerprint(path: str | Path) -> str:
-    """Hash of the file's simulator sections the fit depends on (scene, executor, planner,
-    labels): a model fitted under other physics says so when it scores these rows."""
+def physics_config(path: str | Path) -> dict:
+    """The file's simulator sections the fit depends on (:data:`PHYSICS_SECTIONS`), each
+    field resolved: the file's stored value, the current default for a field the file
+    predates. Stored with a fitted model (``provenance.physics_config``)."""
     import h5py
 
     from bench.reference_rules import _panda_config
 
     with h5py.File(path, "r") as f:
         cfg = _panda_config(f)
-    blob = json.dumps({k: cfg.get(k) for k in PHYSICS_SECTIONS}, sort_keys=True)
-    return hashlib.sha1(blob.encode()).hexdigest()[:12]
+    return {k: cfg.get(k) for k in PHYSICS_SECTIONS}
+
+
+def _fingerprint(sections: dict) -> str:
+    return hashlib.sha1(json.dumps(sections, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def physics_fingerprint(path: str | Path) -> str:
+    """Hash of the file's :func:`physics_config`: a model fitted under other physics says
+    so when it scores these rows."""
+    return _fingerprint(physics_config(path))
+
+
+def physics_differences(fitted: dict, have: dict) -> list[str]:
+    """``section.field`` of every value of a file's :func:`physics_config` ``have`` that
+    differs from the one a model was fitted under (``fitted``, its stored sections; a field
+    added to the config since, absent there, is compared against its current default)."""
+    from sim.config import to_dict
+    from sim.panda.config import PandaConfig
+
+    default = to_dict(PandaConfig())
+    out = []
+    for sec in PHYSICS_SECTIONS:
+        want = json.loads(json.dumps({**default.get(sec, {}), **(fitted.get(sec) or {})}))
+        got = json.loads(json.dumps(have.get(sec) or {}))
+        out += [f"{sec}.{k}" for k in sorted(set(want) | set(got)) if want.get(k) != got.get(k)]
+    return out
+
+
+def physics_note(models: Sequence[FittedOracle], files: Sequence[str | Path]) -> str:
+    """The note a score carries when ``models`` were fitted under other physics than
+    ``files`` hold ("" when every value is the same): both fingerprints and the fields that
+    differ. A model stored without its sections' values (``provenance.physics_config``)
+    is compared by fingerprint alone; one without a fingerprint is not compared."""
+    have = {str(p): physics_config(p) for p in files}
+    prints = sorted({_fingerprint(h) for h in have.values()})
+    want: set[str] = set()
+    keys: set[str] = set()
+    for m in models:
+        fp = m.provenance.get("physics")
+        stored = m.provenance.get("physics_config")
+        if stored is not None:
+            diff = {k for h in have.values() for k in physics_differences(stored, h)}
+        elif fp is not None:
+            diff = {"(values not stored with the model)"} if {str(fp)} != set(prints) else set()
+        else:
+            continue
+        if diff:
+            want.add(str(fp))
+            keys |= diff
+    if not keys:
+        return ""
+    return (f"fitted under another simulator config ({', '.join(sorted(want))}; these files: "
+            f"{', '.join(prints)}; differs: {', '.join(sorted(keys))})")
 
 
 def _param_mask(paths: Sequence[Path], name: str, lo: float, hi: float) -> np.ndarray:
@@ -262,7 +315,8 @@ def fit_files(files: Sequence[Path], name: str = DEFAULT_NAME, c_reg: float = 1.
     y = cols.failure[keep]
     prov = {"files": [p.name for p in files], "rows": int(keep.sum()),
             "failures": int(y.sum()), "sample_seeds": [int(s[keep].min()), int(s[keep].max())],
-            "param_range": param_range, "C": c_reg, "physics": prints.pop()}
+            "param_range": param_range, "C": c_reg, "physics": prints.pop(),
+            "physics_config": physics_config(files[0])}
     model, oof = fit(x[keep], y, name, kinds[0], prov, c_reg)
     from sklearn.metrics import f1_score
 

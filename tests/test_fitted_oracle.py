@@ -121,6 +121,8 @@ def test_committed_model_is_valid() -> None:
         lo, hi = m.provenance["sample_seeds"]
         assert fo.CALIBRATION_SEEDS[0] <= lo <= hi <= fo.CALIBRATION_SEEDS[1]
         assert 0 < m.threshold < 1 and len(m.coef) == len(fo.FEATURES)
+        # the sections' values it was fitted under, as the calibration files stored them
+        assert fo._fingerprint(m.provenance["physics_config"]) == m.provenance["physics"]
 
 
 def test_score_uses_each_fault_types_model() -> None:
@@ -133,3 +135,36 @@ def test_score_uses_each_fault_types_model() -> None:
     s = fo.score(replace(c, fault_type=kinds), {"motion_blur": model})
     assert s is not None and np.all(np.isnan(s[1::2])) and np.all(np.isfinite(s[::2]))
     np.testing.assert_allclose(s[::2], model.probability(x[::2]) - model.threshold)
+
+
+def test_physics_note_names_only_the_values_that_differ(tmp_path: Path) -> None:
+    """A field added to the config since the fit (here scene.light_scale, absent from the
+    committed model's stored sections) changes every file's fingerprint but not what the
+    model was fitted under: no note at its default, a note naming it otherwise."""
+    import h5py
+
+    from datagen import layout as L
+
+    model = fo.load_models()[fo.DEFAULT_NAME]["motion_blur"]
+    fitted = model.provenance["physics_config"]
+    assert "light_scale" not in fitted["scene"]
+
+    def file(name: str, **scene: object) -> Path:
+        p = tmp_path / name
+        cfg = {**fitted, "scene": {**fitted["scene"], **scene}, "camera": {"width": 640}}
+        with h5py.File(p, "w") as f:
+            f.attrs[L.ATTR_CONFIG] = json.dumps({"panda": cfg})
+        return p
+
+    same = file("same.h5")
+    assert fo.physics_fingerprint(same) != model.provenance["physics"]  # the field's default
+    assert fo.physics_note([model], [same]) == ""
+    assert fo.physics_note([model], [file("default.h5", light_scale=1.0)]) == ""
+    dim = file("dim.h5", light_scale=0.55, cube_size=0.05)
+    note = fo.physics_note([model], [same, dim])
+    assert note.endswith("differs: scene.cube_size, scene.light_scale)"), note
+    assert model.provenance["physics"] in note and fo.physics_fingerprint(dim) in note
+    # a model stored without its values: compared by fingerprint, as before
+    bare = replace(model, provenance={k: v for k, v in model.provenance.items()
+                                      if k != "physics_config"})
+    assert "values not stored" in fo.physics_note([bare], [same])
