@@ -361,7 +361,6 @@ class ForestFlight:
         self.stats.physics_cpu_ms += (time.process_time() - c1) * 1e3
         q = self.pos()
         step = float(np.linalg.norm(q[:2] - p[:2]))
-        self.stats.distance_flown += step
         if abs(float(q[1])) <= self.inside_y:
             self.stats.distance += step
         else:

@@ -58,7 +58,6 @@ class FlightStats:
     # what distance between interventions counts [m]
     distance: float = 0.0
     outside_distance: float = 0.0  # flown in flight mode beyond that band [m]
-    distance_flown: float = 0.0  # both (throughput: km per hour) [m]
     maneuvers: int = 0
     recovered: int = 0
     interventions: int = 0
@@ -100,8 +99,14 @@ class FlightStats:
         for k in self.TIMINGS:
             setattr(self, k, getattr(self, k) / n)
 
+    @property
+    def distance_flown(self) -> float:
+        """Both, inside and beyond the band (throughput: km per hour) [m]."""
+        return self.distance + self.outside_distance
+
     def as_dict(self) -> dict[str, float | None]:
         d = dataclasses.asdict(self)
+        d["distance_flown"] = self.distance_flown
         # this run alone: distance / interventions, inf without one (a censored run; pool
         # runs with sim.forest.metrics.distance_between_interventions)
         d["distance_between_interventions"] = (
