@@ -110,6 +110,14 @@ class ForestJobSpec:
         return ("<!-- static MJCF of the quadrotor; sim.forest.forest.build_forest adds each "
                 "sample's forest from its seed and the config attribute -->\n" + text)
 
+    def source_fingerprint(self) -> str:
+        """The fingerprint of the source that makes this job's samples (the file attribute
+        ``source_fingerprint``; not part of the key, so a source change keeps a file's name:
+        :mod:`bench.paper2.pipeline` counts such a file as stale)."""
+        from datagen.provenance import forest_fingerprint
+
+        return forest_fingerprint("frames" if self.preset == "introspection" else "failures")
+
     def new_maker(self) -> ForestMaker:
         return ForestMaker(self)
 

@@ -33,6 +33,9 @@ ATTR_PRESET = "preset"
 ATTR_SEED = "job_seed"
 ATTR_SEED_RULE = "sample_seed_rule"
 ATTR_CREATED = "created_utc"
+# 16 hex of the SHA-256 of the source that made the samples (forest files:
+# datagen.provenance.forest_fingerprint); not part of the job key
+ATTR_SOURCE = "source_fingerprint"
 ATTR_NAMES = "names"  # on outcome columns and ik_targets
 ATTR_DETERMINISTIC = "deterministic"  # on every column: False for wall-clock timings
 

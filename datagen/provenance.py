@@ -3,6 +3,7 @@ commit, the scene's MJCF and the whole configuration (the HDF5 file attributes).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import subprocess
@@ -55,11 +56,51 @@ def source_digest(parts: tuple[str, ...], root: Path | None = None) -> str:
     root = root or Path(__file__).resolve().parents[1]
     h = hashlib.sha256()
     for part in parts:
-        for p in sorted((root / part).rglob("*")):
+        where = root / part
+        # a part is a folder (every source file under it) or one file
+        files = [where] if where.is_file() else sorted(where.rglob("*"))
+        for p in files:
             if p.is_file() and p.suffix in SOURCE_SUFFIXES:
                 h.update(str(p.relative_to(root)).encode())
                 h.update(p.read_bytes())
     return h.hexdigest()
+
+
+# What each forest artifact of ``f2f bench paper2`` is made by: the folders and files whose
+# source its fingerprint (:func:`forest_fingerprint`) hashes. Every artifact flies the
+# simulator (sim/forest, its MJCF, the camera faults of faults/, the situations drawn by
+# datagen/forest_conditions.py) through datagen/forest_frames.py's flight and the layout's
+# labels; the failure collector adds itself and the introspection detector it runs; the
+# reactive controller (trained by DAgger flights) and the Fig. 8 flights add the learned
+# parts they fly with (learn/forest: systems, introspection, policies, side features,
+# reactive net, DAgger). Left out, as shared by every scene and recorded elsewhere: the
+# config machinery (a changed default changes a dataset's job key), errors, GL and MuJoCo
+# set-up (package versions and the renderer are file attributes), and bench/paper2's glue.
+# tests/test_provenance_forest.py checks these cover every forest module each artifact's
+# entry point imports.
+_FOREST_FLIGHT = ("sim/forest", "assets/forest", "faults", "datagen/forest_conditions.py",
+                  "datagen/forest_frames.py", "datagen/forest_layout.py")
+FOREST_SOURCES: dict[str, tuple[str, ...]] = {
+    "frames": _FOREST_FLIGHT,  # recorded flights (--preset introspection)
+    "trajectory": _FOREST_FLIGHT,  # their trajectory labels, flown again
+    "failures": (*_FOREST_FLIGHT, "datagen/forest_failures.py",
+                 "learn/forest/introspection.py"),  # --preset failures / failures_gt
+    "reactive": (*_FOREST_FLIGHT, "learn/forest"),  # DAgger's controller
+    "flight": (*_FOREST_FLIGHT, "learn/forest"),  # a Fig. 8 flight
+}
+
+
+@functools.cache
+def forest_fingerprint(kind: str) -> str:
+    """16 hex digits of :func:`source_digest` over ``FOREST_SOURCES[kind]`` (computed once
+    per process): what a forest artifact records so that a later run can tell it was made by
+    other code (:mod:`bench.paper2.pipeline` counts such *stale* artifacts)."""
+    if kind not in FOREST_SOURCES:
+        from f2f.errors import InvalidNameError
+
+        raise InvalidNameError(f"unknown forest artifact {kind!r}; use one of "
+                               f"{sorted(FOREST_SOURCES)}")
+    return source_digest(FOREST_SOURCES[kind])[:16]
 
 
 def git_commit() -> str:
@@ -114,4 +155,7 @@ def file_attrs(spec: JobSpec, key_json: str) -> dict[str, Any]:
         layout.ATTR_SEED: spec.seed,
         layout.ATTR_SEED_RULE: SEED_RULE,
         layout.ATTR_CREATED: datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        # a scene's own source fingerprint (forest: datagen.forest_jobs), where it has one
+        **({layout.ATTR_SOURCE: getattr(spec, "source_fingerprint")()}  # noqa: B009
+           if hasattr(spec, "source_fingerprint") else {}),
     }

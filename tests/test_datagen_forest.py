@@ -211,7 +211,8 @@ def test_forest_job_writes_a_resumable_dataset(tmp_path) -> None:
 
     from datagen.forest_jobs import make_forest_spec
     from datagen.jobs import run_job
-    from datagen.layout import ATTR_CONFIG, ATTR_MJCF, SAMPLES
+    from datagen.layout import ATTR_CONFIG, ATTR_JOB_KEY, ATTR_MJCF, ATTR_SOURCE, SAMPLES
+    from datagen.provenance import forest_fingerprint
 
     over = ("frames.seconds=0.5", "sim.forest.length=30")
     spec = make_forest_spec(preset="introspection", n=2, seed=5, overrides=over)
@@ -222,6 +223,9 @@ def test_forest_job_writes_a_resumable_dataset(tmp_path) -> None:
         g = f[SAMPLES]
         assert g["images"].shape == (2, 8, 60, 80, 3) and g["labels"].shape == (2, 8, 1)
         assert "quadrotor" in f.attrs[ATTR_MJCF] and '"frames"' in f.attrs[ATTR_CONFIG]
+        # the source that made it: an attribute, not part of the job key
+        assert f.attrs[ATTR_SOURCE] == spec.source_fingerprint() == forest_fingerprint("frames")
+        assert ATTR_SOURCE not in f.attrs[ATTR_JOB_KEY]
         seeds = g["seed"][:].tolist()
     again = run_job(spec, out, workers=1, progress=False)  # type: ignore[arg-type]
     assert again.produced == 0
