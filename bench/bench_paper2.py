@@ -21,7 +21,10 @@ paper's numbers beside ours, 95 % CIs, paired differences, the issue's checks),
 ``OUT/results.json``, ``fig7.png``, ``fig8.png``, ``regret.png``. Datasets and models go to
 ``--data-dir`` (default OUT/data) and are reused by their job keys; a killed run resumes.
 ``--no-generate`` uses only the failure files already complete there (a partial
-collection: the report gives the counts).
+collection: the report gives the counts). Every cache records the fingerprint of the source
+that made it; one made by other source is reused with a warning and counted in the report
+(``--refuse-stale``: refused; ``--refly-stale``: flights and the reactive controller made
+again, the old files kept under ``stale/``).
 """
 
 from __future__ import annotations
@@ -51,9 +54,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="generate no datasets (recorded flights, failures): use the "
                         "complete files in --data-dir (models and flights are still made)")
     parser.add_argument("--refly-stale", action="store_true",
-                        help="fly again the cached Fig. 8 flights flown under another (or an "
-                        "unrecorded) forest simulator than this checkout's, instead of "
-                        "reusing them (the report counts them either way)")
+                        help="fly again the cached Fig. 8 flights and train again the reactive "
+                        "controller made by other (or unrecorded) source than this checkout's, "
+                        "instead of reusing them; the old files are moved into a stale/ "
+                        "folder beside them (the report counts stale caches either way)")
+    parser.add_argument("--refuse-stale", action="store_true",
+                        help="stop with an error naming them when a cache (dataset, label "
+                        "file, model, flight) was made by other source than this checkout's, "
+                        "instead of reusing it with a warning (--refly-stale still makes "
+                        "flights and the reactive controller again)")
     parser.add_argument("--no-progress", action="store_true")
 
 
@@ -71,7 +80,7 @@ def main(args: argparse.Namespace) -> int:
                f"f2f bench paper2 --scale {args.scale} --out {args.out}")
     doc = run(scale, args.out, data_dir=args.data_dir, workers=args.workers,
               progress=not args.no_progress, command=command, generate=not args.no_generate,
-              refly_stale=args.refly_stale)
+              refly_stale=args.refly_stale, refuse_stale=args.refuse_stale)
     h = doc["header"]
     print(f"report: {args.out / 'report.md'} ({h['wall_s'] / 60:.1f} min wall, "
           f"{h['cpu_s'] / 60:.1f} min CPU)")

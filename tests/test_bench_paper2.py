@@ -324,6 +324,10 @@ def test_no_generate_without_both_kinds_of_chunk_stops_before_the_re_flights(
     with pytest.raises(DatasetError, match="1 training and 0 held-out failure files"):
         pipeline.run(TINY, tmp_path / "out", data_dir=tmp_path, progress=False,
                      generate=False)
+    # the chunk recorded no source: --refuse-stale stops there, before anything is made
+    with pytest.raises(DatasetError, match="1 of 1 failure chunks were made by other source"):
+        pipeline.run(TINY, tmp_path / "out", data_dir=tmp_path, progress=False,
+                     generate=False, refuse_stale=True)
 
 def _synthetic_doc(tmp_path: Path) -> dict[str, Any]:
     """A results document from the real analysis code on synthetic failures and flights."""
@@ -605,46 +609,55 @@ def test_a_trigger_file_re_flies_only_the_systems_it_triggers(tmp_path: Path) ->
 
 def test_flights_flown_under_an_older_simulator_are_counted_and_re_flown_on_request(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """A cached Fig. 8 flight is reused by its models' tag whatever simulator flew it; each
-    flight flown records the forest simulator's fingerprint, the report counts the cached
-    ones flown under another or an unrecorded one, and --refly-stale flies those (and only
-    those) again. A synthetic cache: no flight is flown (``pool_map`` stands in)."""
+    """A cached Fig. 8 flight is reused by its models' tag whatever source flew it; each
+    flight flown records its source fingerprint, the report counts the cached ones flown by
+    other or unrecorded source, and --refly-stale flies those (and only those) again, the
+    old files kept under flights/stale/. A synthetic cache: no flight is flown
+    (``pool_map`` stands in)."""
     from bench.paper2 import pipeline as P
     from bench.paper2 import report
     from bench.paper2.scales import FIG8_SEED
+    from datagen.errors import DatasetError
 
-    fp = P.sim_fingerprint()
-    assert len(fp) == 16 and P.sim_fingerprint() is fp  # once per process
+    fp = P.fingerprint("flight")
+    assert len(fp) == 16 and P.fingerprint("flight") is fp  # once per process
     model, policy, reactive = (tmp_path / n for n in ("m.pt", "p.pkl", "r.pt"))
     for p in (model, policy, reactive):
         p.write_bytes(p.name.encode())
     seeds = [s for s, _ in P.situations(FIG8_SEED, TINY.fig8_forests, TINY)]
     (tmp_path / "flights").mkdir()
-    marks = [fp, "0" * 16, None]  # this simulator's, an older one, not recorded (old caches)
-    stale = set()
+    # this checkout's, another's, the older simulator-only field, none recorded (old caches)
+    marks: list[dict[str, Any]] = [{"source_fingerprint": fp}, {"source_fingerprint": "0" * 16},
+                                   {"sim_fingerprint": fp}, {}]
+    stale, names = set(), {}
     for i, system in enumerate(TINY.systems):
         tag = P.flight_tag(system, TINY, model, policy, reactive)
         for j, s in enumerate(seeds):
-            rec: dict[str, Any] = {"system": system, "seed": s, "distance": 1.0}
-            if (mark := marks[(i + j) % 3]) is not None:
-                rec["sim_fingerprint"] = mark
-            if mark != fp:
+            mark = marks[(i + j) % len(marks)]
+            rec: dict[str, Any] = {"system": system, "seed": s, "distance": 1.0, **mark}
+            if mark.get("source_fingerprint") != fp:
                 stale.add((system, s))
+                names[(system, s)] = (f"{system}_{s}_{tag}", rec)
             D.write_json(tmp_path / "flights" / f"{system}_{s}_{tag}.json", rec)
     flown: list[tuple[str, int]] = []
 
     def fly(fn: Any, jobs: list[Any], *args: Any) -> list[dict[str, Any]]:
         flown.extend((j[1], j[3]) for j in jobs)
-        return [{"system": j[1], "seed": j[3], "distance": 2.0, "sim_fingerprint": fp}
+        return [{"system": j[1], "seed": j[3], "distance": 2.0, "source_fingerprint": fp}
                 for j in jobs]
 
     monkeypatch.setattr(P, "pool_map", fly)
     reused = P.flights_step(TINY, tmp_path, model, policy, reactive, 1, False)
     assert flown == [] and len(reused) == len(TINY.systems) * len(seeds)
     sim = P.simulator_summary(reused)
-    n_older = sum(r.get("sim_fingerprint") == "0" * 16 for r in reused)
-    assert sim == {"fingerprint": fp, "flights": len(reused), "older": n_older,
-                   "unknown": len(stale) - n_older}
+    n_unknown = sum(not {"source_fingerprint", "sim_fingerprint"} & r.keys() for r in reused)
+    assert 0 < n_unknown < len(stale)
+    assert sim == {"fingerprint": fp, "flights": len(reused), "older": len(stale) - n_unknown,
+                   "unknown": n_unknown}
+    with pytest.raises(DatasetError, match=f"{len(stale)} of {len(reused)} reused Fig. 8 "
+                       "flights were made by other source.*--refuse-stale"):
+        P.flights_step(TINY, tmp_path, model, policy, reactive, 1, False, refuse_stale=True)
+    assert flown == []
     doc = {"header": {"command": "f2f bench paper2 --scale small --no-generate"},
            "fig8": {"simulator": sim}}
     note = "\n".join(report.simulator_note(doc))
@@ -655,6 +668,13 @@ def test_flights_flown_under_an_older_simulator_are_counted_and_re_flown_on_requ
                            refly_stale=True)
     assert set(flown) == stale and len(flown) == len(stale)
     assert P.simulator_summary(again)["older"] == P.simulator_summary(again)["unknown"] == 0
+    # no flight lost: each stale one is kept under flights/stale/, named by its source
+    kept = sorted((tmp_path / "flights" / "stale").iterdir())
+    assert len(kept) == len(stale)
+    for name, rec in names.values():
+        src = P.flight_source(rec)
+        tag = "unknown" if src is None else src.replace(":", "-")
+        assert D.read_json(tmp_path / "flights" / "stale" / f"{name}.{tag}.json") == rec
     doc["fig8"]["simulator"] = P.simulator_summary(again)
     assert "Every one of the" in "\n".join(report.simulator_note(doc))
     assert report.simulator_note(doc, short=True) == []
@@ -670,4 +690,109 @@ def test_flights_flown_under_an_older_simulator_are_counted_and_re_flown_on_requ
     monkeypatch.setattr(P, "_parts", lambda *a: None)
     out = tmp_path / "one.json"
     P._fly_one((TINY, "deliberative", 0, seeds[0], "", "", "", "", str(out)))
-    assert D.read_json(out) == {"system": "deliberative", "distance": 3.0, "sim_fingerprint": fp}
+    assert D.read_json(out) == {"system": "deliberative", "distance": 3.0,
+                                "source_fingerprint": fp}
+
+
+def test_stale_datasets_and_label_files_are_counted_and_refused_on_request(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Datasets record their source as a file attribute, trajectory labels in a sidecar
+    JSON written before the label file; a cache made by other source, or one that recorded
+    none, counts as stale: reused with a warning, refused with --refuse-stale (a one-line
+    error naming it). Synthetic files: nothing is flown."""
+    import h5py
+
+    from bench.paper2 import pipeline as P
+    from datagen.errors import DatasetError
+    from datagen.layout import ATTR_SOURCE, SAMPLES
+
+    fp = P.fingerprint("failures")
+    made = {"now.h5": fp, "other.h5": "f" * 16, "before.h5": None}
+    for name, mark in made.items():
+        with h5py.File(tmp_path / name, "w") as f:
+            if mark is not None:
+                f.attrs[ATTR_SOURCE] = mark
+    items = [(n, P.h5_source(tmp_path / n)) for n in made]
+    assert items == list(made.items())
+    c = P.check_sources("failures", items, False, "failure chunks")
+    assert c == {"fingerprint": fp, "n": 3, "current": 1, "older": 1, "unknown": 1,
+                 "stale": ["before.h5", "other.h5"]}
+    with pytest.raises(DatasetError, match=r"^2 of 3 failure chunks were made by other source"
+                       r".*before.h5, other.h5; rerun without --refuse-stale"):
+        P.check_sources("failures", items, True, "failure chunks")
+    assert P.check_sources("failures", items[:1], True, "failure chunks")["current"] == 1
+
+    # a trajectory label flown now: its sidecar names this checkout's source
+    import datagen.forest_frames as forest_frames
+
+    with h5py.File(tmp_path / "frames.h5", "w") as f:
+        f.create_group(SAMPLES).create_dataset("images", data=np.zeros((2, 3, 4, 4, 3), np.uint8))
+    monkeypatch.setattr(forest_frames, "trajectory_labels",
+                        lambda seed, fc, sim, images: np.full(len(images), float(seed)))
+    spec = D.frames_specs(TINY)["frames_test"]
+    out = tmp_path / "traj" / "11.npy"
+    out.parent.mkdir()
+    P._traj_one((str(tmp_path / "frames.h5"), 1, 11, str(out), spec))
+    assert np.array_equal(np.load(out), [11.0, 11.0, 11.0])
+    assert P.sidecar_source(out) == P.fingerprint("trajectory")
+    np.save(tmp_path / "traj" / "12.npy", np.zeros(3))  # cached before sidecars existed
+    labels = [(p.name, P.sidecar_source(p)) for p in sorted((tmp_path / "traj").glob("*.npy"))]
+    assert P.source_count("trajectory", labels)["stale"] == ["12.npy"]
+
+
+def test_a_stale_reactive_controller_is_kept_aside_and_trained_again_on_request(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import torch
+
+    import learn.forest.systems as systems
+    from bench.paper2 import pipeline as P
+    from learn.forest.reactive import ReactiveNet
+
+    net = ReactiveNet(P.reactive_config(TINY))
+    path = P.reactive_path(TINY, tmp_path)
+    torch.save({"state_dict": net.state_dict(), "info": {"history": "old"}}, path)
+    old = path.read_bytes()
+
+    class Res:
+        history, sizes = ["new"], [1]
+
+        def __init__(self) -> None:
+            self.net = net
+
+    trained: list[int] = []
+    monkeypatch.setattr(systems, "dagger_reactive",
+                        lambda *a: trained.append(1) or Res())  # type: ignore[func-returns-value]
+    assert P.reactive_step(TINY, tmp_path) == (path, {"history": "old"})  # reused as it is
+    assert trained == []
+    again, info = P.reactive_step(TINY, tmp_path, refly_stale=True)
+    assert again == path and trained == [1] and info["history"] == ["new"]
+    assert info["source_fingerprint"] == P.fingerprint("reactive")
+    kept = tmp_path / "stale" / f"{path.stem}.unknown.pt"
+    assert kept.read_bytes() == old  # the old controller is not lost
+    assert P.reactive_step(TINY, tmp_path, refly_stale=True)[1] == info  # now current
+    assert trained == [1]
+
+
+def test_the_report_names_stale_caches_of_every_kind() -> None:
+    from bench.paper2 import pipeline as P
+    from bench.paper2 import report
+
+    def count(kind: str, n: int, older: int = 0, unknown: int = 0) -> dict[str, Any]:
+        names = [(f"{kind}{i}", None if i < unknown else "0" * 16 if i < unknown + older
+                  else P.fingerprint(kind)) for i in range(n)]
+        return P.source_count(kind, names)
+
+    doc: dict[str, Any] = {"header": {"command": "f2f bench paper2 --scale medium"},
+                           "sources": {"frames": count("frames", 2),
+                                       "failures": count("failures", 21, older=3),
+                                       "trajectory": count("trajectory", 44, unknown=44),
+                                       "reactive": count("reactive", 1),
+                                       "flight": count("flight", 36, older=1, unknown=2)}}
+    text = "\n".join(report.sources_note(doc))
+    assert ("**Stale caches: 3 of 21 failure chunks, 44 of 44 trajectory-label files, 3 of 36 "
+            "Fig. 8 flights were made by other source") in text
+    assert "`f2f bench paper2 --scale medium --refly-stale`" in text
+    assert "| failure chunks | 18 | 3 | 0 |" in text
+    doc["sources"] = {k: count(k, 2) for k in P.SOURCE_KINDS}
+    assert "Every cache was made by this checkout's source." in report.sources_note(doc)
+    assert report.sources_note({"header": {}}) == []  # a results.json from before

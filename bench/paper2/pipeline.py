@@ -21,7 +21,6 @@ Steps (each reused when its inputs are unchanged, so a killed run resumes):
 from __future__ import annotations
 
 import dataclasses
-import functools
 import hashlib
 import json
 import logging
@@ -39,7 +38,7 @@ import numpy as np
 from bench.paper2 import data as D
 from bench.paper2.scales import DAGGER_SEED, FIG8_SEED, Scale
 from datagen.errors import DatasetError
-from datagen.provenance import git_commit, source_digest
+from datagen.provenance import forest_fingerprint, git_commit
 from f2f.errors import InvalidParameterError
 
 log = logging.getLogger(__name__)
@@ -74,7 +73,8 @@ def situations(job_seed: int, n: int, scale: Scale, mixture: str = "flight"
 
 # -- step 1: introspection ------------------------------------------------------------------
 def introspection_step(scale: Scale, data_dir: Path, workers: int, progress: bool,
-                       generate: bool) -> tuple[dict[str, D.DataFile], Path, dict[str, Any]]:
+                       generate: bool, refuse_stale: bool = False
+                       ) -> tuple[dict[str, D.DataFile], Path, dict[str, Any]]:
     from learn.forest.introspection import Introspector
     from learn.forest.introspection_fit import evaluate, read_frames
 
@@ -85,6 +85,8 @@ def introspection_step(scale: Scale, data_dir: Path, workers: int, progress: boo
             raise DatasetError(f"{role}: {D.file_for(data_dir, spec)} is missing; run without "
                                "--no-generate to generate it")
         files[role] = f
+    check_sources("frames", [(f.path.name, h5_source(f.path)) for f in files.values()],
+                  refuse_stale, "recorded-flight files")
     model, fit_info, reused = D.ensure_introspector(scale, files["frames_train"], data_dir,
                                                     progress=progress)
     ev_path = model.with_name(model.stem + f"_eval_{files['frames_test'].key_hash}.json")
@@ -129,6 +131,9 @@ def _traj_one(job: tuple[str, int, int, str, Any]) -> None:
     with h5py.File(path, "r") as f:
         images = f[SAMPLES][FL.IMAGES][i]
     y = trajectory_labels(seed, spec.config.frames, spec.config.sim, images)
+    # the source first: a label file without its sidecar counts as unrecorded, never as
+    # this checkout's
+    D.write_json(sidecar(Path(out)), {"source_fingerprint": fingerprint("trajectory")})
     tmp = out + ".tmp.npy"
     np.save(tmp, y)
     os.replace(tmp, out)
@@ -144,7 +149,8 @@ def _load_labels(path: Path) -> np.ndarray:
 
 
 def trajectory_step(scale: Scale, files: dict[str, D.DataFile], model: Path, data_dir: Path,
-                    workers: int, progress: bool) -> dict[str, Any]:
+                    workers: int, progress: bool, refuse_stale: bool = False
+                    ) -> dict[str, Any]:
     """The trajectory-labelling label on the recorded flights (issue 16: the introspection
     ROC-AUC for it): every recorded flight flown again with the label on (checked frame for
     frame against the stored thumbnails), one ``.npy`` per flight under
@@ -152,7 +158,9 @@ def trajectory_step(scale: Scale, files: dict[str, D.DataFile], model: Path, dat
     and an fc7 SVM fitted to this label on the training flights, scored on the held-out
     ones (:func:`learn.forest.introspection_fit.evaluate_label`), and that SVM's decision
     averaged causally over a window chosen on the calibration forests (``"smoothed"``, the
-    row issue 16's check reads; cached as ``trajectory_smoothed_<key>.json``)."""
+    row issue 16's check reads; cached as ``trajectory_smoothed_<key>.json``). Each label
+    file's sidecar ``<seed>.source.json`` records the source it was flown by; the reused ones
+    made by other source are counted (``"source"``), or refused with ``refuse_stale``."""
     import h5py
 
     from datagen import forest_layout as FL
@@ -172,6 +180,9 @@ def trajectory_step(scale: Scale, files: dict[str, D.DataFile], model: Path, dat
         paths[role] = [d / f"{s}.npy" for s in seeds]
         jobs += [(str(f.path), i, s, str(p), specs[role])
                  for i, (s, p) in enumerate(zip(seeds, paths[role])) if not p.is_file()]
+    check_sources("trajectory", [(f"{p.parent.name}/{p.name}", sidecar_source(p))
+                                   for r in roles for p in paths[r] if p.is_file()],
+                  refuse_stale, "reused trajectory-label files")
     t0, c0 = time.perf_counter(), _cpu_seconds()
     if jobs:
         log.info("trajectory label: flying %d recorded flights again", len(jobs))
@@ -205,6 +216,9 @@ def trajectory_step(scale: Scale, files: dict[str, D.DataFile], model: Path, dat
     res["joint"] = joint_introspector(scale, files, train, test, labels, data_dir)
     res["flown_again"] = {"flights": len(jobs), "wall_s": time.perf_counter() - t0,
                           "cpu_s_parent": _cpu_seconds() - c0}
+    # the reused label files' sources and the ones flown now (this checkout's)
+    res["source"] = source_count("trajectory", [
+        (f"{p.parent.name}/{p.name}", sidecar_source(p)) for r in roles for p in paths[r]])
     y = labels["frames_train"]  # NaN: a frame that planned nothing
     res["train_failure_rate"] = float(np.nanmean(y)) if np.isfinite(y).any() else None
     return res
@@ -338,7 +352,11 @@ def reactive_path(scale: Scale, data_dir: Path) -> Path:
     return data_dir / f"reactive_{hashlib.sha256(key.encode()).hexdigest()[:12]}.pt"
 
 
-def reactive_step(scale: Scale, data_dir: Path) -> tuple[Path, dict[str, Any]]:
+def reactive_step(scale: Scale, data_dir: Path, refly_stale: bool = False
+                  ) -> tuple[Path, dict[str, Any]]:
+    """The reactive controller trained by DAgger, reused by its key (its info records the
+    source fingerprint it was flown by); with ``refly_stale`` one made by other source is
+    moved into DATA/stale/ and trained again."""
     import torch
 
     from learn.forest.systems import dagger_reactive
@@ -346,12 +364,16 @@ def reactive_step(scale: Scale, data_dir: Path) -> tuple[Path, dict[str, Any]]:
     cfg = reactive_config(scale)
     path = reactive_path(scale, data_dir)
     if path.is_file():
-        return path, _reactive_payload(path)["info"]
+        info = _reactive_payload(path)["info"]
+        fp = info.get("source_fingerprint")
+        if not (refly_stale and fp != fingerprint("reactive")):
+            return path, info
+        move_aside(path, fp)
     sits = situations(DAGGER_SEED, scale.dagger_forests, scale)
     t0 = time.perf_counter()
     res = dagger_reactive(sits, scale.dagger_seconds, scale.dagger_iterations, cfg)
     info = {"history": res.history, "sizes": res.sizes, "seconds": time.perf_counter() - t0,
-            "forests": [s for s, _ in sits]}
+            "forests": [s for s, _ in sits], "source_fingerprint": fingerprint("reactive")}
     tmp = path.with_name(path.name + ".tmp")
     torch.save({"state_dict": res.net.state_dict(), "info": info}, tmp)
     os.replace(tmp, path)
@@ -385,31 +407,109 @@ def load_reactive(scale: Scale, path: Path) -> Any:
 # -- step 5: flights ---------------------------------------------------------------------------
 _PARTS: dict[str, Any] = {}
 
-# What a Fig. 8 flight's simulator is: its fingerprint is recorded in every flight flown
-# (not in the flight's name, so that a change here does not silently re-fly hours of flights)
-SIM_SOURCE = ("sim/forest", "assets/forest")
+# -- the source each cache was made by ------------------------------------------------------
+# Every cache records the fingerprint of the source that made it
+# (:data:`datagen.provenance.FOREST_SOURCES`: an HDF5 file attribute, a flight's JSON field, a
+# trajectory label's sidecar JSON, the reactive controller's info), not in its name or key: a
+# change of the source does not silently orphan hours of data. A cache made by other source
+# (or one that recorded none) is *stale*; stale datasets are reused with a warning and counted
+# in results.json's ``sources`` and the report (``--refuse-stale``: refused instead); stale
+# Fig. 8 flights and reactive controllers are made again with ``--refly-stale``, the old file
+# moved into a ``stale/`` folder beside it.
+SOURCE_KINDS = ("frames", "failures", "trajectory", "reactive", "flight")
 
 
-@functools.cache
-def sim_fingerprint() -> str:
-    """16 hex digits of the SHA-256 over the forest simulator's source (``SIM_SOURCE``),
-    computed once per process."""
-    return source_digest(SIM_SOURCE)[:16]
+def fingerprint(kind: str) -> str:
+    """This checkout's fingerprint of a cache kind (``SOURCE_KINDS``; once per process)."""
+    return forest_fingerprint(kind)
+
+
+def flight_source(flight: dict[str, Any]) -> str | None:
+    """The fingerprint a cached flight recorded: ``source_fingerprint``; a flight flown
+    before it was recorded may hold the older ``sim_fingerprint`` (of sim/forest and
+    assets/forest only: never this checkout's); None when neither."""
+    fp = flight.get("source_fingerprint")
+    if fp is None and flight.get("sim_fingerprint") is not None:
+        return "sim:" + str(flight["sim_fingerprint"])
+    return None if fp is None else str(fp)
 
 
 def stale(flight: dict[str, Any]) -> bool:
-    """A cached flight flown under another simulator than this checkout's, or under one
-    not recorded (flights cached before the fingerprint was)."""
-    return flight.get("sim_fingerprint") != sim_fingerprint()
+    """A cached flight flown by other source than this checkout's, or by one not recorded
+    (flights cached before the fingerprint was)."""
+    return flight_source(flight) != fingerprint("flight")
+
+
+def h5_source(path: Path) -> str | None:
+    """A dataset's ``source_fingerprint`` attribute (None: made before it was recorded)."""
+    import h5py
+
+    from datagen.layout import ATTR_SOURCE
+
+    with h5py.File(path, "r") as f:
+        fp = f.attrs.get(ATTR_SOURCE)
+    return None if fp is None else str(fp)
+
+
+def sidecar(path: Path) -> Path:
+    """The JSON beside a cache that has no room for its fingerprint (a ``.npy``)."""
+    return path.with_suffix(".source.json")
+
+
+def sidecar_source(path: Path) -> str | None:
+    side = sidecar(path)
+    return str(D.read_json(side)["source_fingerprint"]) if side.is_file() else None
+
+
+def source_count(kind: str, items: list[tuple[str, str | None]]) -> dict[str, Any]:
+    """How many caches of ``kind`` (``items``: (name, recorded fingerprint)) were made by this
+    checkout's source, by other source (``older``) and by unrecorded source (``unknown``),
+    and the names of the stale ones: one entry of results.json's ``sources``."""
+    fp = fingerprint(kind)
+    older = [n for n, f in items if f is not None and f != fp]
+    unknown = [n for n, f in items if f is None]
+    return {"fingerprint": fp, "n": len(items), "current": len(items) - len(older) - len(unknown),
+            "older": len(older), "unknown": len(unknown), "stale": sorted(older + unknown)}
+
+
+def check_sources(kind: str, items: list[tuple[str, str | None]], refuse: bool, what: str,
+                  remake: str = "move them aside to make them again") -> dict[str, Any]:
+    """:func:`source_count`, a warning when some are stale, and with ``refuse`` a one-line
+    error naming them and the fixes (``remake``: how to make them again) instead."""
+    c = source_count(kind, items)
+    bad = c["older"] + c["unknown"]
+    if bad:
+        names = ", ".join(c["stale"][:3]) + (" ..." if bad > 3 else "")
+        msg = (f"{bad} of {c['n']} {what} were made by other source than this checkout's "
+               f"({c['older']} another fingerprint, {c['unknown']} none recorded; this "
+               f"checkout's {kind} fingerprint is {c['fingerprint']}): {names}")
+        if refuse:
+            raise DatasetError(msg + "; rerun without --refuse-stale to reuse them (the report "
+                               f"counts them), or {remake}")
+        log.warning("%s; reused (the report counts them; %s)", msg, remake)
+    return c
+
+
+def move_aside(path: Path, fp: str | None) -> Path:
+    """Move a stale cache into ``stale/`` beside it, named by the fingerprint it was made by
+    (``unknown``: none recorded), never over another file: it is kept, not lost."""
+    d = path.parent / "stale"
+    d.mkdir(exist_ok=True)
+    tag = (fp or "unknown").replace(":", "-")
+    dest, k = d / f"{path.stem}.{tag}{path.suffix}", 1
+    while dest.exists():
+        dest, k = d / f"{path.stem}.{tag}.{k}{path.suffix}", k + 1
+    os.replace(path, dest)
+    log.info("%s: made by other source; moved to %s", path, dest)
+    return dest
 
 
 def simulator_summary(flights: list[dict[str, Any]]) -> dict[str, Any]:
-    """How many flights were flown under this checkout's simulator and how many under an
-    older (other) or unknown one: results.json's ``fig8.simulator``."""
-    fps = [f.get("sim_fingerprint") for f in flights]
-    return {"fingerprint": sim_fingerprint(), "flights": len(fps),
-            "older": sum(fp is not None and fp != sim_fingerprint() for fp in fps),
-            "unknown": sum(fp is None for fp in fps)}
+    """How many flights were flown under this checkout's source and how many under an older
+    (other) or unknown one: results.json's ``fig8.simulator``."""
+    c = source_count("flight", [(str(f.get("system")), flight_source(f)) for f in flights])
+    return {"fingerprint": c["fingerprint"], "flights": c["n"], "older": c["older"],
+            "unknown": c["unknown"]}
 
 
 def _parts(scale: Scale, model: str, policy: str, reactive: str, trigger: str) -> Any:
@@ -442,7 +542,7 @@ def _fly_one(job: tuple[Scale, str, int, int, str, str, str, str, str]) -> dict[
     sit = dict(situations(FIG8_SEED, index + 1, scale))[seed]
     res = fly_system(system, sit, seed, scale.route, scale.max_seconds,
                      _parts(scale, model, policy, reactive, trigger)).as_dict()
-    res["sim_fingerprint"] = sim_fingerprint()
+    res["source_fingerprint"] = fingerprint("flight")
     D.write_json(Path(out), res)
     return res
 
@@ -476,12 +576,14 @@ def flight_tag(system: str, scale: Scale, model: Path, policy: Path, reactive: P
 
 def flights_step(scale: Scale, out: Path, model: Path, policy: Path, reactive: Path,
                  workers: int, progress: bool, trigger: Path | None = None,
-                 refly_stale: bool = False) -> list[dict[str, Any]]:
+                 refly_stale: bool = False, refuse_stale: bool = False
+                 ) -> list[dict[str, Any]]:
     """Every system (``scale.systems``, then ``scale.trigger_systems``, those with the
     trigger file ``trigger``) through every Fig. 8 forest; one JSON per flight under
     OUT/flights/, named by the hashes of the models that system flies with
-    (:func:`flight_tag`; reused on a rerun, also one flown under another simulator
-    (:func:`stale`) unless ``refly_stale``: then that one is flown again and replaced)."""
+    (:func:`flight_tag`; reused on a rerun, also one flown by other source (:func:`stale`),
+    with a warning, or refused with ``refuse_stale``; with ``refly_stale`` that one is moved
+    into OUT/flights/stale/ (:func:`move_aside`) and flown again)."""
     d = out / "flights"
     d.mkdir(parents=True, exist_ok=True)
     seeds = [s for s, _ in situations(FIG8_SEED, scale.fig8_forests, scale)]
@@ -497,18 +599,19 @@ def flights_step(scale: Scale, out: Path, model: Path, policy: Path, reactive: P
         for i, s in enumerate(seeds):
             f = d / f"{system}_{s}_{tag}.json"
             cached = D.read_json(f) if f.is_file() else None
-            if cached is not None and not (refly_stale and stale(cached)):
+            if cached is not None and refly_stale and stale(cached):
+                move_aside(f, flight_source(cached))
+                cached = None
+            if cached is not None:
                 done.append(cached)
             else:
                 jobs.append((scale, system, i, s, str(model), str(policy), str(reactive),
                              str(trigger or ""), str(f)))
+    check_sources("flight", [(f"{r['system']}_{r['seed']}", flight_source(r)) for r in done],
+                  refuse_stale, "reused Fig. 8 flights", "fly them again with --refly-stale")
     if jobs:
         log.info("flights: %d to fly (%s), %d reused", len(jobs),
                  ", ".join(sorted({j[1] for j in jobs})), len(done))
-    old = sum(stale(r) for r in done)
-    if old:
-        log.warning("flights: %d of %d reused flights were flown under an older or unknown "
-                    "simulator; re-fly them with --refly-stale", old, len(done))
     # longest first: the responding systems fly maneuvers
     jobs.sort(key=lambda j: j[1] == "deliberative")
     done += pool_map(_fly_one, jobs, workers, progress, "flights")
@@ -619,9 +722,11 @@ def check_disjoint(doc: dict[str, Any], scale: Scale) -> dict[str, Any]:
 
 def run(scale: Scale, out: Path, *, data_dir: Path | None = None, workers: int = 1,
         progress: bool = True, command: str = "", generate: bool = True,
-        refly_stale: bool = False) -> dict[str, Any]:
-    """The benchmark (module doc); returns the ``results.json`` document. ``refly_stale``:
-    fly again the cached Fig. 8 flights flown under another simulator (:func:`stale`)."""
+        refly_stale: bool = False, refuse_stale: bool = False) -> dict[str, Any]:
+    """The benchmark (module doc); returns the ``results.json`` document. Caches made by
+    other source than this checkout's (*stale*, :func:`check_sources`) are reused with a
+    warning and counted in ``sources``; ``refuse_stale``: refused instead; ``refly_stale``:
+    the stale Fig. 8 flights and reactive controller are moved aside and made again."""
     from bench.paper2 import figures, report
 
     if workers < 1:
@@ -640,25 +745,32 @@ def run(scale: Scale, out: Path, *, data_dir: Path | None = None, workers: int =
         return now
 
     t = time.perf_counter()
-    frames, model, intro = introspection_step(scale, data_dir, workers, progress, generate)
+    frames, model, intro = introspection_step(scale, data_dir, workers, progress, generate,
+                                              refuse_stale)
     t = tick("introspection", t)
-    found = None
+    # the complete failure chunks already there: stale ones warned of (or refused) before
+    # the collection goes on
+    found = D.ensure_failures(scale, model, data_dir, workers, progress, False)
+    check_sources("failures", [(f.path.name, h5_source(f.path)) for f in found], refuse_stale,
+                  "failure chunks")
     if not generate:  # a partial collection: refuse one without both kinds of chunk before
         # the trajectory re-flights (~900 CPU-s at medium scale when not cached)
-        found = D.ensure_failures(scale, model, data_dir, workers, progress, False)
         split_failures(found)
-    intro["trajectory"] = trajectory_step(scale, frames, model, data_dir, workers, progress)
+    intro["trajectory"] = trajectory_step(scale, frames, model, data_dir, workers, progress,
+                                          refuse_stale)
     t = tick("trajectory label", t)
-    failures = (found if found is not None
+    failures = (found if not generate
                 else D.ensure_failures(scale, model, data_dir, workers, progress, generate))
     t = tick("failures", t)
     fig7, policy = policy_step(scale, failures, out)
     t = tick("policies", t)
-    reactive, dagger = reactive_step(scale, data_dir)
+    reactive, dagger = reactive_step(scale, data_dir, refly_stale)
+    check_sources("reactive", [(reactive.name, dagger.get("source_fingerprint"))],
+                  refuse_stale, "reactive controllers", "train it again with --refly-stale")
     t = tick("reactive", t)
     trig = intro["trajectory"].get("trigger_file")
     flights = flights_step(scale, out, model, policy, reactive, workers, progress,
-                           Path(trig) if trig else None, refly_stale)
+                           Path(trig) if trig else None, refly_stale, refuse_stale)
     t = tick("flights", t)
     doc: dict[str, Any] = {
         "header": {
@@ -671,6 +783,18 @@ def run(scale: Scale, out: Path, *, data_dir: Path | None = None, workers: int =
         },
         "introspection": intro, "fig7": fig7, "dagger": dagger, "flights": flights,
         "fig8": {**fig8_summary(flights, scale), "simulator": simulator_summary(flights)},
+        # per kind of cache: made by this checkout's source, by other source, by unrecorded
+        "sources": {
+            "frames": source_count("frames", [(f.path.name, h5_source(f.path))
+                                              for f in frames.values()]),
+            "failures": source_count("failures", [(f.path.name, h5_source(f.path))
+                                                  for f in failures]),
+            "trajectory": intro["trajectory"].pop("source", None),
+            "reactive": source_count("reactive", [(reactive.name,
+                                                   dagger.get("source_fingerprint"))]),
+            "flight": source_count("flight", [(f"{r['system']}_{r['seed']}", flight_source(r))
+                                              for r in flights]),
+        },
     }
     doc["disjoint"] = check_disjoint(doc, scale)
     doc["header"].update({"wall_s": time.perf_counter() - t0, "cpu_s": _cpu_seconds() - c0,

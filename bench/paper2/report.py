@@ -261,14 +261,47 @@ def simulator_note(doc: dict[str, Any], short: bool = False) -> list[str]:
                  "Fig. 8).", ""] if old else [])
     if not old:
         return [f"Every one of the {sim['flights']} flights was flown under this checkout's "
-                f"simulator (fingerprint `{sim['fingerprint']}` of sim/forest, assets/forest).",
-                ""]
+                f"simulator (fingerprint `{sim['fingerprint']}` of the flight's source, "
+                "`datagen.provenance.FOREST_SOURCES`).", ""]
     command = doc["header"].get("command") or "f2f bench paper2 ..."
     return [f"**Flown under an older simulator: {old} of {sim['flights']} flights** "
             f"({sim['older']} under another fingerprint, {sim['unknown']} unknown: cached "
             "before the fingerprint was recorded; this checkout's is "
             f"`{sim['fingerprint']}`): their rows are the older simulator's. Re-fly them with "
             f"`{command} --refly-stale`.", ""]
+
+
+SOURCE_NAMES = {"frames": "recorded-flight files", "failures": "failure chunks",
+                "trajectory": "trajectory-label files", "reactive": "reactive controller",
+                "flight": "Fig. 8 flights"}
+
+
+def sources_note(doc: dict[str, Any]) -> list[str]:
+    """Which caches were made by this checkout's source and which by other (or unrecorded)
+    source (``sources``; none in a results.json written before it was recorded): loud when
+    any is stale, since their numbers are then the other source's."""
+    src = {k: v for k, v in (doc.get("sources") or {}).items() if v}
+    if not src:
+        return []
+    bad = {k: v["older"] + v["unknown"] for k, v in src.items()}
+    lines = ["## The source each cache was made by", ""]
+    if any(bad.values()):
+        command = doc["header"].get("command") or "f2f bench paper2 ..."
+        lines += ["**Stale caches: " + ", ".join(f"{n} of {src[k]['n']} {SOURCE_NAMES[k]}"
+                                                  for k, n in bad.items() if n)
+                  + " were made by other source than this checkout's** (or before the source "
+                  "was recorded): their numbers are that source's. Fig. 8 flights and the "
+                  f"reactive controller are made again by `{command} --refly-stale` (the old "
+                  "files kept under `stale/`); datasets and trajectory labels are kept by their "
+                  "job keys: move the files listed in results.json's `sources` aside to make "
+                  "them again.", ""]
+    else:
+        lines += ["Every cache was made by this checkout's source.", ""]
+    lines += table(("cache", "this checkout's", "other source", "none recorded", "fingerprint"),
+                   ((SOURCE_NAMES.get(k, k), v["current"], v["older"], v["unknown"],
+                     f"`{v['fingerprint']}`") for k, v in src.items()))
+    return lines + ["", "Fingerprint: SHA-256 of the source files each kind is made by "
+                    "(`datagen.provenance.FOREST_SOURCES`; docs/paper2.md).", ""]
 
 
 def fig8(doc: dict[str, Any]) -> list[str]:
@@ -435,6 +468,7 @@ def commands(doc: dict[str, Any]) -> list[str]:
 
 def render(doc: dict[str, Any]) -> str:
     lines = header(doc)
+    lines += sources_note(doc)
     lines += checks(doc)
     lines += introspection(doc) + data_section(doc) + fig7(doc) + fig8(doc) + bandits(doc)
     lines += dagger(doc)
