@@ -773,6 +773,40 @@ def test_a_stale_reactive_controller_is_kept_aside_and_trained_again_on_request(
     assert trained == [1]
 
 
+def test_the_flight_parts_load_the_introspection_model_once(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Both detectors of a worker (the model's own trigger and the trajectory-label trigger)
+    share one loaded model."""
+    import pickle
+
+    from bench.paper2 import pipeline as P
+    from learn.forest import introspection as I
+
+    cfg = I.IntrospectionConfig(channels=TINY.intro_channels, fc6=TINY.intro_fc6,
+                                feat=TINY.intro_feat)
+    model = I.Introspector(I.IntrospectionNet(cfg), {"depth": I.LinearScore(
+        np.zeros(2 * cfg.feat), 0.0, 1.0, 0.0)}, "depth", {}).save(tmp_path / "m.pt")
+    trig = P.trajectory_trigger(I.LinearScore(np.zeros(2 * cfg.feat), 0.0, 1.0, 0.0, 0.4)
+                                .to_dict(), "k", tmp_path)
+    (tmp_path / "p.pkl").write_bytes(pickle.dumps({"policy": 1}))
+    loads: list[str] = []
+    real = I.Introspector.load
+
+    def counted(path: Any) -> Any:
+        loads.append(str(path))
+        return real(path)
+
+    monkeypatch.setattr(I.Introspector, "load", staticmethod(counted))
+    monkeypatch.setattr(P, "load_reactive", lambda *a: None)
+    monkeypatch.setattr(P, "_PARTS", {})
+    parts = P._parts(TINY, str(model), str(tmp_path / "p.pkl"), "r.pt", str(trig))
+    assert loads == [str(model)]
+    assert parts.detector.intro is parts.triggers["trajectory"].intro
+    assert parts.triggers["trajectory"].score.threshold == 0.4
+    assert P._parts(TINY, str(model), str(tmp_path / "p.pkl"), "r.pt", str(trig)) is parts
+    assert loads == [str(model)]
+
+
 def test_the_report_names_stale_caches_of_every_kind() -> None:
     from bench.paper2 import pipeline as P
     from bench.paper2 import report

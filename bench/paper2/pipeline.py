@@ -515,16 +515,22 @@ def simulator_summary(flights: list[dict[str, Any]]) -> dict[str, Any]:
 def _parts(scale: Scale, model: str, policy: str, reactive: str, trigger: str) -> Any:
     key = f"{model}|{policy}|{reactive}|{trigger}"
     if key not in _PARTS:
-        from learn.forest.introspection import Introspector, LabelDetector, load_detector
+        from learn.forest.introspection import (
+            IntrospectionDetector,
+            Introspector,
+            LabelDetector,
+        )
         from learn.forest.policies import choose
         from learn.forest.side import side_features
         from learn.forest.systems import Components
 
         pol = pickle.loads(Path(policy).read_bytes())
-        triggers = ({"trajectory": LabelDetector(Introspector.load(model),
-                                                 load_trigger(Path(trigger)), "trajectory")}
-                    if trigger else {})
-        _PARTS[key] = Components(detector=load_detector(model),
+        # the model loaded once: both detectors share it (a flight uses one of them and
+        # resets it at its start, so their motion stream is never interleaved)
+        intro = Introspector.load(model)
+        triggers = ({"trajectory": LabelDetector(intro, load_trigger(Path(trigger)),
+                                                 "trajectory")} if trigger else {})
+        _PARTS[key] = Components(detector=IntrospectionDetector(intro),
                                  choose_learned=lambda x, th: choose(pol, x,
                                                                      side_features(th)),
                                  reactive=load_reactive(scale, Path(reactive)),
