@@ -5,6 +5,11 @@ Examples::
     f2f bench table1 data/blur.h5 data/noise.h5 --plot table1.png
     f2f bench table1 combination.h5 --check    # exit 1 unless the calibration targets hold
 
+Each calibration target prints PASS (its point estimate holds), FAIL (it misses and the
+sample shows it: a decrease between neighbouring bins significant at one-sided Fisher
+p <= 0.05, or a target range outside the bin's 95 % Wilson interval) or TOO FEW (it misses,
+but the bins are too small to tell: ``make demo``'s 40 samples are).
+
 Blur rows are binned on the kernel size K ([50,55) [55,60) [60,65) [65,70]), noise rows
 (``uint8_wrap`` mode, the paper's) on sigma ([1.5,2.0) [2.0,2.5) [2.5,3.0]); a file may hold
 either or both (``combination``); rows of the ``motion`` preset (a uniform one-sided streak,
@@ -152,19 +157,65 @@ def table(files: list[Path], data: dict[str, dict[str, np.ndarray]] | None = Non
     return rows
 
 
-def checks(rows: list[BinRow]) -> list[tuple[str, bool]]:
-    """The calibration targets: (description, holds)."""
+# A check's verdict: the point estimate holds (PASS); it does not and the data say so (FAIL:
+# a decrease significant at ALPHA, a target range outside the 95 % Wilson interval); or it
+# does not but the bins are too small to tell (TOO_FEW: ``make demo``'s n = 40 is).
+PASS, FAIL, TOO_FEW = "PASS", "FAIL", "TOO FEW"
+ALPHA = 0.05  # one-sided Fisher exact test of a decrease between neighbouring bins
+
+
+def decrease_p(a: BinRow, b: BinRow) -> float:
+    """One-sided p-value that bin ``b``'s failure rate is below bin ``a``'s (Fisher exact)."""
+    from scipy.stats import fisher_exact
+
+    res = fisher_exact([[a.n_failure, a.n_success], [b.n_failure, b.n_success]],
+                       alternative="greater")
+    return float(res.pvalue)
+
+
+def verdicts(rows: list[BinRow]) -> list[tuple[str, str]]:
+    """The calibration targets: (description, :data:`PASS` / :data:`FAIL` /
+    :data:`TOO_FEW`). PASS is the point estimate's (as ``--check`` has always judged);
+    a miss is FAIL only where the sample shows it: otherwise TOO_FEW, so a small file does
+    not read as broken and a real failure is not hidden."""
     out = []
     for fault in BINS:
-        rates = [r.rate for r in rows if r.fault == fault]
-        ok = all(not math.isnan(r) for r in rates) and all(
-            a <= b for a, b in zip(rates, rates[1:]))
-        out.append((f"{LABEL[fault]}: failure rate rises monotonically with severity", ok))
-    for fault, b, lo, hi in TARGETS:
-        r = [x for x in rows if x.fault == fault][b]
-        out.append((f"{LABEL[fault]} in {r.label()}: {100 * r.rate:.1f}% in "
-                    f"[{100 * lo:g}%, {100 * hi:g}%]", lo <= r.rate <= hi))
+        fr = [r for r in rows if r.fault == fault]
+        text = f"{LABEL[fault]}: failure rate rises monotonically with severity"
+        if any(r.n == 0 for r in fr):
+            out.append((text + " (a bin has no samples)", TOO_FEW))
+            continue
+        drops = [(a, b) for a, b in zip(fr, fr[1:]) if b.rate < a.rate]
+        if not drops:
+            out.append((text, PASS))
+            continue
+        p = min(decrease_p(a, b) for a, b in drops)
+        a, b = next((a, b) for a, b in drops if decrease_p(a, b) == p)
+        why = (f" ({b.label()} {b.n_failure}/{b.n} below {a.label()} {a.n_failure}/{a.n}, "
+               f"one-sided Fisher p = {p:.2g}")
+        if p <= ALPHA:
+            out.append((text + why + ")", FAIL))
+        else:
+            out.append((text + why + f" > {ALPHA:g}: too few samples to judge)", TOO_FEW))
+    for fault, i, lo, hi in TARGETS:
+        r = [x for x in rows if x.fault == fault][i]
+        text = (f"{LABEL[fault]} in {r.label()}: {100 * r.rate:.1f}% of {r.n} in "
+                f"[{100 * lo:g}%, {100 * hi:g}%]")
+        if r.n and lo <= r.rate <= hi:
+            out.append((text, PASS))
+            continue
+        clo, chi = wilson(r.n_failure, r.n)
+        if r.n and (chi < lo or clo > hi):
+            out.append((text + f" (95% CI [{100 * clo:.1f}%, {100 * chi:.1f}%])", FAIL))
+        else:
+            ci = f"95% CI [{100 * clo:.1f}%, {100 * chi:.1f}%] reaches it" if r.n else "no samples"
+            out.append((text + f" ({ci}: too few samples to judge)", TOO_FEW))
     return out
+
+
+def checks(rows: list[BinRow]) -> list[tuple[str, bool]]:
+    """The calibration targets: (description, holds): :func:`verdicts` PASS."""
+    return [(text, v == PASS) for text, v in verdicts(rows)]
 
 
 def plan_shares(data: dict[str, dict[str, np.ndarray]]) -> dict[str, tuple[int, int]]:
@@ -248,11 +299,12 @@ def main(args: argparse.Namespace) -> int:
         if n:
             print(f"{LABEL[fault].split(',')[0]}: {k} of {n} failures had a plan "
                   f"({100 * k / n:.1f}%; low = failures readable off empty waypoints)")
-    results = checks(rows)
+    results = verdicts(rows)
     print()
-    for text, ok in results:
-        print(f"{'PASS' if ok else 'FAIL'}  {text}")
+    for text, v in results:
+        print(f"{v:<7}  {text}")
     if args.plot is not None:
         plot(rows, args.plot)
         print(f"plot: {args.plot}")
-    return 1 if args.check and not all(ok for _, ok in results) else 0
+    # --check: every target must hold; too few samples to judge is not holding
+    return 1 if args.check and not all(v == PASS for _, v in results) else 0
