@@ -712,7 +712,7 @@ def test_stale_datasets_and_label_files_are_counted_and_refused_on_request(
         with h5py.File(tmp_path / name, "w") as f:
             if mark is not None:
                 f.attrs[ATTR_SOURCE] = mark
-    items = [(n, P.h5_source(tmp_path / n)) for n in made]
+    items = [(n, D.h5_source(tmp_path / n)) for n in made]
     assert items == list(made.items())
     c = P.check_sources("failures", items, False, "failure chunks")
     assert c == {"fingerprint": fp, "n": 3, "current": 1, "older": 1, "unknown": 1,
@@ -830,3 +830,33 @@ def test_the_report_names_stale_caches_of_every_kind() -> None:
     doc["sources"] = {k: count(k, 2) for k in P.SOURCE_KINDS}
     assert "Every cache was made by this checkout's source." in report.sources_note(doc)
     assert report.sources_note({"header": {}}) == []  # a results.json from before
+
+
+def test_caches_made_from_a_dataset_follow_the_source_it_records(tmp_path: Path) -> None:
+    """The introspection model, its evaluation, the trajectory labels and the joint net are
+    named from the recorded flights' file: by its name and, where recorded, the source that
+    made it, so a file made again by other source under the same name gets new ones (and
+    so new failure chunks, keyed by the model's hash); a file from before keeps its caches'
+    names."""
+    import h5py
+
+    from datagen.forest_jobs import json_key
+    from datagen.layout import ATTR_JOB_KEY, ATTR_SOURCE
+
+    sc = get_scale("medium")
+    old = D.DataFile("frames_train", "introspection", 1601, 32,
+                     tmp_path / "forest_introspection_n32_s1601_8079416476aa.h5",
+                     "8079416476aa", True, 0.0)
+    assert old.source is None and old.ident == old.key_hash
+    assert D.introspector_path(sc, old, tmp_path).name == "introspection_5438afe15e7f.pt"
+    a, b = (dataclasses.replace(old, source=c * 16) for c in "ab")
+    assert len({old.ident, a.ident, b.ident}) == 3
+    assert len({D.introspector_path(sc, f, tmp_path) for f in (old, a, b)}) == 3
+    # ensure() reads the attribute of the file it reuses
+    spec = D.frames_specs(TINY)["frames_train"]
+    with h5py.File(D.file_for(tmp_path, spec), "w") as f:
+        f.attrs[ATTR_JOB_KEY] = json_key(spec)
+        f.attrs[ATTR_SOURCE] = "c" * 16
+    got = D.ensure("frames_train", spec, tmp_path, 1, False, generate=False)
+    assert got is not None and got.reused and got.source == "c" * 16
+    assert got.as_dict()["source"] == "c" * 16  # results.json's header.files

@@ -48,6 +48,14 @@ class DataFile:
     key_hash: str
     reused: bool
     seconds: float
+    source: str | None = None  # its source_fingerprint attribute (None: not recorded)
+
+    @property
+    def ident(self) -> str:
+        """What the caches made from this file are named by: its job key's hash, and the
+        source that made it where recorded, so a file made again by other source under the
+        same name gets new models and labels (a file from before keeps its caches' names)."""
+        return self.key_hash if self.source is None else f"{self.key_hash}-{self.source}"
 
     def as_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -99,7 +107,18 @@ def ensure(role: str, spec: ForestJobSpec, data_dir: Path, workers: int, progres
         log.info("%s: generating %d samples (seed %d) into %s", role, spec.n, spec.seed, path)
         run_job(spec, path, workers=workers, progress=progress)  # type: ignore[arg-type]
     return DataFile(role, spec.preset, spec.seed, spec.n, path, key_hash(spec), reused,
-                    time.perf_counter() - t0)
+                    time.perf_counter() - t0, h5_source(path))
+
+
+def h5_source(path: Path) -> str | None:
+    """A dataset's ``source_fingerprint`` attribute (None: made before it was recorded)."""
+    import h5py
+
+    from datagen.layout import ATTR_SOURCE
+
+    with h5py.File(path, "r") as f:
+        fp = f.attrs.get(ATTR_SOURCE)
+    return None if fp is None else str(fp)
 
 
 def check_reused(role: str, path: Path, spec: ForestJobSpec) -> None:
@@ -142,10 +161,12 @@ def intro_configs(scale: Scale, flip: bool = True) -> tuple[IntrospectionConfig,
 def introspector_path(scale: Scale, frames_train: DataFile, data_dir: Path,
                       flip: bool = True) -> Path:
     """Where :func:`ensure_introspector` keeps its model: named by the key of its training
-    (the frame file's name, both configs)."""
+    (the frame file's name and, where recorded, its source; both configs)."""
     cfg, tc = intro_configs(scale, flip)
     key = json.dumps({"frames": frames_train.path.name, "net": dataclasses.asdict(cfg),
-                      "train": dataclasses.asdict(tc)}, sort_keys=True)
+                      "train": dataclasses.asdict(tc),
+                      **({"frames_source": frames_train.source} if frames_train.source else {})},
+                     sort_keys=True)
     return data_dir / f"introspection_{hashlib.sha256(key.encode()).hexdigest()[:12]}.pt"
 
 

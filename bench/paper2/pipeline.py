@@ -85,11 +85,11 @@ def introspection_step(scale: Scale, data_dir: Path, workers: int, progress: boo
             raise DatasetError(f"{role}: {D.file_for(data_dir, spec)} is missing; run without "
                                "--no-generate to generate it")
         files[role] = f
-    check_sources("frames", [(f.path.name, h5_source(f.path)) for f in files.values()],
+    check_sources("frames", [(f.path.name, f.source) for f in files.values()],
                   refuse_stale, "recorded-flight files")
     model, fit_info, reused = D.ensure_introspector(scale, files["frames_train"], data_dir,
                                                     progress=progress)
-    ev_path = model.with_name(model.stem + f"_eval_{files['frames_test'].key_hash}.json")
+    ev_path = model.with_name(model.stem + f"_eval_{files['frames_test'].ident}.json")
     if ev_path.is_file():
         ev = D.read_json(ev_path)
     else:
@@ -173,7 +173,7 @@ def trajectory_step(scale: Scale, files: dict[str, D.DataFile], model: Path, dat
     jobs, paths = [], {}
     for role in roles:
         f = files[role]
-        d = data_dir / f"trajectory_{f.key_hash}"
+        d = data_dir / f"trajectory_{f.ident}"
         d.mkdir(parents=True, exist_ok=True)
         with h5py.File(f.path, "r") as h:
             seeds = [int(x) for x in h[SAMPLES][FL.SEED][:]]
@@ -200,7 +200,7 @@ def trajectory_step(scale: Scale, files: dict[str, D.DataFile], model: Path, dat
     from learn.forest.smoothing import WINDOWS, SmoothedScore
 
     key = json.dumps({"model": D.sha_prefix(model), "frames": files["frames_train"].path.name,
-                      "trajectory": files["frames_train"].key_hash, "windows": list(WINDOWS),
+                      "trajectory": files["frames_train"].ident, "windows": list(WINDOWS),
                       "C": 0.01, "cal_frac": 0.2, "seed": 0}, sort_keys=True)
     sm_path = data_dir / f"trajectory_smoothed_{hashlib.sha256(key.encode()).hexdigest()[:12]}.json"
     cached = (SmoothedScore.from_dict(D.read_json(sm_path))
@@ -263,7 +263,7 @@ def joint_introspector(scale: Scale, files: dict[str, D.DataFile], train: Any, t
     cfg, tc = D.intro_configs(scale)
     cfg = dataclasses.replace(cfg, labels=(*cfg.labels, "trajectory"))
     key = json.dumps({"frames": files["frames_train"].path.name,
-                      "trajectory": files["frames_train"].key_hash, "net": dataclasses.asdict(cfg),
+                      "trajectory": files["frames_train"].ident, "net": dataclasses.asdict(cfg),
                       "train": dataclasses.asdict(tc)}, sort_keys=True)
     path = data_dir / f"introspection_joint_{hashlib.sha256(key.encode()).hexdigest()[:12]}.pt"
     info_path = path.with_suffix(".json")
@@ -438,17 +438,6 @@ def stale(flight: dict[str, Any]) -> bool:
     """A cached flight flown by other source than this checkout's, or by one not recorded
     (flights cached before the fingerprint was)."""
     return flight_source(flight) != fingerprint("flight")
-
-
-def h5_source(path: Path) -> str | None:
-    """A dataset's ``source_fingerprint`` attribute (None: made before it was recorded)."""
-    import h5py
-
-    from datagen.layout import ATTR_SOURCE
-
-    with h5py.File(path, "r") as f:
-        fp = f.attrs.get(ATTR_SOURCE)
-    return None if fp is None else str(fp)
 
 
 def sidecar(path: Path) -> Path:
@@ -757,7 +746,7 @@ def run(scale: Scale, out: Path, *, data_dir: Path | None = None, workers: int =
     # the complete failure chunks already there: stale ones warned of (or refused) before
     # the collection goes on
     found = D.ensure_failures(scale, model, data_dir, workers, progress, False)
-    check_sources("failures", [(f.path.name, h5_source(f.path)) for f in found], refuse_stale,
+    check_sources("failures", [(f.path.name, f.source) for f in found], refuse_stale,
                   "failure chunks")
     if not generate:  # a partial collection: refuse one without both kinds of chunk before
         # the trajectory re-flights (~900 CPU-s at medium scale when not cached)
@@ -791,9 +780,9 @@ def run(scale: Scale, out: Path, *, data_dir: Path | None = None, workers: int =
         "fig8": {**fig8_summary(flights, scale), "simulator": simulator_summary(flights)},
         # per kind of cache: made by this checkout's source, by other source, by unrecorded
         "sources": {
-            "frames": source_count("frames", [(f.path.name, h5_source(f.path))
+            "frames": source_count("frames", [(f.path.name, f.source)
                                               for f in frames.values()]),
-            "failures": source_count("failures", [(f.path.name, h5_source(f.path))
+            "failures": source_count("failures", [(f.path.name, f.source)
                                                   for f in failures]),
             "trajectory": intro["trajectory"].pop("source", None),
             "reactive": source_count("reactive", [(reactive.name,

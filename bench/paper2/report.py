@@ -67,8 +67,10 @@ def header(doc: dict[str, Any]) -> list[str]:
              f"{h['load_average_end']} (shared machine: wall time scales with the load) |",
              f"| data | `{h['data_dir']}` |"]
     for f in h["files"]:
+        src = ("" if "source" not in f else f", source `{f['source']}`" if f["source"]
+               else ", source not recorded")
         lines.append(f"| {f['role']} | `{f['path'].rsplit('/', 1)[-1]}`: {f['n']} samples, job "
-                     f"seed {f['seed']}, {'reused' if f['reused'] else 'generated'} |")
+                     f"seed {f['seed']}, {'reused' if f['reused'] else 'generated'}{src} |")
     return lines + [""]
 
 
