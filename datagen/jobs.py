@@ -28,12 +28,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
+import h5py
 from tqdm import tqdm
 
+from datagen import layout
 from datagen.errors import DatasetError
 from datagen.locking import check_existing_output, check_manifest, clear, locked, shards_dir
 from datagen.pool import run_local
-from datagen.provenance import file_attrs
+from datagen.provenance import file_attrs, merged_source
 from datagen.sample import JobSpec
 from datagen.units import Unit, plan_units, spec_columns
 from datagen.writer import merge, scan_shards, verify_rows
@@ -180,7 +182,10 @@ def run_job(
                     "command to resume"
                 )
         produce_s = time.perf_counter() - t0
-        merge_s = merge(where, spec.n, out, cols, spec.compression, file_attrs(spec, key_json),
+        attrs = file_attrs(spec, key_json)
+        if layout.ATTR_SOURCE in attrs:  # the source of the shards' rows, not only this run's
+            attrs[layout.ATTR_SOURCE] = merged_source(shard_sources(where))
+        merge_s = merge(where, spec.n, out, cols, spec.compression, attrs,
                         finish=getattr(spec, "finish_file", None))
         if not keep_shards:  # with the lock held: no other job can have started in it
             clear(directory, keep_lock=False)
@@ -195,6 +200,17 @@ def run_job(
         res.samples_per_s, res.bytes_per_sample, 100 * res.write_share,
     )
     return res
+
+
+def shard_sources(where: dict[int, tuple[Path, int]]) -> list[str | None]:
+    """The ``source_fingerprint`` of every shard the merged rows come from (None: a shard
+    written before it was recorded)."""
+    out = []
+    for path in sorted({p for p, _ in where.values()}):
+        with h5py.File(path, "r") as f:
+            fp = f.attrs.get(layout.ATTR_SOURCE)
+        out.append(None if fp is None else str(fp))
+    return out
 
 
 def _produce(spec: JobSpec, units: list[Unit], key_json: str, workers: int, backend: Backend,

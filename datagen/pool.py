@@ -16,6 +16,7 @@ from tqdm import tqdm
 
 from datagen import schema
 from datagen.errors import DatasetError
+from datagen.provenance import shard_attrs
 from datagen.sample import JobSpec, maker_for
 from datagen.units import Unit, spec_columns
 from datagen.writer import ShardWriter
@@ -29,7 +30,7 @@ def write_unit(spec: JobSpec, unit: Unit, key_json: str, on_row: Any = None) -> 
     """Produce ``unit``'s samples into its shard, committing each row; return rows written."""
     maker = maker_for(spec)
     cols = spec_columns(spec)
-    with ShardWriter(unit.path, cols, spec.compression, key_json) as w:
+    with ShardWriter(unit.path, cols, spec.compression, key_json, shard_attrs(spec)) as w:
         for i in unit.indices:
             if _W_PARENT and os.getppid() != _W_PARENT:
                 os._exit(3)  # the job was killed: stop before writing into a stale shard

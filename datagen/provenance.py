@@ -155,7 +155,19 @@ def file_attrs(spec: JobSpec, key_json: str) -> dict[str, Any]:
         layout.ATTR_SEED: spec.seed,
         layout.ATTR_SEED_RULE: SEED_RULE,
         layout.ATTR_CREATED: datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        # a scene's own source fingerprint (forest: datagen.forest_jobs), where it has one
-        **({layout.ATTR_SOURCE: getattr(spec, "source_fingerprint")()}  # noqa: B009
-           if hasattr(spec, "source_fingerprint") else {}),
+        **shard_attrs(spec),
     }
+
+
+def shard_attrs(spec: JobSpec) -> dict[str, Any]:
+    """What a shard (and the merged file) records of the code that made its rows: a scene's
+    own source fingerprint (forest: ``ForestJobSpec.source_fingerprint``), where it has one."""
+    fp = getattr(spec, "source_fingerprint", None)
+    return {layout.ATTR_SOURCE: fp()} if fp is not None else {}
+
+
+def merged_source(shards: list[str | None]) -> str:
+    """A merged file's ``source_fingerprint`` from its shards' (None: a shard written before
+    they were recorded, ``unknown``): theirs when they agree, else every one, sorted and
+    comma-separated (a job resumed across a source change: never this checkout's alone)."""
+    return ",".join(sorted({s or "unknown" for s in shards}))

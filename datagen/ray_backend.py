@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 from datagen import layout, schema
 from datagen.errors import DatasetError
+from datagen.provenance import shard_attrs
 from datagen.sample import JobSpec, maker_for
 from datagen.writer import ShardWriter
 from f2f.errors import F2FError
@@ -87,7 +88,7 @@ def run_ray(spec: JobSpec, units: list[Unit], key_json: str, bar: tqdm,
                 f"a Ray task failed on samples {u.indices[0]}..{u.indices[-1]}: {e}; the "
                 "committed samples are kept, rerun the same command to resume"
             ) from e
-        with ShardWriter(u.path, cols, spec.compression, key_json) as w:
+        with ShardWriter(u.path, cols, spec.compression, key_json, shard_attrs(spec)) as w:
             for row, compute_s in rows:
                 schema.check_row(row, cols)
                 w.append(row, compute_s=compute_s)

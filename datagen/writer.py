@@ -138,7 +138,8 @@ class ShardWriter:
             cause; the rows committed before it stay readable for the resume).
     """
 
-    def __init__(self, path: Path, cols: tuple[Column, ...], compression: str, job_key: str):
+    def __init__(self, path: Path, cols: tuple[Column, ...], compression: str, job_key: str,
+                 attrs: Mapping[str, Any] | None = None):
         self.path = Path(path)
         self.cols = cols
         self.n = 0
@@ -155,6 +156,8 @@ class ShardWriter:
             self.f.attrs[ATTR_CLOSED] = False
             self.f.attrs[ATTR_WRITE_S] = 0.0
             self.f.attrs[ATTR_COMPUTE_S] = 0.0
+            for k, v in (attrs or {}).items():  # what made the rows (provenance.shard_attrs)
+                self.f.attrs[k] = v
             g = self.f.create_group(SAMPLES)
             for c in cols:
                 ds = g.create_dataset(

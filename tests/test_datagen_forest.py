@@ -230,9 +230,24 @@ def test_forest_job_writes_a_resumable_dataset(tmp_path) -> None:
     again = run_job(spec, out, workers=1, progress=False)  # type: ignore[arg-type]
     assert again.produced == 0
     other = make_forest_spec(preset="introspection", n=2, seed=6, overrides=over)
-    run_job(other, tmp_path / "other.h5", workers=1, progress=False)  # type: ignore[arg-type]
+    run_job(other, tmp_path / "other.h5", workers=1, progress=False,  # type: ignore[arg-type]
+            shard_size=1, keep_shards=True)
     with h5py.File(tmp_path / "other.h5", "r") as f:
         assert not set(seeds) & set(f[SAMPLES]["seed"][:].tolist())  # disjoint forests
+        data = f[SAMPLES]["images"][:]
+    # a job resumed across a source change: the merged file names every shard's source
+    shards = sorted((tmp_path / "other.h5.shards").glob("*.h5"))
+    assert len(shards) == 2
+    with h5py.File(shards[0], "r+") as f:
+        assert f.attrs[ATTR_SOURCE] == forest_fingerprint("frames")
+        f.attrs[ATTR_SOURCE] = "b" * 16  # as if written by other code
+    (tmp_path / "other.h5").unlink()
+    again = run_job(other, tmp_path / "other.h5", workers=1,  # type: ignore[arg-type]
+                    progress=False)
+    assert again.produced == 0  # merged from the shards, nothing flown
+    with h5py.File(tmp_path / "other.h5", "r") as f:
+        assert f.attrs[ATTR_SOURCE] == ",".join(sorted(["b" * 16, forest_fingerprint("frames")]))
+        assert np.array_equal(f[SAMPLES]["images"][:], data)
     with pytest.raises(InvalidNameError, match="forest preset"):
         make_forest_spec(preset="blur", n=1, seed=0)
     with pytest.raises(Exception, match="--introspection"):
