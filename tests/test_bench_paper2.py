@@ -784,10 +784,11 @@ def test_the_flight_parts_load_the_introspection_model_once(
 
     cfg = I.IntrospectionConfig(channels=TINY.intro_channels, fc6=TINY.intro_fc6,
                                 feat=TINY.intro_feat)
+    w = np.random.default_rng(1).normal(size=(2, 2 * cfg.feat))  # scores that vary by frame
     model = I.Introspector(I.IntrospectionNet(cfg), {"depth": I.LinearScore(
-        np.zeros(2 * cfg.feat), 0.0, 1.0, 0.0)}, "depth", {}).save(tmp_path / "m.pt")
-    trig = P.trajectory_trigger(I.LinearScore(np.zeros(2 * cfg.feat), 0.0, 1.0, 0.0, 0.4)
-                                .to_dict(), "k", tmp_path)
+        w[0], 0.0, 1.0, 0.0)}, "depth", {}).save(tmp_path / "m.pt")
+    trig = P.trajectory_trigger(I.LinearScore(w[1], 0.0, 1.0, 0.0, 0.4).to_dict(), "k",
+                                tmp_path)
     (tmp_path / "p.pkl").write_bytes(pickle.dumps({"policy": 1}))
     loads: list[str] = []
     real = I.Introspector.load
@@ -805,6 +806,24 @@ def test_the_flight_parts_load_the_introspection_model_once(
     assert parts.triggers["trajectory"].score.threshold == 0.4
     assert P._parts(TINY, str(model), str(tmp_path / "p.pkl"), "r.pt", str(trig)) is parts
     assert loads == [str(model)]
+    # flights that take turns with the two detectors score every frame as with two models
+    # (each flight resets its detector first)
+    rng = np.random.default_rng(0)
+    frames = rng.integers(0, 256, (24, 60, 80, 3), dtype=np.uint8)
+    two = (real(model), real(model))
+
+    def scores(dets: tuple[Any, Any]) -> list[float]:
+        out = []
+        for det, seg in ((dets[0], frames[:8]), (dets[1], frames[8:16]), (dets[0], frames[16:]),
+                         (dets[1], frames[:8])):
+            det.reset()
+            out += [float(det.push(f)) for f in seg]
+        return out
+
+    separate = (I.IntrospectionDetector(two[0]),
+                I.LabelDetector(two[1], parts.triggers["trajectory"].score, "trajectory"))
+    shared = scores((parts.detector, parts.triggers["trajectory"]))
+    assert shared == scores(separate) and len(set(shared)) > len(shared) // 2
 
 
 def test_the_report_names_stale_caches_of_every_kind() -> None:
