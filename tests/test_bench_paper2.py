@@ -328,6 +328,15 @@ def test_no_generate_without_both_kinds_of_chunk_stops_before_the_re_flights(
     with pytest.raises(DatasetError, match="1 of 1 failure chunks were made by other source"):
         pipeline.run(TINY, tmp_path / "out", data_dir=tmp_path, progress=False,
                      generate=False, refuse_stale=True)
+    # nor does a reactive controller that recorded none: refused before the introspection
+    import torch
+
+    torch.save({"state_dict": {}, "info": {}}, pipeline.reactive_path(TINY, tmp_path))
+    monkeypatch.setattr(pipeline, "introspection_step", re_fly)
+    with pytest.raises(DatasetError, match="1 of 1 reactive controllers were made by other "
+                       "source.*train it again with --refly-stale"):
+        pipeline.run(TINY, tmp_path / "out", data_dir=tmp_path, progress=False,
+                     generate=False, refuse_stale=True)
 
 def _synthetic_doc(tmp_path: Path) -> dict[str, Any]:
     """A results document from the real analysis code on synthetic failures and flights."""

@@ -740,6 +740,11 @@ def run(scale: Scale, out: Path, *, data_dir: Path | None = None, workers: int =
         return now
 
     t = time.perf_counter()
+    rp = reactive_path(scale, data_dir)
+    if refuse_stale and not refly_stale and rp.is_file():  # refused before hours of work
+        check_sources("reactive", [(rp.name, _reactive_payload(rp)["info"].get(
+            "source_fingerprint"))], True, "reactive controllers",
+            "train it again with --refly-stale")
     frames, model, intro = introspection_step(scale, data_dir, workers, progress, generate,
                                               refuse_stale)
     t = tick("introspection", t)
