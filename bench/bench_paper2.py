@@ -59,8 +59,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "instead of reusing them; the old files are moved into a stale/ "
                         "folder beside them (the report counts stale caches either way)")
     parser.add_argument("--refuse-stale", action="store_true",
-                        help="stop with an error naming them when a cache (dataset, label "
-                        "file, model, flight) was made by other source than this checkout's, "
+                        help="stop with an error naming them when a cache (dataset, trajectory "
+                        "label file, reactive controller, flight) was made by other source than "
+                        "this checkout's, "
                         "instead of reusing it with a warning (--refly-stale still makes "
                         "flights and the reactive controller again)")
     parser.add_argument("--no-progress", action="store_true")
