@@ -55,7 +55,8 @@ def f1_with_ci(doc: dict[str, Any], path: Path, rule: str = "p0.5") -> None:
             if paper is not None:
                 ax.plot(i, paper[2], "kd", ms=6)
         ax.set_xticks(x, [label(n) for n in names], rotation=60, ha="right", fontsize=7)
-        ax.set_ylim(0, 105)
+        ax.set_ylim(0, 118)  # headroom above 100 for the legend, clear of every bar
+        ax.set_yticks(range(0, 101, 20))
         ax.set_ylabel("test F1 [%], mean and 95 % CI")
         ax.set_title(f"{DATASET_LABELS[d]} (n = {doc['datasets'][d]['n_items']}, "
                      f"{doc['datasets'][d]['n_failures']} failures)", fontsize=9)
@@ -66,7 +67,7 @@ def f1_with_ci(doc: dict[str, Any], path: Path, rule: str = "p0.5") -> None:
     axes[0][0].legend(handles=[Line2D([], [], color="k", marker="d", ls="", label="paper "
                                       "(real robot)"),
                                Patch(facecolor="0.8", hatch="//", edgecolor="0.3",
-                                     label="reference rule")], fontsize=7, loc="lower left")
+                                     label="reference rule")], fontsize=7, loc="upper right", ncol=2)
     fig.suptitle(textwrap.fill(f"f2f bench paper1, scale {doc['header']['scale']}: "
                                f"{doc['header']['protocol']}", min(150, int(11 * 5.2 * len(ds)))),
                  fontsize=8)  # ~11 characters per inch at this size
