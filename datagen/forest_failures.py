@@ -21,6 +21,10 @@ them, and they are made at the alarm from the saved pose and depth map, the same
 as a labelled flight's (tested). A sample without an alarm is a whole flight, and most
 of a collection's cost.
 
+At the alarm the sample also keeps the vehicle's own obstacle map in its frame
+(``trigger_map_features``, :func:`sim.forest.map_features.map_features`: which side its map
+has free, from its own depth estimate; a response input the robot has).
+
 Recorded per maneuver: every probe frame from the end of the first hover until recovery or
 the maneuver's end (thumbnails, ground-truth labels, detector features), whether and when
 it recovered, and a mask of the frames kept by greedy L1 thinning (Eq. 1, 10 %) in the
@@ -44,6 +48,7 @@ from datagen.forest_frames import label_row, labels_of, make_flight, thumbnail
 from datagen.forest_layout import LABELS, FailuresConfig, probes_per_maneuver
 from sim.forest.config import SimConfig
 from sim.forest.constants import MANEUVERS
+from sim.forest.map_features import MAP_FEATURE_DIM, map_features
 
 
 class Detector(Protocol):
@@ -153,6 +158,7 @@ def collect_failure(seed: int, index: int, fc: FailuresConfig, base: SimConfig,
         FL.CRASHED: np.zeros(A, bool), FL.EXECUTED: np.int8(executed), FL.FAMILY: sit.family,
         FL.SITUATION: json.dumps(sit.params, sort_keys=True), FL.START_X: np.float32(start_x),
         FL.FLIGHT_S: np.float32(0.0), FL.TRIGGER_POSE: np.zeros(4, np.float32),
+        FL.TRIGGER_MAP: np.zeros(MAP_FEATURE_DIM, np.float32),
         FL.SEED: np.int64(seed), FL.SAMPLE_INDEX: np.int64(index),
     }
     # Flown label-free to the alarm when a detector triggers and the planner's depth is a
@@ -234,6 +240,15 @@ class _WindowLabels:
         return label_row(lab)
 
 
+def alarm_map_features(fl: Any) -> np.ndarray:
+    """(16,) float32 the flight's own obstacle-map features where it stands
+    (:func:`sim.forest.map_features.map_features` of ``fl.nav.map`` at its position and body
+    heading); read only, the flight's state is untouched. The collector stores them at the
+    alarm, the learned response's flight computes them at its choice
+    (``learn.forest.systems``)."""
+    return map_features(fl.nav.map, fl.pos(), fl.yaw())
+
+
 def _fill_failure(row: dict[str, Any], fl: Any, det: Any, window: deque[Any],
                   fc: FailuresConfig, P: int) -> None:
     W = fc.window
@@ -249,6 +264,7 @@ def _fill_failure(row: dict[str, Any], fl: Any, det: Any, window: deque[Any],
     row[FL.TRIGGER_RESPONSE] = det.response_features(window[-1][0][None])[0]
     p = fl.pos()
     row[FL.TRIGGER_POSE] = np.array([*p, fl.yaw()], np.float32)
+    row[FL.TRIGGER_MAP] = alarm_map_features(fl)
     for a, res, probes in counterfactual_frames(fl, fc):
         n = min(len(probes), P)
         for j in range(n):

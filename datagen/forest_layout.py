@@ -13,6 +13,7 @@ from datagen.layout import Column
 from sim.config import Checked, ConfigValueError, Range, at_least, between, positive
 from sim.forest.config import SimConfig
 from sim.forest.constants import MANEUVERS
+from sim.forest.map_features import MAP_FEATURE_DIM
 
 # Ground-truth failure labels stored per frame, in this order.
 LABELS: tuple[str, ...] = ("depth",)
@@ -52,6 +53,9 @@ EXECUTED: Final = "executed"
 START_X: Final = "start_x"
 FLIGHT_S: Final = "flight_s"
 TRIGGER_POSE: Final = "trigger_xyz_yaw"
+# the vehicle's obstacle-map features at the alert (sim.forest.map_features; optional:
+# files collected before 2026-12-25 lack it)
+TRIGGER_MAP: Final = "trigger_map_features"
 
 
 @dataclass(frozen=True)
@@ -156,6 +160,9 @@ def failure_columns(fc: FailuresConfig, cfg: SimConfig, feature_dim: int,
         Column(START_X, (), "float32", "scalar", "start along the route [m]"),
         Column(FLIGHT_S, (), "float32", "scalar", "simulated flight before the alert [s]"),
         Column(TRIGGER_POSE, (4,), "float32", "array", "pose at the alert [m, rad]"),
+        Column(TRIGGER_MAP, (MAP_FEATURE_DIM,), "float32", "array",
+               "the vehicle's own obstacle map at the alert, vehicle frame: left-minus-right "
+               "and mean sector statistics (sim.forest.map_features)", optional=True),
         Column(SEED, (), "int64", "scalar", "the sample's seed: forest, situation, flight"),
         Column(SAMPLE_INDEX, (), "int64", "scalar", "index i of the sample in its job"),
         Column(TIME_SAMPLE, (), "float64", "scalar", "wall seconds to produce the sample",

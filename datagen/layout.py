@@ -65,6 +65,9 @@ class Column:
     kind: Kind
     doc: str
     deterministic: bool = True  # False: wall-clock values, excluded from byte identity
+    # True: files written before the column existed lack it; readers treat it as absent
+    # and validate does not ask for it (it checks it where present)
+    optional: bool = False
 
     @property
     def h5_dtype(self) -> Any:

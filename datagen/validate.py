@@ -128,7 +128,8 @@ def _check_open(f: h5py.File, problems: list[str], quick: bool) -> tuple[int, li
     data: dict[str, np.ndarray] = {}
     for c in cols:
         if c.name not in g:
-            problems.append(f"missing dataset /samples/{c.name}")
+            if not c.optional:
+                problems.append(f"missing dataset /samples/{c.name}")
             continue
         try:
             ds = g[c.name]

@@ -73,7 +73,8 @@ def parts() -> Components:
     torch.manual_seed(0)
     intro = type("I", (), {"cfg": IntrospectionConfig()})()
     # the model's own trigger alarms on every frame, the trajectory trigger never
-    return Components(detector=_AlwaysAlarm(intro), choose_learned=lambda x, th: np.full(len(x), 2),
+    return Components(detector=_AlwaysAlarm(intro),
+                      choose_learned=lambda x, th, mp: np.full(len(x), 2),
                       reactive=ReactiveNet(reactive_config(TINY)).eval(),
                       triggers={"trajectory": _NeverAlarm(intro)})
 

@@ -4,6 +4,7 @@ forests, short maneuvers)."""
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 import pytest
@@ -280,7 +281,22 @@ def test_generate_and_validate_forest_files_from_the_cli(tmp_path, capsys) -> No
                  "--out", str(fa)]) == 0
     assert main(["validate", str(fr), str(fa)]) == 0
     assert capsys.readouterr().out.count("OK ") == 2
+    import shutil
+
     import h5py
+
+    from learn.forest.response_eval import read_failures
+
+    # a file collected before trigger_map_features existed still validates and loads; the
+    # readers treat the map features as absent as soon as one file lacks them
+    old = tmp_path / "old.h5"
+    shutil.copy(fa, old)
+    with h5py.File(old, "r+") as f:
+        del f["samples/trigger_map_features"]
+    assert main(["validate", str(old)]) == 0
+    assert capsys.readouterr().out.count("OK ") == 1
+    assert read_failures([fa])[0].map is not None
+    assert read_failures([old])[0].map is None and read_failures([fa, old])[0].map is None
 
     with h5py.File(fa, "r+") as f:  # a kept probe that was never recorded: caught
         kept = f["samples/maneuver_kept"][:]
@@ -296,3 +312,41 @@ def test_generate_and_validate_forest_files_from_the_cli(tmp_path, capsys) -> No
     assert "--introspection" in capsys.readouterr().err
     assert main(["view", "--scene", "forest", "--out", str(tmp_path / "v.png")]) == 2
     assert "f2f fly" in capsys.readouterr().err
+
+
+def test_the_stored_map_features_are_what_the_learned_flight_chooses_on(monkeypatch) -> None:
+    """At the alarm the collector stores the vehicle's own obstacle-map features; the learned
+    response's flight, choosing in that state, hands the policy the same row."""
+    import copy
+    from types import SimpleNamespace
+
+    import datagen.forest_failures as FF
+    from datagen import forest_layout as FL
+    from learn.forest.introspection import IntrospectionConfig
+    from learn.forest.systems import Components, _chooser
+    from sim.forest.map_features import MAP_FEATURE_DIM, map_features
+
+    seen: list[np.ndarray] = []
+    det = SimpleNamespace(intro=SimpleNamespace(cfg=IntrospectionConfig()),
+                          response_features=lambda th: np.ones((len(th), 3), np.float32))
+    parts = Components(choose_learned=lambda x, th, mp: seen.append(mp) or np.zeros(1, int))
+    choose = _chooser("learned_response", det, parts)
+    at_alarm: dict[str, Any] = {}
+    real = FF._fill_failure
+
+    def spy(row, fl, *rest):  # the flight at its alarm, before the replays
+        at_alarm.update(map=copy.deepcopy(fl.nav.map), pos=fl.pos(), yaw=fl.yaw())
+        choose(fl, SimpleNamespace(image=np.zeros((240, 320, 3), np.uint8)))
+        real(row, fl, *rest)
+
+    monkeypatch.setattr(FF, "_fill_failure", spy)
+    fc = FailuresConfig(max_seconds=3.0, delay=(0.0, 0.2), route=40.0)
+    row = collect_failure(12, 0, fc, BASE)
+    stored = row[FL.TRIGGER_MAP]
+    assert row["has_failure"] and stored.shape == (MAP_FEATURE_DIM,) and stored.dtype == np.float32
+    assert len(seen) == 1 and seen[0].shape == (1, MAP_FEATURE_DIM)
+    np.testing.assert_array_equal(seen[0][0], stored)
+    # and they are the map's at the alarm (not after the replays): recomputed from a copy
+    m = at_alarm["map"]
+    np.testing.assert_array_equal(map_features(m, at_alarm["pos"], at_alarm["yaw"]), stored)
+    assert np.abs(stored).sum() > 0

@@ -520,8 +520,8 @@ def _parts(scale: Scale, model: str, policy: str, reactive: str, trigger: str) -
         triggers = ({"trajectory": LabelDetector(intro, load_trigger(Path(trigger)),
                                                  "trajectory")} if trigger else {})
         _PARTS[key] = Components(detector=IntrospectionDetector(intro),
-                                 choose_learned=lambda x, th: choose(pol, x,
-                                                                     side_features(th)),
+                                 choose_learned=lambda x, th, mp: choose(
+                                     pol, x, side_features(th), mp),
                                  reactive=load_reactive(scale, Path(reactive)),
                                  triggers=triggers)
     return _PARTS[key]

@@ -29,6 +29,8 @@ class FailureSet:
     condition: np.ndarray  # (n,) str condition the forest was flown under
     executed: np.ndarray | None = None  # (n,) int maneuver the flight executed (-1: none)
     side: np.ndarray | None = None  # (n, k) left-right statistics of the trigger frame
+    # (n, 16) the vehicle's obstacle-map features at the alarm (sim.forest.map_features)
+    map: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.x)
@@ -40,6 +42,8 @@ class FailureSet:
             raise InvalidParameterError("FailureSet: group and condition need one entry per row")
         if self.side is not None and len(self.side) != n:
             raise InvalidParameterError("FailureSet: side needs one row per failure")
+        if self.map is not None and len(self.map) != n:
+            raise InvalidParameterError("FailureSet: map needs one row per failure")
 
     def __len__(self) -> int:
         return len(self.x)
@@ -47,8 +51,9 @@ class FailureSet:
     def subset(self, rows: np.ndarray) -> FailureSet:
         ex = None if self.executed is None else self.executed[rows]
         side = None if self.side is None else self.side[rows]
+        mp = None if self.map is None else self.map[rows]
         return FailureSet(self.x[rows], self.recovered[rows], self.group[rows],
-                          self.condition[rows], ex, side)
+                          self.condition[rows], ex, side, mp)
 
 
 @dataclass(frozen=True)

@@ -270,6 +270,48 @@ class WithSide:
         return np.asarray(self.inner.action_probs(self._failures(failures)))
 
 
+@dataclass
+class WithMap:
+    """``inner`` on the vehicle's obstacle-map features at the alarm (``FailureSet.map``,
+    :mod:`sim.forest.map_features`: which side of the vehicle its own map has free),
+    beside the response features (``fc7``) and the left-right image statistics (``side``),
+    or with either left out. A maneuver frame carries its failure's map features (the map
+    at the alarm: the choice is made there)."""
+
+    inner: Any
+    fc7: bool = True
+    side: bool = True
+    name: str = "with_map"
+
+    def _x(self, x: np.ndarray, side: np.ndarray | None, mp: np.ndarray | None,
+           what: str) -> np.ndarray:
+        if mp is None:
+            raise InvalidParameterError(
+                f"WithMap needs the obstacle-map features of the {what} (a failures file "
+                "with trigger_map_features, read with learn.forest.response_eval."
+                "read_failures)")
+        parts = [x] if self.fc7 else []
+        if self.side:
+            parts.append(_with_side_x(np.zeros((len(mp), 0)), side, what))
+        return np.hstack([*parts, mp]).astype(np.float32)
+
+    def _failures(self, f: FailureSet) -> FailureSet:
+        return FailureSet(self._x(f.x, f.side, f.map, "failures"), f.recovered, f.group,
+                          f.condition, f.executed)
+
+    def fit(self, failures: FailureSet, frames: FrameSet | None = None) -> WithMap:
+        fr = None
+        if frames is not None:
+            mp = None if failures.map is None else failures.map[frames.failure]
+            fr = FrameSet(self._x(frames.x, frames.side, mp, "frames"), frames.failure,
+                          frames.maneuver, frames.recovered)
+        self.inner.fit(self._failures(failures), fr)
+        return self
+
+    def action_probs(self, failures: FailureSet) -> np.ndarray:
+        return np.asarray(self.inner.action_probs(self._failures(failures)))
+
+
 def group_cv_select(
     make: Any, grid: Sequence[float], failures: FailureSet, frames: FrameSet | None,
     folds: int = 4,
@@ -299,14 +341,17 @@ def group_cv_select(
     return best, table
 
 
-def choose(policy: ResponsePolicy, x: np.ndarray, side: np.ndarray | None = None
-           ) -> np.ndarray:
-    """(n,) maneuver indices a deterministic ``policy`` picks for features ``x`` (n, d) and
-    left-right statistics ``side`` (n, k; needed by :class:`WithSide`) (the flight's use:
-    no outcomes are known; the oracle cannot be used this way)."""
+def choose(policy: ResponsePolicy, x: np.ndarray, side: np.ndarray | None = None,
+           map_features: np.ndarray | None = None) -> np.ndarray:
+    """(n,) maneuver indices a deterministic ``policy`` picks for features ``x`` (n, d),
+    left-right statistics ``side`` (n, k; needed by :class:`WithSide`) and obstacle-map
+    features ``map_features`` (n, 16; needed by :class:`WithMap`) (the flight's use: no
+    outcomes are known; the oracle cannot be used this way)."""
     x = np.atleast_2d(np.asarray(x, float))
     n = len(x)
     fs = FailureSet(x, np.zeros((n, N_ARMS), bool), np.zeros(n, np.int64),
                     np.array([""] * n, object), None,
-                    None if side is None else np.atleast_2d(np.asarray(side, float)))
+                    None if side is None else np.atleast_2d(np.asarray(side, float)),
+                    None if map_features is None
+                    else np.atleast_2d(np.asarray(map_features, float)))
     return np.asarray(np.argmax(policy.action_probs(fs), axis=1), np.int64)

@@ -43,6 +43,7 @@ from learn.forest.policies import (
     RandomPolicy,
     ResponsePolicy,
     SVMPair,
+    WithMap,
     WithSide,
     expected_recovery,
     group_cv_select,
@@ -60,8 +61,11 @@ def read_failures(paths: Sequence[str | Path], kept_only: bool = True
                   ) -> tuple[FailureSet, FrameSet]:
     """The failures (``has_failure`` rows) of ``paths`` and their maneuver frames, each with
     its response features and its left-right statistics (:func:`learn.forest.side.side_features`
-    of the stored thumbnail)."""
+    of the stored thumbnail), and the obstacle-map features at the alarm
+    (``trigger_map_features``) where every file has them (files collected before they
+    existed do not: then ``FailureSet.map`` is None)."""
     xs, rec, grp, cond, ex, sd = [], [], [], [], [], []
+    maps: list[np.ndarray | None] = []
     fx, ff, fm, fr, fsd = [], [], [], [], []
     base = 0
     for p in paths:
@@ -76,6 +80,8 @@ def read_failures(paths: Sequence[str | Path], kept_only: bool = True
                 fam = np.asarray([s.decode() if isinstance(s, bytes) else str(s)
                                   for s in g[FL.FAMILY][:]], object)[rows]
                 e = g[FL.EXECUTED][:][rows].astype(np.int64)
+                maps.append(g[FL.TRIGGER_MAP][:][rows].astype(np.float32)
+                            if FL.TRIGGER_MAP in g else None)
                 mf = g[FL.MANEUVER_FEATURES][:][rows].astype(np.float32)  # (n, A, P, d)
                 mv = g[FL.MANEUVER_VALID][:][rows]
                 mk = g[FL.MANEUVER_KEPT][:][rows]
@@ -100,15 +106,23 @@ def read_failures(paths: Sequence[str | Path], kept_only: bool = True
         fm.append(a)
         fr.append(r[i, a])
         base += len(rows)
+    have = [m for m in maps if m is not None]
+    if have and len(have) < len(maps):
+        log.warning("%d of %d failure files lack trigger_map_features (collected before "
+                    "they existed): the map candidates are left out", len(maps) - len(have),
+                    len(maps))
     fs = FailureSet(np.concatenate(xs), np.concatenate(rec), np.concatenate(grp),
-                    np.concatenate(cond), np.concatenate(ex), np.concatenate(sd))
+                    np.concatenate(cond), np.concatenate(ex), np.concatenate(sd),
+                    np.concatenate(have) if len(have) == len(maps) else None)
     frames = FrameSet(np.concatenate(fx), np.concatenate(ff), np.concatenate(fm),
                       np.concatenate(fr), np.concatenate(fsd))
     return fs, frames
 
 
-def candidates() -> dict[str, Callable[[float], ResponsePolicy]]:
-    """The learned-policy candidates, by name, as functions of the regularization C."""
+def candidates(with_map: bool = False) -> dict[str, Callable[[float], ResponsePolicy]]:
+    """The learned-policy candidates, by name, as functions of the regularization C; with
+    ``with_map`` (every training and held-out file has ``trigger_map_features``) also those
+    on the vehicle's obstacle map at the alarm (:data:`MAP_CANDIDATES`)."""
     return {
         "svm_pair_paper": lambda c: SVMPair(C=c, executed_only=True, name="svm_pair_paper"),
         "svm_pair": lambda c: SVMPair(C=c, name="svm_pair"),
@@ -119,7 +133,20 @@ def candidates() -> dict[str, Callable[[float], ResponsePolicy]]:
         # fc7 of a net trained without mirroring was measured as two more candidates and
         # not selected: bench/paper2/noflip.py)
         "svm_pair_side": lambda c: WithSide(SVMPair(C=c, name="svm_pair"), name="svm_pair_side"),
+        **(MAP_CANDIDATES if with_map else {}),
     }
+
+
+# An addition beside the paper's image features, not a replacement: the vehicle's own
+# obstacle map at the alarm (sim.forest.map_features; built from its own depth estimate,
+# an input the robot has), measured on training failures only (docs/paper2.md, "Map-state
+# response features")
+MAP_CANDIDATES: dict[str, Callable[[float], ResponsePolicy]] = {
+    "per_maneuver_map": lambda c: WithMap(PerManeuver(C=c, name="per_maneuver"), fc7=False,
+                                          side=False, name="per_maneuver_map"),
+    "svm_pair_side_map": lambda c: WithMap(SVMPair(C=c, name="svm_pair"),
+                                           name="svm_pair_side_map"),
+}
 
 
 def _bandit_runs(train: FailureSet, test: FailureSet, reps: int, seed: int
@@ -175,7 +202,7 @@ def _compare(train: FailureSet, train_frames: FrameSet, test: FailureSet, seed: 
     rng = np.random.default_rng(seed)
     cv: dict[str, Any] = {}
     fitted: dict[str, ResponsePolicy] = {}
-    for name, make in candidates().items():
+    for name, make in candidates(train.map is not None and test.map is not None).items():
         C, table = group_cv_select(make, grid, train, train_frames)
         try:
             fitted[name] = make(C).fit(train, train_frames)

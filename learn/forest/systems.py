@@ -250,13 +250,15 @@ def respond(fl: Any, obs: Any, choose: Chooser, log_: list[tuple[str, bool]]) ->
 @dataclass
 class Components:
     """What the systems need: the introspection detector (``datagen.forest_failures``'s
-    Detector protocol), the learned policy (response features (n, d) and thumbnails
-    (n, h, w, 3) -> maneuver indices), the reactive network, and the detectors of other
+    Detector protocol), the learned policy (response features (n, d), thumbnails
+    (n, h, w, 3) and the vehicle's obstacle-map features (n, 16),
+    :func:`response_map_features` -> maneuver indices), the reactive network, and the
+    detectors of other
     trigger sources by name (:data:`TRIGGERED`; e.g.
     :class:`learn.forest.introspection.LabelDetector` on the trajectory label)."""
 
     detector: Any = None
-    choose_learned: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+    choose_learned: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None
     reactive: ReactiveNet | None = None
     triggers: dict[str, Any] = field(default_factory=dict)
     extra: dict[str, Any] = field(default_factory=dict)
@@ -332,6 +334,16 @@ def fly_system(system: str, situation: Any, seed: int, route: float, max_seconds
         fl.close()
 
 
+def response_map_features(fl: Any) -> np.ndarray:
+    """(16,) the flight's own obstacle-map features where it stands now
+    (:func:`sim.forest.map_features.map_features` of its map, position and heading): what
+    the failure collector stores as ``trigger_map_features`` at the alarm (the same
+    function, :func:`datagen.forest_failures.alarm_map_features`)."""
+    from datagen.forest_failures import alarm_map_features
+
+    return alarm_map_features(fl)
+
+
 def _chooser(system: str, det: Any, parts: Components) -> Chooser:
     """The response choice of ``system`` (a response system, :func:`response_of`), on the
     response features of ``det``, the detector that triggered it."""
@@ -346,7 +358,7 @@ def _chooser(system: str, det: Any, parts: Components) -> Chooser:
         def learned(fl: Any, obs: Any) -> str:
             th = thumbnail(obs.image, det.intro.cfg)
             x = det.response_features(th[None])
-            return MANEUVERS[int(pick(x, th[None])[0])]
+            return MANEUVERS[int(pick(x, th[None], response_map_features(fl)[None])[0])]
 
         return learned
     return lambda fl, obs: MANEUVERS[0]  # never called: the system does not respond
