@@ -142,8 +142,11 @@ def candidates(with_map: bool = False) -> dict[str, Callable[[float], ResponsePo
 # an input the robot has), measured on training failures only (docs/paper2.md, "Map-state
 # response features")
 MAP_CANDIDATES: dict[str, Callable[[float], ResponsePolicy]] = {
-    "per_maneuver_map": lambda c: WithMap(PerManeuver(C=c, name="per_maneuver"), fc7=False,
-                                          side=False, name="per_maneuver_map"),
+    # per-maneuver logistic regressions on fc7 + side statistics + map features (the pick
+    # of the training-only CV on 139 re-flown failures) and the SVM pair on the maneuver
+    # frames with the same three (each frame carries its failure's map features)
+    "per_maneuver_side_map": lambda c: WithMap(PerManeuver(C=c, name="per_maneuver"),
+                                               name="per_maneuver_side_map"),
     "svm_pair_side_map": lambda c: WithMap(SVMPair(C=c, name="svm_pair"),
                                            name="svm_pair_side_map"),
 }
