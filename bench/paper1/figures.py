@@ -67,7 +67,8 @@ def f1_with_ci(doc: dict[str, Any], path: Path, rule: str = "p0.5") -> None:
     axes[0][0].legend(handles=[Line2D([], [], color="k", marker="d", ls="", label="paper "
                                       "(real robot)"),
                                Patch(facecolor="0.8", hatch="//", edgecolor="0.3",
-                                     label="reference rule")], fontsize=7, loc="upper right", ncol=2)
+                                     label="reference rule")],
+                         fontsize=7, loc="upper right", ncol=2)
     fig.suptitle(textwrap.fill(f"f2f bench paper1, scale {doc['header']['scale']}: "
                                f"{doc['header']['protocol']}", min(150, int(11 * 5.2 * len(ds)))),
                  fontsize=8)  # ~11 characters per inch at this size
