@@ -85,8 +85,10 @@ FOREST_SOURCES: dict[str, tuple[str, ...]] = {
     "trajectory": _FOREST_FLIGHT,  # their trajectory labels, flown again
     "failures": (*_FOREST_FLIGHT, "datagen/forest_failures.py",
                  "learn/forest/introspection.py"),  # --preset failures / failures_gt
-    "reactive": (*_FOREST_FLIGHT, "learn/forest"),  # DAgger's controller
-    "flight": (*_FOREST_FLIGHT, "learn/forest"),  # a Fig. 8 flight
+    # DAgger's controller and a Fig. 8 flight: the learned response's flight reads the
+    # alarm's map features through datagen/forest_failures.py (alarm_map_features)
+    "reactive": (*_FOREST_FLIGHT, "datagen/forest_failures.py", "learn/forest"),
+    "flight": (*_FOREST_FLIGHT, "datagen/forest_failures.py", "learn/forest"),
 }
 
 
