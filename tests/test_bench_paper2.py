@@ -560,6 +560,31 @@ def test_a_flight_is_named_by_the_models_its_system_flies_with(tmp_path: Path) -
                       files["reactive"]) != a["deliberative"]  # the scale is in every tag
 
 
+def test_a_changed_simulator_default_renames_flights_and_the_reactive_controller(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The deliberative planner flies no model and the reactive controller's key held only
+    the scale's --set overrides, so a changed simulator default (the 48 m forest) reused
+    flights flown under the old one; the resolved configuration is in both names now."""
+    from bench.paper2 import pipeline
+
+    scale = get_scale("small")
+    files = [tmp_path / f"{n}.bin" for n in ("model", "policy", "reactive")]
+    for i, f in enumerate(files):
+        f.write_bytes(bytes([i]) * 8)
+    before = ({s: pipeline.flight_tag(s, scale, *files)
+               for s in ("deliberative", "reactive", "learned_response")},
+              pipeline.reactive_path(scale, tmp_path))
+    assert before == ({s: pipeline.flight_tag(s, scale, *files) for s in before[0]},
+                      pipeline.reactive_path(scale, tmp_path))  # deterministic
+    base = pipeline.base_config(scale)
+    old = dataclasses.replace(base, forest=dataclasses.replace(base.forest, width=24.0))
+    monkeypatch.setattr(pipeline, "base_config", lambda sc: old)
+    after = ({s: pipeline.flight_tag(s, scale, *files) for s in before[0]},
+             pipeline.reactive_path(scale, tmp_path))
+    assert all(after[0][s] != before[0][s] for s in before[0])
+    assert after[1] != before[1]
+
+
 def test_fig8_failed_frame_rate_is_not_measured_without_the_label() -> None:
     """With the depth-quality label off (a scale's --set) the flights' failed-frame rate is
     None, not the 0 that every unlabelled frame would add up to."""

@@ -57,6 +57,16 @@ def base_config(scale: Scale) -> Any:
     return apply_overrides(ForestDataConfig(), scale.sim).sim
 
 
+def resolved_sim(scale: Scale) -> str:
+    """The simulator configuration every flight of ``scale`` flies, resolved (defaults and
+    ``scale.sim``), as canonical JSON: part of the reactive controller's key and of every
+    Fig. 8 flight's tag, so a changed simulator default (e.g. the 48 m forest) names new
+    ones instead of reusing those flown under the old default."""
+    from sim.config import to_dict
+
+    return json.dumps(to_dict(base_config(scale)), sort_keys=True)
+
+
 def situations(job_seed: int, n: int, scale: Scale, mixture: str = "flight"
                ) -> list[tuple[int, Any]]:
     """(forest seed, situation) of ``n`` forests of a job seed (the datasets' seed rule)."""
@@ -346,6 +356,7 @@ def reactive_path(scale: Scale, data_dir: Path) -> Path:
     from sim.config import to_dict
 
     key = json.dumps({"reactive": to_dict(reactive_config(scale)), "sim": list(scale.sim),
+                      "sim_resolved": resolved_sim(scale),
                       "forests": scale.dagger_forests, "seconds": scale.dagger_seconds,
                       "iterations": scale.dagger_iterations, "seed": DAGGER_SEED},
                      sort_keys=True)
@@ -549,10 +560,11 @@ _UNTAGGED = ("trigger_systems",)
 
 def flight_tag(system: str, scale: Scale, model: Path, policy: Path, reactive: Path,
                trigger: Path | None = None) -> str:
-    """The hash a Fig. 8 flight's file is named by: the scale and the models ``system``
-    flies with, only those (``fly_system``: the deliberative planner uses none, the
-    reactive controller its network, the responding systems the introspection model, the
-    learned response also the policy, and a system with its own trigger source
+    """The hash a Fig. 8 flight's file is named by: the scale, the resolved simulator
+    configuration (:func:`resolved_sim`) and the models ``system`` flies with, only those
+    (``fly_system``: the deliberative planner uses none, the reactive controller its
+    network, the responding systems the introspection model, the learned response also the
+    policy, and a system with its own trigger source
     (:data:`learn.forest.systems.TRIGGERED`) also its trigger file), so a new policy re-flies
     the learned responses alone and a new trigger only the systems it triggers."""
     from learn.forest.systems import RESPONDING, response_of
@@ -566,7 +578,8 @@ def flight_tag(system: str, scale: Scale, model: Path, policy: Path, reactive: P
         used = [*used, trigger]
     sc = {k: v for k, v in dataclasses.asdict(scale).items() if k not in _UNTAGGED}
     return hashlib.sha256("|".join(D.sha_prefix(p) for p in used).encode()
-                          + json.dumps(sc, sort_keys=True).encode()).hexdigest()[:10]
+                          + json.dumps(sc, sort_keys=True).encode()
+                          + resolved_sim(scale).encode()).hexdigest()[:10]
 
 
 def flights_step(scale: Scale, out: Path, model: Path, policy: Path, reactive: Path,
