@@ -38,7 +38,8 @@ import numpy as np
 from bench.paper2 import data as D
 from bench.paper2.scales import DAGGER_SEED, FIG8_SEED, Scale
 from datagen.errors import DatasetError
-from datagen.provenance import forest_fingerprint, git_commit
+from datagen.provenance import forest_fingerprint as fingerprint  # a cache kind's, once
+from datagen.provenance import git_commit
 from f2f.errors import InvalidParameterError
 
 log = logging.getLogger(__name__)
@@ -430,11 +431,6 @@ _PARTS: dict[str, Any] = {}
 SOURCE_KINDS = ("frames", "failures", "trajectory", "reactive", "flight")
 
 
-def fingerprint(kind: str) -> str:
-    """This checkout's fingerprint of a cache kind (``SOURCE_KINDS``; once per process)."""
-    return forest_fingerprint(kind)
-
-
 def flight_source(flight: dict[str, Any]) -> str | None:
     """The fingerprint a cached flight recorded: ``source_fingerprint``; a flight flown
     before it was recorded may hold the older ``sim_fingerprint`` (of sim/forest and
@@ -778,8 +774,10 @@ def run(scale: Scale, out: Path, *, data_dir: Path | None = None, workers: int =
     fig7, policy = policy_step(scale, failures, out)
     t = tick("policies", t)
     reactive, dagger = reactive_step(scale, data_dir, refly_stale)
-    check_sources("reactive", [(reactive.name, dagger.get("source_fingerprint"))],
-                  refuse_stale, "reactive controllers", "train it again with --refly-stale")
+    reactive_source = check_sources("reactive", [(reactive.name,
+                                                  dagger.get("source_fingerprint"))],
+                                    refuse_stale, "reactive controllers",
+                                    "train it again with --refly-stale")
     t = tick("reactive", t)
     trig = intro["trajectory"].get("trigger_file")
     flights = flights_step(scale, out, model, policy, reactive, workers, progress,
@@ -803,8 +801,7 @@ def run(scale: Scale, out: Path, *, data_dir: Path | None = None, workers: int =
             "failures": source_count("failures", [(f.path.name, f.source)
                                                   for f in failures]),
             "trajectory": intro["trajectory"].pop("source", None),
-            "reactive": source_count("reactive", [(reactive.name,
-                                                   dagger.get("source_fingerprint"))]),
+            "reactive": reactive_source,
             "flight": source_count("flight", [(f"{r['system']}_{r['seed']}", flight_source(r))
                                               for r in flights]),
         },

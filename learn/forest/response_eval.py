@@ -143,7 +143,7 @@ def candidates(with_map: bool = False) -> dict[str, Callable[[float], ResponsePo
 # response features")
 MAP_CANDIDATES: dict[str, Callable[[float], ResponsePolicy]] = {
     # per-maneuver logistic regressions on fc7 + side statistics + map features (the pick
-    # of the training-only CV on 139 re-flown failures) and the SVM pair on the maneuver
+    # of the training-only CV on 170 re-flown failures) and the SVM pair on the maneuver
     # frames with the same three (each frame carries its failure's map features)
     "per_maneuver_side_map": lambda c: WithMap(PerManeuver(C=c, name="per_maneuver"),
                                                name="per_maneuver_side_map"),

@@ -252,9 +252,8 @@ class Components:
     """What the systems need: the introspection detector (``datagen.forest_failures``'s
     Detector protocol), the learned policy (response features (n, d), thumbnails
     (n, h, w, 3) and the vehicle's obstacle-map features (n, 16),
-    :func:`response_map_features` -> maneuver indices), the reactive network, and the
-    detectors of other
-    trigger sources by name (:data:`TRIGGERED`; e.g.
+    :func:`datagen.forest_failures.alarm_map_features` -> maneuver indices), the reactive
+    network, and the detectors of other trigger sources by name (:data:`TRIGGERED`; e.g.
     :class:`learn.forest.introspection.LabelDetector` on the trajectory label)."""
 
     detector: Any = None
@@ -334,16 +333,6 @@ def fly_system(system: str, situation: Any, seed: int, route: float, max_seconds
         fl.close()
 
 
-def response_map_features(fl: Any) -> np.ndarray:
-    """(16,) the flight's own obstacle-map features where it stands now
-    (:func:`sim.forest.map_features.map_features` of its map, position and heading): what
-    the failure collector stores as ``trigger_map_features`` at the alarm (the same
-    function, :func:`datagen.forest_failures.alarm_map_features`)."""
-    from datagen.forest_failures import alarm_map_features
-
-    return alarm_map_features(fl)
-
-
 def _chooser(system: str, det: Any, parts: Components) -> Chooser:
     """The response choice of ``system`` (a response system, :func:`response_of`), on the
     response features of ``det``, the detector that triggered it."""
@@ -358,7 +347,10 @@ def _chooser(system: str, det: Any, parts: Components) -> Chooser:
         def learned(fl: Any, obs: Any) -> str:
             th = thumbnail(obs.image, det.intro.cfg)
             x = det.response_features(th[None])
-            return MANEUVERS[int(pick(x, th[None], response_map_features(fl)[None])[0])]
+            # the map features as the failure collector stores them at the alarm
+            from datagen.forest_failures import alarm_map_features
+
+            return MANEUVERS[int(pick(x, th[None], alarm_map_features(fl)[None])[0])]
 
         return learned
     return lambda fl, obs: MANEUVERS[0]  # never called: the system does not respond
