@@ -28,14 +28,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-import h5py
 from tqdm import tqdm
 
 from datagen import layout
 from datagen.errors import DatasetError
 from datagen.locking import check_existing_output, check_manifest, clear, locked, shards_dir
 from datagen.pool import run_local
-from datagen.provenance import file_attrs, merged_source
+from datagen.provenance import file_attrs, merged_source, recorded_source
 from datagen.sample import JobSpec
 from datagen.units import Unit, plan_units, spec_columns
 from datagen.writer import merge, scan_shards, verify_rows
@@ -205,12 +204,7 @@ def run_job(
 def shard_sources(where: dict[int, tuple[Path, int]]) -> list[str | None]:
     """The ``source_fingerprint`` of every shard the merged rows come from (None: a shard
     written before it was recorded)."""
-    out = []
-    for path in sorted({p for p, _ in where.values()}):
-        with h5py.File(path, "r") as f:
-            fp = f.attrs.get(layout.ATTR_SOURCE)
-        out.append(None if fp is None else str(fp))
-    return out
+    return [recorded_source(p) for p in sorted({p for p, _ in where.values()})]
 
 
 def _produce(spec: JobSpec, units: list[Unit], key_json: str, workers: int, backend: Backend,

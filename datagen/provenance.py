@@ -168,6 +168,14 @@ def shard_attrs(spec: JobSpec) -> dict[str, Any]:
     return {layout.ATTR_SOURCE: fp()} if fp is not None else {}
 
 
+def recorded_source(path: Path) -> str | None:
+    """The ``source_fingerprint`` attribute an HDF5 file (a dataset or a shard) recorded, as
+    written (None: written before it was recorded)."""
+    with h5py.File(path, "r") as f:
+        fp = f.attrs.get(layout.ATTR_SOURCE)
+    return None if fp is None else str(fp)
+
+
 def merged_source(shards: list[str | None]) -> str:
     """A merged file's ``source_fingerprint`` from its shards' (None: a shard written before
     they were recorded, ``unknown``): theirs when they agree, else every one, sorted and

@@ -114,13 +114,10 @@ def h5_source(path: Path) -> str | None:
     """A dataset's ``source_fingerprint`` attribute (None: made before it was recorded, or
     from shards that were: ``unknown``; several comma-separated: resumed across a source
     change, ``datagen.provenance.merged_source``)."""
-    import h5py
+    from datagen.provenance import recorded_source
 
-    from datagen.layout import ATTR_SOURCE
-
-    with h5py.File(path, "r") as f:
-        fp = f.attrs.get(ATTR_SOURCE)
-    return None if fp is None or str(fp) == "unknown" else str(fp)
+    fp = recorded_source(path)
+    return None if fp == "unknown" else fp
 
 
 def check_reused(role: str, path: Path, spec: ForestJobSpec) -> None:
