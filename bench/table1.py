@@ -189,8 +189,8 @@ def verdicts(rows: list[BinRow]) -> list[tuple[str, str]]:
         if not drops:
             out.append((text, PASS))
             continue
-        p = min(decrease_p(a, b) for a, b in drops)
-        a, b = next((a, b) for a, b in drops if decrease_p(a, b) == p)
+        a, b = min(drops, key=lambda d: decrease_p(*d))  # the most significant drop
+        p = decrease_p(a, b)
         why = (f" ({b.label()} {b.n_failure}/{b.n} below {a.label()} {a.n_failure}/{a.n}, "
                f"one-sided Fisher p = {p:.2g}")
         if p <= ALPHA:
