@@ -84,9 +84,15 @@ def _classify(L: np.ndarray, outside: np.ndarray, x0: float, y0: float, res: flo
     return occ, ~occ & (lo > -known)
 
 
+def _first_hit(occ: np.ndarray) -> np.ndarray:
+    """Per ray (rows of rays x ranges ``occ``): the range of its first occupied sample
+    [m], ``R_MAX`` when it runs free."""
+    return np.where(occ.any(axis=1), _RANGE[np.argmax(occ, axis=1)], R_MAX)
+
+
 def _side(occ: np.ndarray, unk: np.ndarray, box: np.ndarray) -> np.ndarray:
     """The 7 statistics of one side: rays x ranges samples ``occ``/``unk``, lateral box."""
-    first = np.where(occ.any(axis=1), _RANGE[np.argmax(occ, axis=1)], R_MAX) / R_MAX
+    first = _first_hit(occ) / R_MAX
     lat_hit = box.any(axis=1)
     clear = (float(_LAT[np.argmax(lat_hit)]) if lat_hit.any() else LAT_MAX) / LAT_MAX
     i, o = _INNER, ~_INNER
@@ -115,9 +121,8 @@ def map_features_window(L: npt.ArrayLike, outside: npt.ArrayLike, x0: float, y0:
     (left, occ_l, unk_l), (right, occ_r, unk_r) = sides
     fw_occ = np.concatenate([occ_l[_FORWARD], occ_r[_FORWARD]])
     fw_unk = np.concatenate([unk_l[_FORWARD], unk_r[_FORWARD]])
-    fw_first = np.where(fw_occ.any(axis=1), _RANGE[np.argmax(fw_occ, axis=1)], R_MAX)
     feats = np.concatenate([left - right, (left + right) / 2.0,
-                            [fw_first.mean() / R_MAX, fw_unk.mean()]])
+                            [_first_hit(fw_occ).mean() / R_MAX, fw_unk.mean()]])
     return feats.astype(np.float32)
 
 
