@@ -17,17 +17,16 @@ import os
 import time
 from typing import TYPE_CHECKING, Any
 
-from datagen import layout, schema
+from datagen import schema
 from datagen.errors import DatasetError
 from datagen.provenance import shard_attrs
 from datagen.sample import JobSpec, maker_for
+from datagen.units import Unit, spec_columns
 from datagen.writer import ShardWriter
 from f2f.errors import F2FError
 
 if TYPE_CHECKING:
     from tqdm import tqdm
-
-    from datagen.units import Unit
 
 log = logging.getLogger(__name__)
 
@@ -68,7 +67,7 @@ def run_ray(spec: JobSpec, units: list[Unit], key_json: str, bar: tqdm,
         ray.init(address=addr, include_dashboard=False, log_to_driver=False)
     remote = ray.remote(produce_rows)
     spec_ref = ray.put(spec)
-    cols = layout.columns(spec.height, spec.width, spec.wmax)
+    cols = spec_columns(spec)  # the scene's own columns (the forest's), as the local pool
     cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
     todo = list(units)
     running: dict[Any, Unit] = {}

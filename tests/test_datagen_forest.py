@@ -255,6 +255,32 @@ def test_forest_job_writes_a_resumable_dataset(tmp_path) -> None:
         make_forest_spec(preset="failures", n=1, seed=0)
 
 
+def test_a_forest_job_on_ray_gives_the_local_bytes(tmp_path) -> None:
+    """The Ray backend writes a scene's own columns (it once built the Panda layout from a
+    forest spec and died with an AttributeError): same rows as the local pool."""
+    import h5py
+
+    ray = pytest.importorskip("ray")
+    from datagen.forest_jobs import make_forest_spec
+    from datagen.jobs import run_job
+    from datagen.layout import SAMPLES
+
+    spec = make_forest_spec(preset="introspection", n=2, seed=5,
+                            overrides=("frames.seconds=0.25", "sim.forest.length=30"))
+    run_job(spec, tmp_path / "local.h5", workers=1, progress=False)  # type: ignore[arg-type]
+    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+    try:
+        run_job(spec, tmp_path / "ray.h5", backend="ray",  # type: ignore[arg-type]
+                progress=False)
+    finally:
+        ray.shutdown()
+    with h5py.File(tmp_path / "local.h5", "r") as a, h5py.File(tmp_path / "ray.h5", "r") as b:
+        names = sorted(k for k in a[SAMPLES] if k != "time_sample")  # wall time differs
+        assert names == sorted(k for k in b[SAMPLES] if k != "time_sample")
+        for k in names:
+            assert np.array_equal(a[SAMPLES][k][()], b[SAMPLES][k][()]), k
+
+
 def test_a_forest_dataset_without_its_label_is_refused() -> None:
     """With the depth-quality label off every stored label would read 0, "ok"."""
     from datagen.forest_jobs import make_forest_spec
