@@ -10,6 +10,7 @@ from sim.errors import (
     InvalidNameError,
     InvalidParameterError,
     PlanningError,
+    PlanningTimeoutError,
     RenderBackendError,
 )
 
@@ -18,5 +19,6 @@ __all__ = [
     "InvalidNameError",
     "InvalidParameterError",
     "PlanningError",
+    "PlanningTimeoutError",
     "RenderBackendError",
 ]

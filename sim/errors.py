@@ -14,6 +14,7 @@ __all__ = [
     "InvalidNameError",
     "InvalidParameterError",
     "PlanningError",
+    "PlanningTimeoutError",
     "RenderBackendError",
 ]
 
@@ -23,4 +24,10 @@ class RenderBackendError(F2FError, RuntimeError):
 
 
 class PlanningError(F2FError, RuntimeError):
-    """A planner was misconfigured (a planner that finds no path is an outcome, not this)."""
+    """A planner was misconfigured or could not reach a verdict (a planner that finds no path
+    within its budget is an outcome, not this)."""
+
+
+class PlanningTimeoutError(PlanningError):
+    """A motion-planning solve ran out of wall-clock time (its safety net) before its
+    deterministic check budget: the machine, not the seed, would have decided its outcome."""

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 import pytest
 
 from f2f.errors import InvalidNameError
+from sim.errors import PlanningTimeoutError
+from sim.panda import planning
 from sim.panda.config import PandaConfig
 from sim.panda.kinematics import tcp_position
 from sim.panda.planning import (
@@ -87,6 +91,110 @@ def test_planner_by_name_finds_valid_path(name: str) -> None:
     np.testing.assert_allclose(path[0], mp.look_q)
     np.testing.assert_allclose(path[-1], goal, atol=1e-9)
     assert all(mp.valid(q) for q in path)
+
+
+def _reachable_goal(mp: MotionPlanner) -> np.ndarray:
+    """A pose in an empty world that RRTConnect reaches from the look pose in ~10^2 checks."""
+    mp.set_world({})
+    mp.set_mode(holding=False, ignore=())
+    goal = mp.ik(np.array([0.45, -0.2, mp.cfg.scene.table_height + 0.15]),
+                 top_down_rotation(0.3), mp.look_q)
+    assert goal is not None
+    return goal
+
+
+def _walled(mp: MotionPlanner, passage: float | None) -> tuple[np.ndarray, Any]:
+    """A goal (the look pose turned 1.2 rad at joint 1) behind a wall: a slab of joint 1's
+    angle declared invalid on top of the real check, with a passage of half-width
+    ``passage`` [rad] in joints 2-4 around the look pose (None: no passage, no path)."""
+    mp.set_world({})
+    mp.set_mode(holding=False, ignore=())
+    look = mp.look_q
+    goal = look.copy()
+    goal[0] += 1.2
+    assert mp.valid(goal)
+    real = mp._valid_state
+
+    def check(s: Any) -> bool:
+        if not real(s):
+            return False
+        if abs(s[0] - (look[0] + 0.6)) > 0.05:
+            return True
+        return passage is not None and all(abs(s[j] - look[j]) < passage for j in (1, 2, 3))
+
+    return goal, check
+
+
+def test_a_stalled_solve_raises_instead_of_reporting_no_path(
+    planner: MotionPlanner, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A SIGSTOP mid-solve, simulated: the safety net's clock jumps an hour at every reading.
+    # The solve has a path (a quiet machine finds it); the wall clock ending it must not
+    # read as "no path" (a plan_failure that depends on the machine), it must raise.
+    goal = _reachable_goal(planner)
+    now = [0.0]
+
+    def stalled_clock() -> float:
+        now[0] += 3600.0
+        return now[0]
+
+    monkeypatch.setattr(planning, "_clock", stalled_clock)
+    with pytest.raises(PlanningTimeoutError, match=r"planner\.solve_time=60 s .*rerun the same "
+                       "command to resume") as e:
+        planner._solve(planner.look_q, goal, seed=5)
+    assert "\n" not in str(e.value)
+
+
+def test_a_slow_machine_finds_the_same_path(planner: MotionPlanner) -> None:
+    # A search of ~3600 checks over many RRTConnect iterations, each check slowed so that the
+    # search takes ~1.5 s of real time: more than the old 1 s wall-clock bound, which ended it
+    # without a path (a plan_failure a fast machine does not have). With the default config
+    # only the check budget decides: the same path as at full speed.
+    goal, check = _walled(planner, passage=0.1)
+    cfg = planner.pcfg
+    planner._valid_state = check  # type: ignore[method-assign]
+    planner.pcfg = replace(cfg, simplify=False)  # count the search's checks alone
+    try:
+        c0 = planner.n_checks
+        planner._solve(planner.look_q, goal, seed=7)
+        search = planner.n_checks - c0
+        planner.pcfg = cfg
+        fast = planner._solve(planner.look_q, goal, seed=7)
+        calls = [0]
+
+        def slow(s: Any) -> bool:
+            calls[0] += 1
+            if calls[0] <= search:  # the search, not the shortcutting after it
+                time.sleep(1.5 / search)
+            return check(s)
+
+        planner._valid_state = slow  # type: ignore[method-assign]
+        t0 = time.perf_counter()
+        slowed = planner._solve(planner.look_q, goal, seed=7)
+        wall = time.perf_counter() - t0
+    finally:
+        del planner._valid_state
+        planner.pcfg = cfg
+    assert fast is not None and slowed is not None and np.array_equal(slowed, fast)
+    assert search > 1000 and wall > 1.5
+
+
+def test_the_check_budget_ends_a_solve_without_a_path(planner: MotionPlanner) -> None:
+    # No passage through the wall: no path exists, only a bound can end the solve, and the
+    # budget does: None (a plan_failure), just past the budget, however fast the machine.
+    goal, check = _walled(planner, passage=None)
+    budget = 3000
+    cfg = planner.pcfg
+    planner._valid_state = check  # type: ignore[method-assign]
+    planner.pcfg = replace(cfg, max_validity_checks=budget)
+    try:
+        c0 = planner.n_checks
+        assert planner._solve(planner.look_q, goal, seed=5) is None
+        used = planner.n_checks - c0
+    finally:
+        del planner._valid_state
+        planner.pcfg = cfg
+    assert budget < used < budget + 200
 
 
 def test_time_parameterization_respects_limits() -> None:

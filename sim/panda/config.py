@@ -217,8 +217,12 @@ class PerceptionConfig(Checked):
 @dataclass(frozen=True)
 class PlannerConfig(Checked):
     name: str = "RRTConnect"  # OMPL geometric planner, by class name (RRTConnect, RRT, ...)
-    solve_time: float = 1.0  # [s] wall-time bound of one solve (no path -> plan_failure)
-    max_validity_checks: int = 200_000  # deterministic bound of one solve (checks)
+    # One solve's outcome is decided by its validity-check budget alone (no path within it
+    # -> plan_failure; 200,000 checks take 1.6-2.0 s on the 2-core CI machine, docs/panda.md).
+    # The wall clock is a safety net for a hung or stalled process: a solve it ends raises
+    # PlanningTimeoutError (no sample is written; a resumed job makes it again).
+    solve_time: float = 60.0  # [s] wall-clock safety net of one solve (raises, never decides)
+    max_validity_checks: int = 200_000  # [checks] the bound that decides one solve
     range: float = 0.0  # [rad] planner step; 0 lets OMPL choose
     validity_resolution: float = 0.005  # [-] edge checking step, fraction of space extent
     simplify: bool = True  # shortcut and smooth the path

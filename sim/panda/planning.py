@@ -16,15 +16,20 @@ Round plan (segments, in order):
   open gripper       dwell
   place -> retreat   straight (the place path reversed)
 
-Solves are bounded by wall time (``PlannerConfig.solve_time``) and by a count of validity
-checks (deterministic). OMPL is reseeded (``ou.RNG.setSeed``) before every solve from the
-episode's generator and a fresh ``SimpleSetup`` is built, so a seed reproduces its path in
-any process regardless of what ran before.
+A solve's outcome is decided by a count of validity checks alone
+(``PlannerConfig.max_validity_checks``): no path within it is a plan_failure, the same on
+any machine at any load. Wall time (``PlannerConfig.solve_time``, 60 s) is only a safety net
+for a hung or stalled process: a solve it ends raises :class:`PlanningTimeoutError` instead
+of reporting no path, so the sample is not written and a resumed job makes it again. OMPL
+is reseeded (``ou.RNG.setSeed``) before every solve from the episode's generator and a fresh
+``SimpleSetup`` is built, so a seed reproduces its path in any process regardless of what
+ran before.
 """
 
 from __future__ import annotations
 
 import logging
+import time
 from dataclasses import dataclass, field
 
 import mink
@@ -34,7 +39,7 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from sim._mujoco import mujoco
-from sim.errors import InvalidNameError, InvalidParameterError
+from sim.errors import InvalidNameError, InvalidParameterError, PlanningTimeoutError
 from sim.panda import constants as C
 from sim.panda.config import ExecutorConfig, PandaConfig, PlannerConfig
 from sim.panda.perception import cube_found, cylinder_found
@@ -48,6 +53,7 @@ IK_NAMES = C.IK_NAMES  # re-exported for callers of sim.panda.planning
 # Arm pose the posture task pulls toward (Franka "ready", hand turned by the look yaw).
 READY_Q = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
 LOOK_HAND_YAW = 0.0  # [rad] finger-closing axis (hand y) along world +x at the look pose
+_clock = time.monotonic  # [s] the safety net's clock (a test stalls it without sleeping)
 
 
 @dataclass(frozen=True)
@@ -248,7 +254,13 @@ class MotionPlanner:
 
     # ---------------------------------------------------------------- OMPL
     def _solve(self, q_start: np.ndarray, q_goal: np.ndarray, seed: int) -> np.ndarray | None:
-        """(k, 7) collision-free path from start to goal, or None (no path within bounds)."""
+        """(k, 7) collision-free path from start to goal, or None: no path within
+        ``max_validity_checks`` (or an invalid start or goal).
+
+        Raises:
+            PlanningTimeoutError: ``solve_time`` (wall clock) ran out first; the outcome
+                would depend on the machine's speed, so none is reported.
+        """
         p = self.pcfg
         ou.RNG.setSeed(int(seed))
         space = ob.RealVectorStateSpace(7)
@@ -272,13 +284,30 @@ class MotionPlanner:
         ss.setPlanner(planner)
         checks0 = self.n_checks
         limit = p.max_validity_checks
-        ptc = ob.plannerOrTerminationCondition(
-            ob.timedPlannerTerminationCondition(p.solve_time),
-            ob.PlannerTerminationCondition(lambda: self.n_checks - checks0 > limit),
-        )
-        status = ss.solve(ptc)
+        deadline = _clock() + p.solve_time
+        stalled = False
+
+        def stop() -> bool:
+            # The budget first: a solve past both bounds ends on the deterministic one.
+            nonlocal stalled
+            if self.n_checks - checks0 > limit:
+                return True
+            if _clock() > deadline:
+                stalled = True
+                return True
+            return False
+
+        status = ss.solve(ob.PlannerTerminationCondition(stop))
         if not ss.haveExactSolutionPath():
-            log.debug("no path (%s)", status)
+            if stalled:
+                raise PlanningTimeoutError(
+                    f"an OMPL solve ran past the wall-clock safety net planner.solve_time="
+                    f"{p.solve_time:g} s after {self.n_checks - checks0} of its "
+                    f"planner.max_validity_checks={limit} checks (the process was stalled or "
+                    "starved of CPU), so its sample is not written: rerun the same command to "
+                    "resume, or raise planner.solve_time on a machine this slow"
+                )
+            log.debug("no path within %d checks (%s)", limit, status)
             return None
         if p.simplify:
             ss.simplifySolution()
