@@ -164,6 +164,51 @@ def test_sigkill_then_rerun_resumes_exactly(ref: Path, workdir: Path) -> None:
     assert _deterministic_data(out, rows=N) == _deterministic_data(ref)
 
 
+def test_a_stalled_solve_stops_the_job_and_a_rerun_resumes_exactly(
+    ref: Path, workdir: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A stall (SIGSTOP, a starved process) longer than planner.solve_time in a sample after
+    # the first three: its solve ends on the wall-clock safety net. The job stops with the
+    # planner's one-line error instead of writing that sample as a plan_failure; the rows
+    # committed before it are kept, and rerunning the same job makes the reference's bytes.
+    from datagen.sample import SampleMaker
+    from sim.errors import PlanningTimeoutError
+    from sim.panda import planning
+
+    out = workdir / "stalled.h5"
+    make, clock = SampleMaker.make, planning._clock
+    stalled: list[int] = []
+
+    def stalled_clock() -> float:
+        return clock() + 3600.0 * len(stalled)
+
+    def make_stalling(self: SampleMaker, i: int) -> dict[str, object]:
+        if i < 3 or stalled:
+            return make(self, i)
+        n = [0]
+
+        def jump() -> float:  # the first reading sets the deadline, the second is past it
+            n[0] += 1
+            if n[0] == 2:
+                stalled.append(i)
+            return stalled_clock()
+
+        monkeypatch.setattr(planning, "_clock", jump)
+        try:
+            return make(self, i)
+        finally:
+            monkeypatch.setattr(planning, "_clock", clock)
+
+    monkeypatch.setattr(SampleMaker, "make", make_stalling)
+    with pytest.raises(PlanningTimeoutError, match="rerun the same command to resume"):
+        run_job(_spec(), out, workers=1, shard_size=2, progress=False)
+    assert stalled and not out.exists()
+    assert _committed(shards_dir(out)) == stalled[0]
+    monkeypatch.setattr(SampleMaker, "make", make)
+    run_job(_spec(), out, workers=1, shard_size=2, progress=False)
+    assert _deterministic_data(out) == _deterministic_data(ref)
+
+
 def test_mismatched_rerun_is_refused(ref: Path, workdir: Path) -> None:
     with pytest.raises(DatasetError, match="--overwrite"):
         run_job(_spec(preset="blur"), ref, workers=1, progress=False)
