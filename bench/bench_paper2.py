@@ -7,6 +7,8 @@ Examples::
     nice -n 10 f2f bench paper2 --scale medium --workers 3 --data-dir data/paper2 --out runs/m
     nice -n 10 f2f bench paper2 --scale full --workers 2 --data-dir data/paper2 \\
         --out runs/paper2_full                                       # hours; resumable
+    f2f bench paper2 --scale full --backend ray --ray-address HEAD:6379 --data-dir data/p2 \\
+        --out runs/paper2_full                                       # on a Ray cluster
     f2f bench paper2 --scale full --no-generate --data-dir data/paper2 --out runs/partial
 
 Records flights on training and held-out forests and trains the introspection network on
@@ -35,7 +37,6 @@ import shlex
 import sys
 from pathlib import Path
 
-from f2f.errors import InvalidParameterError
 from f2f.paths import output_dir
 
 log = logging.getLogger(__name__)
@@ -49,7 +50,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data-dir", type=Path, default=None,
                         help="where datasets and models are made and reused (default OUT/data)")
     parser.add_argument("--workers", type=int, default=1,
-                        help="processes for data generation and flights")
+                        help="processes for data generation and flights (--backend local)")
+    parser.add_argument("--backend", default="local", choices=("local", "ray"),
+                        help="where the datasets and flights are made: this machine's "
+                        "processes, or a Ray cluster (bench/paper2/compute.py; nodes need f2f "
+                        "installed and MUJOCO_GL set, no shared file system)")
+    parser.add_argument("--ray-address", default=None,
+                        help="the Ray cluster (--backend ray; default RAY_ADDRESS, else a "
+                        "local Ray instance)")
     parser.add_argument("--no-generate", action="store_true",
                         help="generate no datasets (recorded flights, failures): use the "
                         "complete files in --data-dir (models and flights are still made)")
@@ -68,18 +76,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    from bench.paper2.compute import Compute
     from bench.paper2.pipeline import run
     from bench.paper2.scales import get_scale
 
     scale = get_scale(args.scale)
-    if args.workers < 1:
-        raise InvalidParameterError(f"--workers must be >= 1, got {args.workers}")
+    compute = Compute(args.workers, args.backend, args.ray_address)  # checked, one line
     if args.data_dir is not None:  # written into (datasets, models) as --out is
         output_dir(args.data_dir, "--data-dir")
     command = ("f2f bench paper2 " + " ".join(shlex.quote(a) for a in sys.argv[3:])
                if len(sys.argv) > 2 and sys.argv[1:3] == ["bench", "paper2"] else
                f"f2f bench paper2 --scale {args.scale} --out {args.out}")
-    doc = run(scale, args.out, data_dir=args.data_dir, workers=args.workers,
+    doc = run(scale, args.out, data_dir=args.data_dir, compute=compute,
               progress=not args.no_progress, command=command, generate=not args.no_generate,
               refly_stale=args.refly_stale, refuse_stale=args.refuse_stale)
     h = doc["header"]

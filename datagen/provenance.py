@@ -75,7 +75,8 @@ def source_digest(parts: tuple[str, ...], root: Path | None = None) -> str:
 # parts they fly with (learn/forest: systems, introspection, policies, side features,
 # reactive net, DAgger). Left out, as shared by every scene and recorded elsewhere: the
 # config machinery (a changed default changes a dataset's job key), errors, GL and MuJoCo
-# set-up (package versions and the renderer are file attributes), and bench/paper2's glue.
+# set-up (package versions and the renderer are file attributes), moving a model's bytes to a
+# worker (f2f/shipped.py: the model's hash is in the job key), and bench/paper2's glue.
 # tests/test_provenance_forest.py checks these cover every forest module each artifact's
 # entry point imports.
 _FOREST_FLIGHT = ("sim/forest", "assets/forest", "faults", "datagen/forest_conditions.py",

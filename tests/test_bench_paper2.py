@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from bench.paper2 import data as D
+from bench.paper2.compute import Compute
 from bench.paper2.scales import FAIL_TEST_SEED0, SCALES, SHORT_MANEUVERS, get_scale
 from f2f.errors import InvalidNameError, InvalidParameterError
 from learn.forest.systems import (
@@ -243,7 +244,7 @@ def test_a_half_written_flight_is_refused_before_any_flight(tmp_path: Path) -> N
     flight.parent.mkdir()
     flight.write_text('{"system": "reactive", "dist')  # a run killed mid-write, before
     with pytest.raises(DatasetError, match=f"{flight.name} is damaged.*move or delete it"):
-        flights_step(TINY, tmp_path, model, policy, reactive, 1, False)
+        flights_step(TINY, tmp_path, model, policy, reactive, Compute(), False)
     assert flight.read_text() == '{"system": "reactive", "dist'  # left as it was
 
 
@@ -682,7 +683,7 @@ def test_flights_flown_under_an_older_simulator_are_counted_and_re_flown_on_requ
                 for j in jobs]
 
     monkeypatch.setattr(P, "pool_map", fly)
-    reused = P.flights_step(TINY, tmp_path, model, policy, reactive, 1, False)
+    reused = P.flights_step(TINY, tmp_path, model, policy, reactive, Compute(), False)
     assert flown == [] and len(reused) == len(TINY.systems) * len(seeds)
     sim = P.simulator_summary(reused)
     n_unknown = sum(not {"source_fingerprint", "sim_fingerprint"} & r.keys() for r in reused)
@@ -691,7 +692,7 @@ def test_flights_flown_under_an_older_simulator_are_counted_and_re_flown_on_requ
                    "unknown": n_unknown}
     with pytest.raises(DatasetError, match=f"{len(stale)} of {len(reused)} reused Fig. 8 "
                        "flights were made by other source.*--refuse-stale"):
-        P.flights_step(TINY, tmp_path, model, policy, reactive, 1, False, refuse_stale=True)
+        P.flights_step(TINY, tmp_path, model, policy, reactive, Compute(), False, refuse_stale=True)
     assert flown == []
     doc = {"header": {"command": "f2f bench paper2 --scale small --no-generate"},
            "fig8": {"simulator": sim}}
@@ -699,7 +700,7 @@ def test_flights_flown_under_an_older_simulator_are_counted_and_re_flown_on_requ
     assert f"Flown under an older simulator: {len(stale)} of {len(reused)} flights" in note
     assert "`f2f bench paper2 --scale small --no-generate --refly-stale`" in note
     assert report.simulator_note({"fig8": {}}) == []  # a results.json from before
-    again = P.flights_step(TINY, tmp_path, model, policy, reactive, 1, False,
+    again = P.flights_step(TINY, tmp_path, model, policy, reactive, Compute(), False,
                            refly_stale=True)
     assert set(flown) == stale and len(flown) == len(stale)
     assert P.simulator_summary(again)["older"] == P.simulator_summary(again)["unknown"] == 0
@@ -724,7 +725,8 @@ def test_flights_flown_under_an_older_simulator_are_counted_and_re_flown_on_requ
     monkeypatch.setattr(systems, "fly_system", lambda *a: Flight())
     monkeypatch.setattr(P, "_parts", lambda *a: None)
     out = tmp_path / "one.json"
-    P._fly_one((TINY, "deliberative", 0, seeds[0], "", "", "", "", str(out)))
+    job = (TINY, "deliberative", 0, seeds[0], (None, None, None, None), str(out))
+    P._save_flight(job, P._fly_one(job))
     assert D.read_json(out) == {"system": "deliberative", "distance": 3.0,
                                 "source_fingerprint": fp}
 
@@ -739,7 +741,7 @@ def test_stale_datasets_and_label_files_are_counted_and_refused_on_request(
 
     from bench.paper2 import pipeline as P
     from datagen.errors import DatasetError
-    from datagen.layout import ATTR_SOURCE, SAMPLES
+    from datagen.layout import ATTR_SOURCE
 
     fp = P.fingerprint("failures")
     made = {"now.h5": fp, "other.h5": "f" * 16, "before.h5": None}
@@ -760,14 +762,13 @@ def test_stale_datasets_and_label_files_are_counted_and_refused_on_request(
     # a trajectory label flown now: its sidecar names this checkout's source
     import datagen.forest_frames as forest_frames
 
-    with h5py.File(tmp_path / "frames.h5", "w") as f:
-        f.create_group(SAMPLES).create_dataset("images", data=np.zeros((2, 3, 4, 4, 3), np.uint8))
     monkeypatch.setattr(forest_frames, "trajectory_labels",
                         lambda seed, fc, sim, images: np.full(len(images), float(seed)))
     spec = D.frames_specs(TINY)["frames_test"]
     out = tmp_path / "traj" / "11.npy"
     out.parent.mkdir()
-    P._traj_one((str(tmp_path / "frames.h5"), 1, 11, str(out), spec))
+    job = (np.zeros((3, 4, 4, 3), np.uint8), 11, spec, str(out))
+    P._save_labels(job, P._traj_one(job))
     assert np.array_equal(np.load(out), [11.0, 11.0, 11.0])
     assert P.sidecar_source(out) == P.fingerprint("trajectory")
     np.save(tmp_path / "traj" / "12.npy", np.zeros(3))  # cached before sidecars existed

@@ -27,7 +27,7 @@ ENTRIES = {
 # Shared by every scene, not fingerprinted (FOREST_SOURCES' comment says why)
 GENERIC = {"assets", "sim", "sim._mujoco", "sim.config", "sim.errors", "sim.gl",
            "sim.panda.constants", "sim.panda.types", "datagen.errors", "datagen.layout",
-           "f2f.errors", "learn.errors", "learn.metrics"}
+           "f2f.errors", "f2f.shipped", "learn.errors", "learn.metrics"}
 
 
 def _file(module: str) -> Path | None:

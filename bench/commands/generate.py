@@ -182,9 +182,11 @@ def _forest_spec(args: argparse.Namespace, doc: dict[str, Any] | None) -> Any:
 
     det = None
     if args.preset == "failures" and args.introspection:
-        from learn.forest.introspection import load_detector
+        from f2f.shipped import ShippedFile
+        from learn.forest.introspection import load_shipped_detector
 
-        det = functools.partial(load_detector, str(args.introspection))
+        # the model travels with the job: Ray nodes need no shared file system
+        det = functools.partial(load_shipped_detector, ShippedFile.of(args.introspection))
     base = None
     if doc is not None:
         from datagen.job_config import scene_config

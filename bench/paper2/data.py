@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from bench.paper2.compute import Compute
 from bench.paper2.scales import (
     FAIL_TEST_SEED0,
     FAIL_TRAIN_SEED0,
@@ -91,7 +92,7 @@ def file_for(data_dir: Path, spec: ForestJobSpec) -> Path:
     return data_dir / f"forest_{spec.preset}_n{spec.n}_s{spec.seed}_{key_hash(spec)}.h5"
 
 
-def ensure(role: str, spec: ForestJobSpec, data_dir: Path, workers: int, progress: bool,
+def ensure(role: str, spec: ForestJobSpec, data_dir: Path, compute: Compute, progress: bool,
            generate: bool = True) -> DataFile | None:
     """The file of ``spec`` in ``data_dir``: reused when complete, else generated (resumed)
     unless ``generate`` is False (then None)."""
@@ -105,7 +106,8 @@ def ensure(role: str, spec: ForestJobSpec, data_dir: Path, workers: int, progres
             return None
         data_dir.mkdir(parents=True, exist_ok=True)
         log.info("%s: generating %d samples (seed %d) into %s", role, spec.n, spec.seed, path)
-        run_job(spec, path, workers=workers, progress=progress)  # type: ignore[arg-type]
+        run_job(spec, path, progress=progress,  # type: ignore[arg-type]
+                **compute.job_kwargs())
     return DataFile(role, spec.preset, spec.seed, spec.n, path, key_hash(spec), reused,
                     time.perf_counter() - t0, h5_source(path))
 
@@ -192,12 +194,14 @@ def ensure_introspector(scale: Scale, frames_train: DataFile, data_dir: Path,
 
 
 def failure_spec(scale: Scale, seed: int, model: Path) -> ForestJobSpec:
-    from learn.forest.introspection import load_detector
+    from f2f.shipped import ShippedFile
+    from learn.forest.introspection import load_shipped_detector
 
     over = (*scale.sim, f"failures.max_seconds={scale.fail_max_seconds}")
+    # the model travels with the job (a worker on another Ray node reads no path)
     return make_forest_spec(preset="failures", n=scale.chunk, seed=seed, overrides=over,
-                            introspection=str(model),
-                            detector=functools.partial(load_detector, str(model)))
+                            introspection=str(model), detector=functools.partial(
+                                load_shipped_detector, ShippedFile.of(model)))
 
 
 def chunk_order(scale: Scale) -> list[tuple[str, int]]:
@@ -218,13 +222,13 @@ def chunk_order(scale: Scale) -> list[tuple[str, int]]:
     return out
 
 
-def ensure_failures(scale: Scale, model: Path, data_dir: Path, workers: int, progress: bool,
-                    generate: bool = True) -> list[DataFile]:
+def ensure_failures(scale: Scale, model: Path, data_dir: Path, compute: Compute,
+                    progress: bool, generate: bool = True) -> list[DataFile]:
     """Every failure chunk of ``scale`` (generated in :func:`chunk_order`), or with
     ``generate`` False only the complete ones found."""
     out = []
     for role, seed in chunk_order(scale):
-        f = ensure(role, failure_spec(scale, seed, model), data_dir, workers, progress,
+        f = ensure(role, failure_spec(scale, seed, model), data_dir, compute, progress,
                    generate)
         if f is not None:
             out.append(f)

@@ -37,6 +37,7 @@ import h5py
 import numpy as np
 
 from bench.paper2 import data as D
+from bench.paper2.compute import Compute
 from bench.paper2.pipeline import _cpu_seconds as _cpu
 from bench.paper2.scales import Scale, get_scale
 from datagen import forest_layout as FL
@@ -56,14 +57,14 @@ def failure_paths(scale: Scale, data_dir: Path, model: Path) -> tuple[list[Path]
     (nothing is generated)."""
     from bench.paper2.pipeline import split_failures
 
-    return split_failures(D.ensure_failures(scale, model, data_dir, 1, False, False))
+    return split_failures(D.ensure_failures(scale, model, data_dir, Compute(), False, False))
 
 
 def models(scale: Scale, data_dir: Path, work_dir: Path) -> tuple[Path, Path]:
     """(the collection's model in ``data_dir``, the flip=False model in ``work_dir``,
     trained there once and reused by its key)."""
     spec = D.frames_specs(scale)["frames_train"]
-    ft = D.ensure("frames_train", spec, data_dir, 1, False, generate=False)
+    ft = D.ensure("frames_train", spec, data_dir, Compute(), False, generate=False)
     if ft is None:
         raise DatasetError(f"{D.file_for(data_dir, spec)} is missing; run `f2f bench paper2 "
                            f"--scale {scale.name}` first")

@@ -28,7 +28,6 @@ import os
 import pickle
 import resource
 import time
-from concurrent.futures import ProcessPoolExecutor
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -36,11 +35,13 @@ from typing import Any
 import numpy as np
 
 from bench.paper2 import data as D
+from bench.paper2.compute import Compute, pool_map
 from bench.paper2.scales import DAGGER_SEED, FIG8_SEED, Scale
 from datagen.errors import DatasetError
 from datagen.provenance import forest_fingerprint as fingerprint  # a cache kind's, once
 from datagen.provenance import git_commit
 from f2f.errors import InvalidParameterError
+from f2f.shipped import ShippedFile
 
 log = logging.getLogger(__name__)
 
@@ -83,7 +84,7 @@ def situations(job_seed: int, n: int, scale: Scale, mixture: str = "flight"
 
 
 # -- step 1: introspection ------------------------------------------------------------------
-def introspection_step(scale: Scale, data_dir: Path, workers: int, progress: bool,
+def introspection_step(scale: Scale, data_dir: Path, compute: Compute, progress: bool,
                        generate: bool, refuse_stale: bool = False
                        ) -> tuple[dict[str, D.DataFile], Path, dict[str, Any]]:
     from learn.forest.introspection import Introspector
@@ -91,7 +92,7 @@ def introspection_step(scale: Scale, data_dir: Path, workers: int, progress: boo
 
     files: dict[str, D.DataFile] = {}
     for role, spec in D.frames_specs(scale).items():
-        f = D.ensure(role, spec, data_dir, workers, progress, generate)
+        f = D.ensure(role, spec, data_dir, compute, progress, generate)
         if f is None:
             raise DatasetError(f"{role}: {D.file_for(data_dir, spec)} is missing; run without "
                                "--no-generate to generate it")
@@ -110,41 +111,23 @@ def introspection_step(scale: Scale, data_dir: Path, workers: int, progress: boo
                           "model_sha256": D.sha_prefix(model), "reused": reused}
 
 
-def pool_map(fn: Any, jobs: list[Any], workers: int, progress: bool, desc: str) -> list[Any]:
-    """``[fn(j) for j in jobs]`` with a progress bar: in this process with one worker, else
-    in a spawned pool of ``workers`` that exits with this process."""
-    from tqdm import tqdm
-
-    if not jobs:
-        return []
-    if workers <= 1:
-        return [fn(j) for j in tqdm(jobs, desc=desc, disable=not progress)]
-    import multiprocessing
-
-    from f2f.workers import exit_with_parent
-
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=ctx,
-                             initializer=exit_with_parent, initargs=(os.getpid(),)) as ex:
-        return list(tqdm(ex.map(fn, jobs), total=len(jobs), desc=desc, disable=not progress))
-
-
-def _traj_one(job: tuple[str, int, int, str, Any]) -> None:
-    """Worker: the trajectory label of row ``i`` (forest ``seed``) of recorded-flights file
-    ``path`` made by job ``spec``, saved to ``out``."""
-    import h5py
-
-    from datagen import forest_layout as FL
+def _traj_one(job: tuple[np.ndarray, int, Any, str]) -> tuple[np.ndarray, str]:
+    """Worker (any node): the trajectory label of the recorded flight over forest ``seed``
+    whose stored thumbnails are ``images``, made by job ``spec``; with the fingerprint of
+    the source that flew it."""
     from datagen.forest_frames import trajectory_labels
-    from datagen.layout import SAMPLES
 
-    path, i, seed, out, spec = job
-    with h5py.File(path, "r") as f:
-        images = f[SAMPLES][FL.IMAGES][i]
-    y = trajectory_labels(seed, spec.config.frames, spec.config.sim, images)
+    images, seed, spec, _ = job
+    return (trajectory_labels(seed, spec.config.frames, spec.config.sim, images),
+            fingerprint("trajectory"))
+
+
+def _save_labels(job: tuple[np.ndarray, int, Any, str], res: tuple[np.ndarray, str]) -> None:
+    """In the driver, as each re-flight finishes: its labels to the job's ``.npy``."""
+    out, (y, source) = job[3], res
     # the source first: a label file without its sidecar counts as unrecorded, never as
     # this checkout's
-    D.write_json(sidecar(Path(out)), {"source_fingerprint": fingerprint("trajectory")})
+    D.write_json(sidecar(Path(out)), {"source_fingerprint": source})
     tmp = out + ".tmp.npy"
     np.save(tmp, y)
     os.replace(tmp, out)
@@ -160,7 +143,7 @@ def _load_labels(path: Path) -> np.ndarray:
 
 
 def trajectory_step(scale: Scale, files: dict[str, D.DataFile], model: Path, data_dir: Path,
-                    workers: int, progress: bool, refuse_stale: bool = False
+                    compute: Compute, progress: bool, refuse_stale: bool = False
                     ) -> dict[str, Any]:
     """The trajectory-labelling label on the recorded flights (issue 16: the introspection
     ROC-AUC for it): every recorded flight flown again with the label on (checked frame for
@@ -188,16 +171,17 @@ def trajectory_step(scale: Scale, files: dict[str, D.DataFile], model: Path, dat
         d.mkdir(parents=True, exist_ok=True)
         with h5py.File(f.path, "r") as h:
             seeds = [int(x) for x in h[SAMPLES][FL.SEED][:]]
-        paths[role] = [d / f"{s}.npy" for s in seeds]
-        jobs += [(str(f.path), i, s, str(p), specs[role])
-                 for i, (s, p) in enumerate(zip(seeds, paths[role])) if not p.is_file()]
+            paths[role] = [d / f"{s}.npy" for s in seeds]
+            # the thumbnails travel with the job (~5 MB a flight): no shared file system
+            jobs += [(h[SAMPLES][FL.IMAGES][i], s, specs[role], str(p))
+                     for i, (s, p) in enumerate(zip(seeds, paths[role])) if not p.is_file()]
     check_sources("trajectory", [(f"{p.parent.name}/{p.name}", sidecar_source(p))
                                    for r in roles for p in paths[r] if p.is_file()],
                   refuse_stale, "reused trajectory-label files")
     t0, c0 = time.perf_counter(), _cpu_seconds()
     if jobs:
         log.info("trajectory label: flying %d recorded flights again", len(jobs))
-        pool_map(_traj_one, jobs, workers, progress, "trajectory label")
+        pool_map(_traj_one, jobs, compute, progress, "trajectory label", _save_labels)
     labels = {r: np.concatenate([_load_labels(p) for p in paths[r]]) for r in roles}
     intro = Introspector.load(model)
     test = read_frames([files["frames_test"].path])
@@ -509,6 +493,8 @@ def simulator_summary(flights: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _parts(scale: Scale, model: str, policy: str, reactive: str, trigger: str) -> Any:
+    """The models of the files at these paths (``trigger`` "": none), loaded once per
+    process."""
     key = f"{model}|{policy}|{reactive}|{trigger}"
     if key not in _PARTS:
         from learn.forest.introspection import (
@@ -534,19 +520,29 @@ def _parts(scale: Scale, model: str, policy: str, reactive: str, trigger: str) -
     return _PARTS[key]
 
 
-def _fly_one(job: tuple[Scale, str, int, int, str, str, str, str, str]) -> dict[str, Any]:
+FlightJob = tuple[Scale, str, int, int, tuple["ShippedFile | None", ...], str]
+
+
+def _fly_one(job: FlightJob) -> dict[str, Any]:
+    """Worker (any node): one Fig. 8 flight; the models travel with the job (model,
+    policy, reactive controller, trigger or None)."""
     import torch
 
     from learn.forest.systems import fly_system
 
-    scale, system, index, seed, model, policy, reactive, trigger, out = job
+    scale, system, index, seed, files, _ = job
     torch.set_num_threads(1)
     sit = dict(situations(FIG8_SEED, index + 1, scale))[seed]
+    paths = [str(f.local_path()) if f is not None else "" for f in files]
     res = fly_system(system, sit, seed, scale.route, scale.max_seconds,
-                     _parts(scale, model, policy, reactive, trigger)).as_dict()
+                     _parts(scale, *paths)).as_dict()
     res["source_fingerprint"] = fingerprint("flight")
-    D.write_json(Path(out), res)
     return res
+
+
+def _save_flight(job: FlightJob, res: dict[str, Any]) -> None:
+    """In the driver, as each flight lands: its JSON (the cache a rerun reuses)."""
+    D.write_json(Path(job[5]), res)
 
 
 # Scale fields a flight's tag leaves out: they choose which flights are flown, not how one
@@ -579,7 +575,7 @@ def flight_tag(system: str, scale: Scale, model: Path, policy: Path, reactive: P
 
 
 def flights_step(scale: Scale, out: Path, model: Path, policy: Path, reactive: Path,
-                 workers: int, progress: bool, trigger: Path | None = None,
+                 compute: Compute, progress: bool, trigger: Path | None = None,
                  refly_stale: bool = False, refuse_stale: bool = False
                  ) -> list[dict[str, Any]]:
     """Every system (``scale.systems``, then ``scale.trigger_systems``, those with the
@@ -596,7 +592,17 @@ def flights_step(scale: Scale, out: Path, model: Path, policy: Path, reactive: P
         raise DatasetError(f"{list(scale.trigger_systems)} need the trajectory-label trigger, "
                            "which this run did not fit (no trajectory label on both classes "
                            "of the training and calibration forests)")
-    jobs, done = [], []
+    jobs: list[FlightJob] = []
+    done: list[dict[str, Any]] = []
+    shipped: dict[Path, ShippedFile] = {}
+
+    def ship(p: Path | None) -> ShippedFile | None:  # each file read once
+        if p is None:
+            return None
+        if p not in shipped:
+            shipped[p] = ShippedFile.of(p)
+        return shipped[p]
+
     for system in systems:
         tag = flight_tag(system, scale, model, policy, reactive,
                          trigger if system in scale.trigger_systems else None)
@@ -609,8 +615,8 @@ def flights_step(scale: Scale, out: Path, model: Path, policy: Path, reactive: P
             if cached is not None:
                 done.append(cached)
             else:
-                jobs.append((scale, system, i, s, str(model), str(policy), str(reactive),
-                             str(trigger or ""), str(f)))
+                jobs.append((scale, system, i, s, (ship(model), ship(policy), ship(reactive),
+                                                   ship(trigger)), str(f)))
     check_sources("flight", [(f"{r['system']}_{r['seed']}", flight_source(r)) for r in done],
                   refuse_stale, "reused Fig. 8 flights", "fly them again with --refly-stale")
     if jobs:
@@ -618,7 +624,7 @@ def flights_step(scale: Scale, out: Path, model: Path, policy: Path, reactive: P
                  ", ".join(sorted({j[1] for j in jobs})), len(done))
     # longest first: the responding systems fly maneuvers
     jobs.sort(key=lambda j: j[1] == "deliberative")
-    done += pool_map(_fly_one, jobs, workers, progress, "flights")
+    done += pool_map(_fly_one, jobs, compute, progress, "flights", _save_flight)
     order = {s: i for i, s in enumerate(systems)}
     return sorted(done, key=lambda r: (order[r["system"]], seeds.index(r["seed"])))
 
@@ -724,7 +730,8 @@ def check_disjoint(doc: dict[str, Any], scale: Scale) -> dict[str, Any]:
     return res
 
 
-def run(scale: Scale, out: Path, *, data_dir: Path | None = None, workers: int = 1,
+def run(scale: Scale, out: Path, *, data_dir: Path | None = None,
+        compute: Compute | None = None,
         progress: bool = True, command: str = "", generate: bool = True,
         refly_stale: bool = False, refuse_stale: bool = False) -> dict[str, Any]:
     """The benchmark (module doc); returns the ``results.json`` document. Caches made by
@@ -733,8 +740,7 @@ def run(scale: Scale, out: Path, *, data_dir: Path | None = None, workers: int =
     the stale Fig. 8 flights and reactive controller are moved aside and made again."""
     from bench.paper2 import figures, report
 
-    if workers < 1:
-        raise InvalidParameterError(f"--workers must be >= 1, got {workers}")
+    compute = compute or Compute()
     out.mkdir(parents=True, exist_ok=True)
     data_dir = data_dir or out / "data"
     t0, c0 = time.perf_counter(), _cpu_seconds()
@@ -754,22 +760,22 @@ def run(scale: Scale, out: Path, *, data_dir: Path | None = None, workers: int =
         check_sources("reactive", [(rp.name, _reactive_payload(rp)["info"].get(
             "source_fingerprint"))], True, "reactive controllers",
             "train it again with --refly-stale")
-    frames, model, intro = introspection_step(scale, data_dir, workers, progress, generate,
+    frames, model, intro = introspection_step(scale, data_dir, compute, progress, generate,
                                               refuse_stale)
     t = tick("introspection", t)
     # the complete failure chunks already there: stale ones warned of (or refused) before
     # the collection goes on
-    found = D.ensure_failures(scale, model, data_dir, workers, progress, False)
+    found = D.ensure_failures(scale, model, data_dir, compute, progress, False)
     check_sources("failures", [(f.path.name, f.source) for f in found], refuse_stale,
                   "failure chunks")
     if not generate:  # a partial collection: refuse one without both kinds of chunk before
         # the trajectory re-flights (~900 CPU-s at medium scale when not cached)
         split_failures(found)
-    intro["trajectory"] = trajectory_step(scale, frames, model, data_dir, workers, progress,
+    intro["trajectory"] = trajectory_step(scale, frames, model, data_dir, compute, progress,
                                           refuse_stale)
     t = tick("trajectory label", t)
     failures = (found if not generate
-                else D.ensure_failures(scale, model, data_dir, workers, progress, generate))
+                else D.ensure_failures(scale, model, data_dir, compute, progress, generate))
     t = tick("failures", t)
     fig7, policy = policy_step(scale, failures, out)
     t = tick("policies", t)
@@ -780,14 +786,15 @@ def run(scale: Scale, out: Path, *, data_dir: Path | None = None, workers: int =
                                     "train it again with --refly-stale")
     t = tick("reactive", t)
     trig = intro["trajectory"].get("trigger_file")
-    flights = flights_step(scale, out, model, policy, reactive, workers, progress,
+    flights = flights_step(scale, out, model, policy, reactive, compute, progress,
                            Path(trig) if trig else None, refly_stale, refuse_stale)
     t = tick("flights", t)
     doc: dict[str, Any] = {
         "header": {
             "scale": scale.name, "describe": scale.describe(), "scale_config":
             dataclasses.asdict(scale), "command": command, "commit": git_commit(),
-            "started_utc": started, "data_dir": str(data_dir), "workers": workers,
+            "started_utc": started, "data_dir": str(data_dir), "workers": compute.workers,
+            "backend": compute.backend, "compute": compute.describe(),
             "nice": os.nice(0), "load_average_start": [round(x, 2) for x in load0],
             "cpu_count": os.cpu_count(),
             "files": [f.as_dict() for f in (*frames.values(), *failures)],

@@ -62,7 +62,9 @@ def header(doc: dict[str, Any]) -> list[str]:
              f"| started (UTC) | {h['started_utc']} |",
              f"| wall time | {h['wall_s'] / 60:.1f} min (CPU {h['cpu_s'] / 60:.1f} min); steps "
              + ", ".join(f"{k} {v / 60:.1f}" for k, v in h["steps_s"].items()) + " min |",
-             f"| machine | {h['cpu_count']} cores, {h['workers']} workers, nice {h['nice']}; "
+             f"| machine | {h['cpu_count']} cores, "
+             f"{h.get('compute', str(h['workers']) + ' workers')}, "
+             f"nice {h['nice']}; "
              f"load average at the start {h['load_average_start']}, at the end "
              f"{h['load_average_end']} (shared machine: wall time scales with the load) |",
              f"| data | `{h['data_dir']}` |"]

@@ -42,6 +42,7 @@ from sklearn.svm import LinearSVC
 from torch import nn
 
 from f2f.errors import InvalidParameterError
+from f2f.shipped import ShippedFile
 from learn.errors import CheckpointError
 from sim.config import from_dict
 
@@ -564,3 +565,10 @@ def load_detector(path: str) -> IntrospectionDetector:
     """The detector of a saved :class:`Introspector` (picklable as
     ``functools.partial(load_detector, path)``, for worker processes)."""
     return IntrospectionDetector(Introspector.load(path))
+
+
+def load_shipped_detector(model: ShippedFile) -> IntrospectionDetector:
+    """The detector of a saved :class:`Introspector` whose bytes travelled with the job
+    (``functools.partial(load_shipped_detector, ShippedFile.of(path))``: worker processes
+    and Ray nodes without the driver's file system)."""
+    return load_detector(str(model.local_path()))
