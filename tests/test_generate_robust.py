@@ -27,12 +27,13 @@ import pytest
 
 N = 4
 SEED = 5
-# planner.solve_time=60, as the regress suite sets it: a solve then ends on its deterministic
-# validity-check budget, never on the 1 s wall clock, which keeps running while a test holds
-# a job SIGSTOPped (a solve caught by the stop ended without a path and its row differed from
-# the reference's: seen in CI on 2026-12-25, test_second_writer_is_refused_even_with_overwrite)
-JOB = ["generate", "--preset", "blur", "--n", str(N), "--seed", str(SEED), "--no-progress",
-       "--set", "planner.solve_time=60"]
+# The default planner config: a solve's outcome is decided by its validity-check budget
+# alone, and the wall clock, which keeps running while a test holds a job SIGSTOPped, is a
+# 60 s safety net that raises instead of ending a solve without a path. (With the old 1 s
+# wall-clock bound a solve caught by the stop became a plan_failure and its row differed
+# from the reference's: seen in CI on 2026-12-25, test_second_writer_is_refused_even_with_
+# overwrite; the jobs here then set planner.solve_time=60, now the default.)
+JOB = ["generate", "--preset", "blur", "--n", str(N), "--seed", str(SEED), "--no-progress"]
 F2F = Path(sys.executable).with_name("f2f")
 # The f2f entry point with the file-size signal at its default action: the kernel kills the
 # process (like SIGKILL: no handler, no cleanup) the moment a write crosses RLIMIT_FSIZE.

@@ -37,7 +37,6 @@ SUITE = """
 name = "test"
 [defaults.panda]
 profile = "naive_rgb"
-overrides = ["planner.solve_time=60"]
 n = 12
 seed = 1000
 [[case]]
@@ -67,7 +66,6 @@ scene = "panda"
 fault = "gaussian_noise"
 params = { sigma = 2.4, mode = "uint8_wrap" }
 seeds = [1000, 1001]
-overrides = ["planner.solve_time=60"]
 [[case]]
 name = "forest"
 scene = "forest"
@@ -192,7 +190,6 @@ profile = "naive_rgb"
 fault = "test_smear"
 params = { k = 40 }
 seeds = [1000, 1001, 1002, 1003, 1004, 1005, 1006, 1007, 1008, 1009, 1010, 1011]
-overrides = ["planner.solve_time=60"]
 """
 
 
