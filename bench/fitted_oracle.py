@@ -57,6 +57,10 @@ DEFAULT_MODEL = Path(__file__).with_name("fitted_oracle.json")
 DEFAULT_NAME = "paper"
 CALIBRATION_SEEDS = (0, 99_999)  # sample seeds a calibration row may have
 PHYSICS_SECTIONS = ("scene", "executor", "planner", "labels")  # what the fit depends on
+# Fields of those sections that no row depends on: the planner's wall-clock safety net
+# raises instead of ending a solve (issue 12; under the old 1 s bound no solve of 900
+# default samples came within 20x of it, docs/panda.md), so another value makes the same rows.
+NOT_PHYSICS = frozenset({"planner.solve_time"})
 
 
 def features(c: RuleColumns) -> np.ndarray | None:
@@ -217,7 +221,8 @@ def physics_fingerprint(path: str | Path) -> str:
 def physics_differences(fitted: dict, have: dict) -> list[str]:
     """``section.field`` of every value of a file's :func:`physics_config` ``have`` that
     differs from the one a model was fitted under (``fitted``, its stored sections; a field
-    added to the config since, absent there, is compared against its current default)."""
+    added to the config since, absent there, is compared against its current default), but
+    for the fields in :data:`NOT_PHYSICS`."""
     from sim.config import to_dict
     from sim.panda.config import PandaConfig
 
@@ -226,7 +231,8 @@ def physics_differences(fitted: dict, have: dict) -> list[str]:
     for sec in PHYSICS_SECTIONS:
         want = json.loads(json.dumps({**default.get(sec, {}), **(fitted.get(sec) or {})}))
         got = json.loads(json.dumps(have.get(sec) or {}))
-        out += [f"{sec}.{k}" for k in sorted(set(want) | set(got)) if want.get(k) != got.get(k)]
+        out += [f"{sec}.{k}" for k in sorted(set(want) | set(got))
+                if want.get(k) != got.get(k) and f"{sec}.{k}" not in NOT_PHYSICS]
     return out
 
 

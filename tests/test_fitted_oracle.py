@@ -160,6 +160,14 @@ def test_physics_note_names_only_the_values_that_differ(tmp_path: Path) -> None:
     assert fo.physics_fingerprint(same) != model.provenance["physics"]  # the field's default
     assert fo.physics_note([model], [same]) == ""
     assert fo.physics_note([model], [file("default.h5", light_scale=1.0)]) == ""
+    # the planner's wall-clock safety net (1 s when the model was fitted, 60 s since issue
+    # 12) changes no row: no note
+    assert fitted["planner"]["solve_time"] == 1.0
+    fast = tmp_path / "safety_net.h5"
+    with h5py.File(fast, "w") as f:
+        f.attrs[L.ATTR_CONFIG] = json.dumps({"panda": {
+            **fitted, "planner": {**fitted["planner"], "solve_time": 60.0}}})
+    assert fo.physics_note([model], [fast]) == ""
     dim = file("dim.h5", light_scale=0.55, cube_size=0.05)
     note = fo.physics_note([model], [same, dim])
     assert note.endswith("differs: scene.cube_size, scene.light_scale)"), note
