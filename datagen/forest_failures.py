@@ -286,7 +286,9 @@ def counterfactual_frames(
     fl: Any, fc: FailuresConfig
 ) -> list[tuple[int, Any, list[tuple[np.ndarray, np.ndarray]]]]:
     """Fly every maneuver from the current state (restored afterwards), recording each
-    probe frame (thumbnail, labels) until recovery or the end: [(index, result, probes)]."""
+    probe frame (thumbnail, labels) until recovery or the end: [(index, result, probes)].
+    Only the image and label of a probe are read, so the probes render no true depth of
+    the current view where glare does not need it (the same rows)."""
     snap = fl.snapshot()
     out = []
     for a, name in enumerate(MANEUVERS):
@@ -297,10 +299,12 @@ def counterfactual_frames(
             probes.append((thumbnail(obs.image, fc.height, fc.width), labels_of(obs)))
 
         fl.on_frame = on_frame
+        fl.on_frame_depth = False  # it reads the image and the label
         try:
             res = fl.run_maneuver(name, stop_on_recovery=True, record=True)
         finally:
             fl.on_frame = None
+            fl.on_frame_depth = True
             fl.log.clear()
         out.append((a, res, probes))
     fl.restore(snap)

@@ -97,6 +97,44 @@ def test_counterfactual_frames_replay_bit_exactly(glare_flight) -> None:
             assert np.array_equal(ia, ib) and np.array_equal(la, lb)
 
 
+def test_replay_probes_without_the_unread_depth_render_give_the_same_frames(monkeypatch) -> None:
+    """The collector's probes render no true depth of the current view (it reads only the
+    image and the label; not glare, which needs it): the same thumbnails and labels as the
+    probes that render it, in a shadowed forest, where a render's output can depend on the
+    scene's previous update (docs/paper2.md, "Rendering history")."""
+    import sim.forest.probe as P
+
+    sit = draw("failures", np.random.default_rng(18), BASE)
+    assert sit.family == "dark_shadows" and sit.cfg.forest.shadows
+    assert sit.cfg.illumination.bloom == 0 == sit.cfg.illumination.veil
+    fl = make_flight(sit, seed=4, distance=30.0)
+    try:
+        for _ in range(20):
+            fl.step(None, record=False)
+        passes: list[tuple[bool, bool]] = []
+        render = P.render
+        monkeypatch.setattr(P, "render", lambda *a, needs=(True, True), **k: (
+            passes.append(needs), render(*a, needs=needs, **k))[1])
+        lean = counterfactual_frames(fl, FailuresConfig())
+        skipped = passes.count((True, False))
+        probe = P.probe
+        monkeypatch.setattr(P, "probe", lambda *a: probe(*a[:10], depth=True))
+        passes.clear()
+        full = counterfactual_frames(fl, FailuresConfig())
+    finally:
+        fl.close()
+    assert skipped >= 4 and passes.count((True, False)) == 0  # one per probe, then none
+    def outcome(r: Any) -> tuple[Any, ...]:
+        return (r.recovered, r.recovery_frame, r.frames, r.crashed,
+                [lab.failed for lab in r.labels])
+
+    assert [outcome(r) for _, r, _ in lean] == [outcome(r) for _, r, _ in full]
+    for (_, _, pa), (_, _, pb) in zip(lean, full):
+        assert len(pa) == len(pb) >= 1
+        for (ia, la), (ib, lb) in zip(pa, pb):
+            assert np.array_equal(ia, ib) and np.array_equal(la, lb)
+
+
 def test_failure_sample_row_matches_its_columns_and_reproduces() -> None:
     fc = FailuresConfig(max_seconds=3.0, delay=(0.0, 0.2), route=40.0)
     row = collect_failure(12, 0, fc, BASE)

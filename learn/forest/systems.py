@@ -191,7 +191,7 @@ def hover_and_wait(fl: Any) -> Any:
     labels = []
     for k in range(n):
         if k >= first and (k - first) % mc.probe_every == 0:
-            lab, _ = fl.probe()
+            lab, _ = fl.probe(depth=False)  # the observation is not read
             labels.append(lab)
             if not lab.failed:
                 return ManeuverResult(HOVER, True, k, k + 1, False, tuple(labels))

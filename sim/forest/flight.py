@@ -150,6 +150,11 @@ class ForestFlight:
         self.stats = FlightStats(depth_labelled=cfg.failure.depth_label)
         self.log: list[FrameRecord] = []
         self.on_frame: Callable[[Observation, FrameRecord], None] | None = None
+        # whether ``on_frame`` reads an observation's true depth (a video's overlay does); a
+        # consumer of the image and label alone (the failure collector) sets it False, and
+        # a maneuver's probes then render no depth of the current view where glare does not
+        # need it (:func:`~sim.forest.probe.probe`)
+        self.on_frame_depth = True
         self.reference = ReferencePath(np.zeros(3), 0.0)
         half = fcfg.width / 2.0 + cfg.map.beyond_edge  # beyond it: occupied (the fence)
         # (x range, y range) [m] of the obstacle maps: the whole forest and a margin
@@ -230,11 +235,13 @@ class ForestFlight:
         render_needs`; a video, ``on_frame``, needs both)."""
         return render_needs(self.cfg, self.nav, video=self.on_frame is not None)
 
-    def probe(self) -> tuple[F.FailureLabel, Observation]:
-        """Judge perception here: current view vs. one ``probe_baseline`` ahead (see module)."""
+    def probe(self, depth: bool = True) -> tuple[F.FailureLabel, Observation]:
+        """Judge perception here: current view vs. one ``probe_baseline`` ahead (see module);
+        ``depth`` False: the observation's true depth is not read (not rendered unless glare
+        needs it; the label and image are the same)."""
         return P.probe(self.model, self.data, self.probe_data, self.quad, self.images,
                        self.perception, self.rng, self.cfg.failure,
-                       self.cfg.maneuver.probe_baseline, self.cfg.flight.speed)
+                       self.cfg.maneuver.probe_baseline, self.cfg.flight.speed, depth)
 
     # -- safety ----------------------------------------------------------------------------
     def crashed(self) -> bool:

@@ -47,7 +47,9 @@ def run_maneuver(
     crashed = False
     for k in range(n):
         if k >= first_judged and (k - first_judged) % mc.probe_every == 0:
-            lab, obs = fl.probe()
+            # the observation is read only when logged, its true depth only by an on_frame
+            # that reads it (ForestFlight.on_frame_depth)
+            lab, obs = fl.probe(depth=record and fl.on_frame is not None and fl.on_frame_depth)
             labels.append(lab)
             if recovery < 0 and not lab.failed:
                 recovery = k
