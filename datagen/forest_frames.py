@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import time
+from pathlib import Path
 from typing import Any
 
 import cv2
@@ -101,19 +103,54 @@ def trajectory_labels(seed: int, fc: FramesConfig, base: SimConfig,
     return out
 
 
+def trajectory_sidecar(path: Path) -> Path:
+    """The JSON beside a trajectory-label file ``<seed>.npy`` recording the source that flew
+    it (``<seed>.source.json``; :mod:`bench.paper2.pipeline` counts the stale ones)."""
+    return path.with_suffix(".source.json")
+
+
+def save_trajectory_labels(path: Path, labels: np.ndarray, source: str) -> None:
+    """Write one recorded flight's trajectory labels (``<seed>.npy``): its sidecar first,
+    recording ``source`` (the fingerprint of the source that flew it,
+    ``datagen.provenance.forest_fingerprint("trajectory")``; a label file without a sidecar
+    counts as unrecorded, never as this checkout's), then the array, whole or not at all."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    side = trajectory_sidecar(path)
+    tmp = side.with_name(side.name + ".tmp")
+    tmp.write_text(json.dumps({"source_fingerprint": source}))
+    os.replace(tmp, side)
+    tmp_npy = str(path) + ".tmp.npy"
+    np.save(tmp_npy, labels)
+    os.replace(tmp_npy, path)
+
+
 def fly_frames(seed: int, index: int, fc: FramesConfig, base: SimConfig) -> dict[str, Any]:
     """The row of one recorded flight (module doc)."""
+    return recorded_frames(seed, index, fc, base)[0]
+
+
+def recorded_frames(seed: int, index: int, fc: FramesConfig, base: SimConfig,
+                    trajectory: bool = False) -> tuple[dict[str, Any], np.ndarray | None]:
+    """(the row of one recorded flight, its trajectory labels or None): with
+    ``trajectory`` the flight is flown with the trajectory label on and the labels of
+    :func:`trajectory_labels` come with the row (the label only measures: the row is the
+    same, tested), so the flight need not be flown again for them."""
     t0 = time.perf_counter()
-    fl, sit, n = recorded_flight(seed, fc, base)
+    fl, sit, n = recorded_flight(seed, fc, base, trajectory_label=trajectory)
     images = np.zeros((n, fc.height, fc.width, 3), np.uint8)
     labels = np.zeros((n, len(LABELS)), np.int8)
     segment = np.zeros(n, np.int16)
     flying = np.zeros(n, bool)
+    traj = np.full(n, np.nan, np.float32) if trajectory else None
     seg = 0
     try:
         for k in range(n):
             before = fl.stats.interventions
+            if traj is not None:
+                fl.last_traj = None
             obs = fl.step(None, record=False)
+            if traj is not None and fl.last_traj is not None:
+                traj[k] = float(fl.last_traj.failed)
             images[k] = thumbnail(obs.image, fc.height, fc.width)
             labels[k] = labels_of(obs)
             segment[k] = seg
@@ -129,4 +166,4 @@ def fly_frames(seed: int, index: int, fc: FramesConfig, base: SimConfig) -> dict
         FL.DISTANCE: np.float32(dist), FL.INTERVENTIONS: np.int32(inter),
         FL.SEED: np.int64(seed), FL.SAMPLE_INDEX: np.int64(index),
         FL.TIME_SAMPLE: np.float64(time.perf_counter() - t0),
-    }
+    }, traj

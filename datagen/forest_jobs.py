@@ -30,7 +30,7 @@ import numpy as np
 from datagen import forest_layout as FL
 from datagen.errors import DatasetError
 from datagen.forest_failures import Detector, collect_failure
-from datagen.forest_frames import fly_frames
+from datagen.forest_frames import fly_frames, recorded_frames, save_trajectory_labels
 from datagen.forest_layout import (
     LABELS,
     RECOVERY_LABEL,
@@ -82,6 +82,12 @@ class ForestJobSpec:
     detector: Callable[[], Detector] | None = field(default=None, compare=False, repr=False)
     detector_dims: tuple[int, int] = (1, 1)  # (feature_dim, response_dim)
     scene: str = "forest"
+    # Preset "introspection": a folder where each recorded flight's trajectory labels are
+    # also written (``<seed>.npy`` and its sidecar, datagen.forest_frames.
+    # save_trajectory_labels), flown in the same flight with the label on (it only
+    # measures: the rows are the same), so that bench.paper2 need not fly it again. Not
+    # part of the job identity: the rows do not depend on it.
+    trajectory_dir: str = field(default="", compare=False)
 
     def key(self) -> dict[str, Any]:
         from datagen.schema import SCHEMA_VERSION
@@ -140,7 +146,16 @@ class ForestMaker:
         s = self.spec
         seed = sample_seed(s.seed, i)
         if s.preset == "introspection":
-            return fly_frames(seed, i, s.config.frames, s.config.sim)
+            if not s.trajectory_dir:
+                return fly_frames(seed, i, s.config.frames, s.config.sim)
+            row, traj = recorded_frames(seed, i, s.config.frames, s.config.sim,
+                                        trajectory=True)
+            assert traj is not None
+            from datagen.provenance import forest_fingerprint
+
+            save_trajectory_labels(Path(s.trajectory_dir) / f"{seed}.npy", traj,
+                                   forest_fingerprint("trajectory"))
+            return row
         return collect_failure(seed, i, s.config.failures, s.config.sim, self.det)
 
 

@@ -771,6 +771,11 @@ def test_stale_datasets_and_label_files_are_counted_and_refused_on_request(
     P._save_labels(job, P._traj_one(job))
     assert np.array_equal(np.load(out), [11.0, 11.0, 11.0])
     assert P.sidecar_source(out) == P.fingerprint("trajectory")
+    # the trajectory labels of recorded flights generated now go where trajectory_step
+    # reads them: the folder of the file's ident (its key and this checkout's source)
+    f = D.DataFile("frames_test", spec.preset, spec.seed, spec.n, D.file_for(tmp_path, spec),
+                   D.key_hash(spec), False, 0.0, spec.source_fingerprint())
+    assert P.trajectory_dir(tmp_path, spec) == tmp_path / f"trajectory_{f.ident}"
     np.save(tmp_path / "traj" / "12.npy", np.zeros(3))  # cached before sidecars existed
     labels = [(p.name, P.sidecar_source(p)) for p in sorted((tmp_path / "traj").glob("*.npy"))]
     assert P.source_count("trajectory", labels)["stale"] == ["12.npy"]

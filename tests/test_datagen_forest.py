@@ -11,7 +11,7 @@ import pytest
 
 from datagen.forest_conditions import MIXTURES, draw
 from datagen.forest_failures import collect_failure, counterfactual_frames, l1_thin_mask
-from datagen.forest_frames import fly_frames, make_flight, trajectory_labels
+from datagen.forest_frames import fly_frames, make_flight, recorded_frames, trajectory_labels
 from datagen.forest_layout import (
     FailuresConfig,
     FramesConfig,
@@ -243,6 +243,39 @@ def test_trajectory_label_flies_the_recorded_flight_again() -> None:
     bad[5, 0, 0] ^= 1
     with pytest.raises(DatasetError, match="frame 5 flown again differs"):
         trajectory_labels(4, fc, base, bad)
+    # the recorded flight flown with the label on gives the same row and, with it, the
+    # same labels: the flight need not be flown again (the pipeline's recorded flights)
+    both, y2 = recorded_frames(4, 0, fc, base, trajectory=True)
+    assert y2 is not None and y2.tobytes() == y.tobytes()
+    assert both.keys() == row.keys()
+    for k in row:
+        if k != "time_sample":
+            assert np.asarray(both[k]).tobytes() == np.asarray(row[k]).tobytes(), k
+
+
+def test_a_recorded_flights_job_with_a_trajectory_dir_writes_their_labels(tmp_path) -> None:
+    """``trajectory_dir``: each recorded flight's trajectory labels are written beside the
+    job (with their sidecar) from the same flight, as flying it again would make them, and
+    the job's rows and key are those of the job without it."""
+    import json
+
+    from datagen.forest_jobs import json_key, make_forest_spec
+    from datagen.provenance import forest_fingerprint
+
+    over = ("frames.seconds=0.5", "sim.forest.length=30")
+    plain = make_forest_spec(preset="introspection", n=1, seed=5, overrides=over)
+    spec = dataclasses.replace(plain, trajectory_dir=str(tmp_path / "traj"))
+    assert json_key(spec) == json_key(plain) and spec == plain
+    row = spec.new_maker().make(0)
+    seed = int(row["seed"])
+    y = np.load(tmp_path / "traj" / f"{seed}.npy")
+    side = json.loads((tmp_path / "traj" / f"{seed}.source.json").read_text())
+    assert side == {"source_fingerprint": forest_fingerprint("trajectory")}
+    assert y.tobytes() == trajectory_labels(seed, spec.config.frames, spec.config.sim,
+                                            row["images"]).tobytes()
+    ref = plain.new_maker().make(0)
+    assert all(np.asarray(row[k]).tobytes() == np.asarray(ref[k]).tobytes()
+               for k in ref if k != "time_sample")
 
 
 def test_forest_job_writes_a_resumable_dataset(tmp_path) -> None:

@@ -92,6 +92,13 @@ def introspection_step(scale: Scale, data_dir: Path, compute: Compute, progress:
 
     files: dict[str, D.DataFile] = {}
     for role, spec in D.frames_specs(scale).items():
+        # flown now: the trajectory labels come with the flights, into the folder
+        # trajectory_step reads them from (it flies only the flights whose labels are not
+        # there, e.g. a file resumed across a source change: another ident). Not on Ray: a
+        # node writes no file (the driver's folder is not its), so they are flown again.
+        if compute.backend == "local":
+            spec = dataclasses.replace(spec,
+                                       trajectory_dir=str(trajectory_dir(data_dir, spec)))
         f = D.ensure(role, spec, data_dir, compute, progress, generate)
         if f is None:
             raise DatasetError(f"{role}: {D.file_for(data_dir, spec)} is missing; run without "
@@ -111,6 +118,13 @@ def introspection_step(scale: Scale, data_dir: Path, compute: Compute, progress:
                           "model_sha256": D.sha_prefix(model), "reused": reused}
 
 
+def trajectory_dir(data_dir: Path, spec: Any) -> Path:
+    """The folder :func:`trajectory_step` reads the trajectory labels of ``spec``'s
+    recorded-flight file from when the file is generated now: named by its
+    ``DataFile.ident`` then (its key and this checkout's source, which it records)."""
+    return data_dir / f"trajectory_{D.key_hash(spec)}-{fingerprint('frames')}"
+
+
 def _traj_one(job: tuple[np.ndarray, int, Any, str]) -> tuple[np.ndarray, str]:
     """Worker (any node): the trajectory label of the recorded flight over forest ``seed``
     whose stored thumbnails are ``images``, made by job ``spec``; with the fingerprint of
@@ -124,13 +138,9 @@ def _traj_one(job: tuple[np.ndarray, int, Any, str]) -> tuple[np.ndarray, str]:
 
 def _save_labels(job: tuple[np.ndarray, int, Any, str], res: tuple[np.ndarray, str]) -> None:
     """In the driver, as each re-flight finishes: its labels to the job's ``.npy``."""
-    out, (y, source) = job[3], res
-    # the source first: a label file without its sidecar counts as unrecorded, never as
-    # this checkout's
-    D.write_json(sidecar(Path(out)), {"source_fingerprint": source})
-    tmp = out + ".tmp.npy"
-    np.save(tmp, y)
-    os.replace(tmp, out)
+    from datagen.forest_frames import save_trajectory_labels
+
+    save_trajectory_labels(Path(job[3]), *res)
 
 
 def _load_labels(path: Path) -> np.ndarray:
@@ -146,9 +156,11 @@ def trajectory_step(scale: Scale, files: dict[str, D.DataFile], model: Path, dat
                     compute: Compute, progress: bool, refuse_stale: bool = False
                     ) -> dict[str, Any]:
     """The trajectory-labelling label on the recorded flights (issue 16: the introspection
-    ROC-AUC for it): every recorded flight flown again with the label on (checked frame for
-    frame against the stored thumbnails), one ``.npy`` per flight under
-    ``data_dir/trajectory_<file key>/`` (a rerun reuses them), then the model's failure score
+    ROC-AUC for it): one ``.npy`` per flight under ``data_dir/trajectory_<file ident>/`` (a
+    rerun reuses them), written with the flight when the recorded-flight file was generated
+    by :func:`introspection_step` (:func:`trajectory_dir`), else made here by flying the
+    recorded flight again with the label on (checked frame for frame against the stored
+    thumbnails); then the model's failure score
     and an fc7 SVM fitted to this label on the training flights, scored on the held-out
     ones (:func:`learn.forest.introspection_fit.evaluate_label`), and that SVM's decision
     averaged causally over a window chosen on the calibration forests (``"smoothed"``, the
@@ -433,7 +445,9 @@ def stale(flight: dict[str, Any]) -> bool:
 
 def sidecar(path: Path) -> Path:
     """The JSON beside a cache that has no room for its fingerprint (a ``.npy``)."""
-    return path.with_suffix(".source.json")
+    from datagen.forest_frames import trajectory_sidecar
+
+    return trajectory_sidecar(path)
 
 
 def sidecar_source(path: Path) -> str | None:
