@@ -19,7 +19,9 @@
   and the learned response triggered by the trajectory-label score, docs/paper2.md). Measured
   2026-12-24 (second session): ~13 CPU-s per failure sample with its four replays, so its
   1,050 samples need ~14,000 CPU-s (~2 h of 2 quiet cores) and Fig. 8 ~2,000 more;
-  ``--no-generate`` reports on the chunks complete so far.
+  ``--no-generate`` reports on the chunks complete so far. Since 2026-12-25 (the same
+  bytes: the probes' unread depth render left out, the recorded flights' trajectory labels
+  flown with them): ~15,500 CPU-s in all (docs/paper2.md, "Where the CPU goes").
 
 Job seeds (never tuned on): introspection frames 1601 (training) / 1602 (held out);
 failures ``1610 + j`` (training chunk j) / ``1660 + j`` (held-out chunk j); DAgger's forests
