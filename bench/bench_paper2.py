@@ -92,5 +92,5 @@ def main(args: argparse.Namespace) -> int:
               refly_stale=args.refly_stale, refuse_stale=args.refuse_stale)
     h = doc["header"]
     print(f"report: {args.out / 'report.md'} ({h['wall_s'] / 60:.1f} min wall, "
-          f"{h['cpu_s'] / 60:.1f} min CPU)")
+          f"{h['cpu_s'] / 60:.1f} min CPU{' of this process' if h['backend'] == 'ray' else ''})")
     return 0

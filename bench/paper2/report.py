@@ -60,7 +60,9 @@ def header(doc: dict[str, Any]) -> list[str]:
              f"| scale | {h['describe']} |",
              f"| commit | `{h['commit']}` |",
              f"| started (UTC) | {h['started_utc']} |",
-             f"| wall time | {h['wall_s'] / 60:.1f} min (CPU {h['cpu_s'] / 60:.1f} min); steps "
+             f"| wall time | {h['wall_s'] / 60:.1f} min (CPU {h['cpu_s'] / 60:.1f} min"
+             + ("" if h.get("backend", "local") == "local" else ", this process only: the Ray "
+                "workers' is not counted") + "); steps "
              + ", ".join(f"{k} {v / 60:.1f}" for k, v in h["steps_s"].items()) + " min |",
              f"| machine | {h['cpu_count']} cores, "
              f"{h.get('compute', str(h['workers']) + ' workers')}, "
