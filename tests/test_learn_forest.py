@@ -259,6 +259,22 @@ def introspector(tmp_path_factory):
     return intro, path, hist
 
 
+def test_an_introspector_trained_again_is_the_same_file(tmp_path) -> None:
+    """Its SHA-256 keys the failure datasets it triggers: a wall time in the file (as the
+    training seconds were) renamed every one of them after a retraining on the same data."""
+    from learn.forest.introspection_fit import fit_introspector
+
+    frames = synthetic_frames(8, 20, np.random.default_rng(3))
+    cfg = IntrospectionConfig(channels=(4, 8, 8, 8), fc6=16, feat=8)
+    paths = []
+    for d in ("a", "b"):
+        intro, info = fit_introspector(frames, cfg, TrainConfig(epochs=1, batch=32),
+                                       "trajectory", progress=False)
+        assert info["train_seconds"] > 0  # still reported, beside the file
+        paths.append(intro.save(tmp_path / d / "introspection.pt"))
+    assert paths[0].read_bytes() == paths[1].read_bytes()
+
+
 def test_introspection_net_learns_failure_frames_and_scores_held_out_ones(introspector) -> None:
     intro, _, hist = introspector
     assert len(hist.loss) == 4 and hist.loss[-1] < hist.loss[0]

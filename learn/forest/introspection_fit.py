@@ -102,7 +102,10 @@ def fit_introspector(
             "calibration_forests": int(len(np.unique(fcal.group))),
             "loss": hist.loss, "train_seconds": hist.seconds,
             "thresholds": {k: s.threshold for k, s in scores.items()}}
-    return Introspector(net, scores, trigger, info), info
+    # the saved model holds no wall time: the same frames and seeds give the same file bytes,
+    # so the failure jobs keyed by its SHA-256 keep their names when it is trained again
+    meta = {k: v for k, v in info.items() if k != "train_seconds"}
+    return Introspector(net, scores, trigger, meta), info
 
 
 def evaluate(intro: Introspector, frames: Frames, min_run: int = 3) -> dict[str, Any]:
