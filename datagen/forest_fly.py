@@ -72,11 +72,9 @@ def fly_many(
     bar = tqdm(total=len(seeds), unit="forest", desc="fly", leave=False)
     try:
         if backend == "ray":
-            from datagen.ray_backend import import_ray
+            from datagen.ray_backend import connect
 
-            ray = import_ray()
-            if not ray.is_initialized():
-                ray.init(address=ray_address, include_dashboard=False, log_to_driver=False)
+            ray = connect(ray_address)
             remote = ray.remote(fly_one)
             refs = {remote.remote(*a): a[1] for a in args}
             while refs:

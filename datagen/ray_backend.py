@@ -48,6 +48,16 @@ def import_ray() -> Any:
     return ray
 
 
+def connect(address: str | None = None) -> Any:
+    """``ray``, initialized: an already initialized Ray as is, else the cluster at
+    ``address`` (or ``RAY_ADDRESS``), else a new local instance."""
+    ray = import_ray()
+    if not ray.is_initialized():
+        ray.init(address=address or os.environ.get("RAY_ADDRESS") or None,
+                 include_dashboard=False, log_to_driver=False)
+    return ray
+
+
 def produce_rows(spec: JobSpec, indices: tuple[int, ...]) -> list[tuple[dict[str, Any], float]]:
     """The rows of ``indices`` and the seconds each took (runs inside a Ray worker)."""
     maker = maker_for(spec)
@@ -61,10 +71,7 @@ def produce_rows(spec: JobSpec, indices: tuple[int, ...]) -> list[tuple[dict[str
 def run_ray(spec: JobSpec, units: list[Unit], key_json: str, bar: tqdm,
             address: str | None = None) -> None:
     """Produce ``units`` on Ray, committing every returned row to its unit's shard."""
-    ray = import_ray()
-    if not ray.is_initialized():
-        addr = address or os.environ.get("RAY_ADDRESS") or None
-        ray.init(address=addr, include_dashboard=False, log_to_driver=False)
+    ray = connect(address)
     remote = ray.remote(produce_rows)
     spec_ref = ray.put(spec)
     cols = spec_columns(spec)  # the scene's own columns (the forest's), as the local pool

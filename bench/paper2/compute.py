@@ -94,12 +94,9 @@ def _local_map(fn: Callable[[Any], Any], jobs: list[Any], workers: int,
 
 def _ray_map(fn: Callable[[Any], Any], jobs: list[Any], compute: Compute, desc: str,
              done: Callable[[int, Any], None]) -> None:
-    from datagen.ray_backend import import_ray
+    from datagen.ray_backend import connect
 
-    ray = import_ray()
-    if not ray.is_initialized():
-        addr = compute.ray_address or os.environ.get("RAY_ADDRESS") or None
-        ray.init(address=addr, include_dashboard=False, log_to_driver=False)
+    ray = connect(compute.ray_address)
     remote = ray.remote(fn)
     refs = {remote.remote(j): i for i, j in enumerate(jobs)}
     pending = list(refs)

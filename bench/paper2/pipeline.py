@@ -443,15 +443,10 @@ def stale(flight: dict[str, Any]) -> bool:
     return flight_source(flight) != fingerprint("flight")
 
 
-def sidecar(path: Path) -> Path:
-    """The JSON beside a cache that has no room for its fingerprint (a ``.npy``)."""
+def sidecar_source(path: Path) -> str | None:
     from datagen.forest_frames import trajectory_sidecar
 
-    return trajectory_sidecar(path)
-
-
-def sidecar_source(path: Path) -> str | None:
-    side = sidecar(path)
+    side = trajectory_sidecar(path)
     return str(D.read_json(side)["source_fingerprint"]) if side.is_file() else None
 
 
