@@ -32,6 +32,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+from tqdm import tqdm
+
 from f2f import jsonio
 
 # (stage, module, attribute path): the functions whose exclusive CPU time is the stage's
@@ -190,7 +192,7 @@ def failures(n: int, seed: int, model: Path, scale_name: str, start: int = 0
     rows = []
     with instrumented(clock):
         c0 = time.process_time()
-        for i in range(start, start + n):
+        for i in tqdm(range(start, start + n), desc="failure samples", unit="sample"):
             rows.append(collect_failure(sample_seed(spec.seed, i), i, spec.config.failures,
                                         spec.config.sim, det))
         cpu = time.process_time() - c0
@@ -219,7 +221,7 @@ def flights(n: int, seed: int, seconds: float, scale_name: str, kind: str
     clock = StageClock()
     with instrumented(clock):
         c0 = time.process_time()
-        for i in range(n):
+        for i in tqdm(range(n), desc=f"recorded flights ({kind})", unit="flight"):
             s = sample_seed(seed if seed >= 0 else spec.seed, i)
             if kind == "trajectory":
                 FR.trajectory_labels(s, fc, spec.config.sim)

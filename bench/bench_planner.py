@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from f2f import jsonio
 
@@ -175,7 +176,7 @@ def samples(preset: str, n: int, seed: int, overrides: tuple[str, ...]) -> list[
 
     maker.sim.run = recorded_run  # type: ignore[method-assign]
     rows = []
-    for i in range(n):
+    for i in tqdm(range(n), desc="samples", unit="sample"):
         del runs[:]
         row = maker.make(i)
         rows.append({"i": i, "fault": str(row["fault_type"]), "outcome": runs[0]["outcome"],
