@@ -14,10 +14,7 @@ per-forest summaries and the distance between interventions
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
-import os
 import tempfile
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +33,10 @@ def fly_one(cfg: SimConfig, seed: int, distance: float, policy: str, video: bool
         fly(cfg, seed, distance, make_policy(policy), Path(tmp), video=video,
             max_frames=max_frames, condition=condition, policy_name=policy, progress=False)
         return {p.name: p.read_bytes() for p in Path(tmp).iterdir() if p.is_file()}
+
+
+def _fly_job(job: tuple[Any, ...]) -> dict[str, bytes]:
+    return fly_one(*job)
 
 
 def _write(out: Path, seed: int, files: dict[str, bytes]) -> dict[str, Any]:
@@ -61,44 +62,20 @@ def fly_many(
     ray_address: str | None = None,
 ) -> dict[str, Any]:
     """Fly every seed; write ``out/seed_<seed>/`` and ``out/summary.json``; return the latter."""
-    from tqdm import tqdm
-
     from datagen.forest import run_fields
+    from datagen.tasks import pool_map
     from sim.forest.metrics import distance_between_interventions
 
     out.mkdir(parents=True, exist_ok=True)
-    args = [(cfg, s, distance, policy, video, max_frames, condition) for s in seeds]
+    jobs = [(cfg, s, distance, policy, video, max_frames, condition) for s in seeds]
     summaries: dict[int, dict[str, Any]] = {}
-    bar = tqdm(total=len(seeds), unit="forest", desc="fly", leave=False)
-    try:
-        if backend == "ray":
-            from datagen.ray_backend import connect
 
-            ray = connect(ray_address)
-            remote = ray.remote(fly_one)
-            refs = {remote.remote(*a): a[1] for a in args}
-            while refs:
-                done, _ = ray.wait(list(refs), num_returns=1)
-                seed = refs.pop(done[0])
-                summaries[seed] = _write(out, seed, ray.get(done[0]))
-                bar.update(1)
-        elif workers <= 1 or len(seeds) == 1:
-            for a in args:
-                summaries[a[1]] = _write(out, a[1], fly_one(*a))
-                bar.update(1)
-        else:
-            ctx = mp.get_context("spawn")  # never fork a process holding GL state
-            from f2f.workers import exit_with_parent
+    def keep(job: tuple[Any, ...], files: dict[str, bytes]) -> None:
+        summaries[job[1]] = _write(out, job[1], files)  # as each forest lands
 
-            with ProcessPoolExecutor(min(workers, len(seeds)), mp_context=ctx,
-                                     initializer=exit_with_parent,
-                                     initargs=(os.getpid(),)) as pool:
-                futs = {pool.submit(fly_one, *a): a[1] for a in args}
-                for fut, seed in futs.items():
-                    summaries[seed] = _write(out, seed, fut.result())
-                    bar.update(1)
-    finally:
-        bar.close()
+    pool_map(_fly_job, jobs, workers=1 if len(seeds) == 1 else workers, backend=backend,
+             ray_address=ray_address, progress=True, desc="fly", unit="forest",
+             on_result=keep)
     runs = [summaries[s] for s in seeds]
     est = distance_between_interventions(
         [r["distance"] for r in runs], [r["interventions"] for r in runs]

@@ -4,8 +4,8 @@
 sends the same work to a Ray cluster (``--ray-address``, or ``RAY_ADDRESS``; without either a
 local Ray instance is started): the datasets through :func:`datagen.jobs.run_job`'s Ray
 backend (rows come back to this process, which writes every file), the trajectory
-re-flights and Fig. 8's flights as one Ray task each (:func:`pool_map`; their results, not
-files, come back). Every file a task needs travels with it by value
+re-flights and Fig. 8's flights as one Ray task each (:func:`datagen.tasks.pool_map`; their
+results, not files, come back). Every file a task needs travels with it by value
 (:class:`f2f.shipped.ShippedFile`), so the nodes need f2f installed at this checkout's
 versions, ``MUJOCO_GL`` set, and no shared file system. The bytes of every result are the
 same on either backend and any worker count. Model training stays in this process.
@@ -18,9 +18,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from datagen.errors import DatasetError
+from datagen import tasks
 from datagen.jobs import Backend
-from f2f.errors import F2FError, InvalidParameterError
+from f2f.errors import InvalidParameterError
 
 
 @dataclass(frozen=True)
@@ -51,66 +51,7 @@ class Compute:
 
 def pool_map(fn: Callable[[Any], Any], jobs: list[Any], compute: Compute, progress: bool,
              desc: str, on_result: Callable[[Any, Any], None] | None = None) -> list[Any]:
-    """``[fn(j) for j in jobs]`` with a progress bar: in this process with one local worker,
-    else in a spawned pool of ``compute.workers`` that exits with this process, or one Ray
-    task per job. ``on_result(job, result)`` runs in this process as each job finishes (so a
-    killed run keeps what finished); the results come back in the order of ``jobs``."""
-    from tqdm import tqdm
-
-    if not jobs:
-        return []
-    out: list[Any] = [None] * len(jobs)
-    with tqdm(total=len(jobs), desc=desc, disable=not progress) as bar:
-        def done(i: int, res: Any) -> None:
-            out[i] = res
-            if on_result is not None:
-                on_result(jobs[i], res)
-            bar.update(1)
-
-        if compute.backend == "ray":
-            _ray_map(fn, jobs, compute, desc, done)
-        elif compute.workers <= 1:
-            for i, j in enumerate(jobs):
-                done(i, fn(j))
-        else:
-            _local_map(fn, jobs, compute.workers, done)
-    return out
-
-
-def _local_map(fn: Callable[[Any], Any], jobs: list[Any], workers: int,
-               done: Callable[[int, Any], None]) -> None:
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    from f2f.workers import exit_with_parent
-
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=ctx,
-                             initializer=exit_with_parent, initargs=(os.getpid(),)) as ex:
-        futures = {ex.submit(fn, j): i for i, j in enumerate(jobs)}
-        for fut in as_completed(futures):
-            done(futures[fut], fut.result())
-
-
-def _ray_map(fn: Callable[[Any], Any], jobs: list[Any], compute: Compute, desc: str,
-             done: Callable[[int, Any], None]) -> None:
-    from datagen.ray_backend import connect
-
-    ray = connect(compute.ray_address)
-    remote = ray.remote(fn)
-    refs = {remote.remote(j): i for i, j in enumerate(jobs)}
-    pending = list(refs)
-    while pending:
-        ready, pending = ray.wait(pending, num_returns=1)
-        i = refs[ready[0]]
-        try:
-            res = ray.get(ready[0])
-        except ray.exceptions.RayError as e:
-            for r in pending:
-                ray.cancel(r)
-            cause = getattr(e, "cause", None)
-            if isinstance(cause, F2FError):  # the task's own one-line error, as locally
-                raise cause from None
-            raise DatasetError(f"a Ray task failed ({desc}, item {i}): {e}; what finished is "
-                               "kept, rerun the same command to resume") from e
-        done(i, res)
+    """:func:`datagen.tasks.pool_map` on ``compute``'s backend and workers."""
+    return tasks.pool_map(fn, jobs, workers=compute.workers, backend=compute.backend,
+                          ray_address=compute.ray_address, progress=progress, desc=desc,
+                          on_result=on_result)
