@@ -220,7 +220,7 @@ def trajectory_step(scale: Scale, files: dict[str, D.DataFile], model: Path, dat
         res["smoothed"]["model"] = str(sm_path)
     if "score" in res.get("svm", {}):
         res["trigger_file"] = str(trajectory_trigger(res["svm"]["score"], key, data_dir))
-    res["joint"] = joint_introspector(scale, files, train, test, labels, data_dir)
+    res["joint"] = joint_introspector(scale, files, train, test, labels, data_dir, progress)
     res["flown_again"] = {"flights": len(jobs), "wall_s": time.perf_counter() - t0,
                           "cpu_s_parent": _cpu_seconds() - c0}
     # the reused label files' sources and the ones flown now (this checkout's)
@@ -259,7 +259,8 @@ def load_trigger(path: Path) -> Any:
 
 
 def joint_introspector(scale: Scale, files: dict[str, D.DataFile], train: Any, test: Any,
-                       labels: dict[str, np.ndarray], data_dir: Path) -> dict[str, Any]:
+                       labels: dict[str, np.ndarray], data_dir: Path,
+                       progress: bool = True) -> dict[str, Any]:
     """The introspection network trained on both labels (the depth-quality label and the
     trajectory label: two heads, one SVM each, the same protocol and size as the collection's
     model, which is trained on the depth label alone), evaluated once on the held-out
@@ -282,7 +283,7 @@ def joint_introspector(scale: Scale, files: dict[str, D.DataFile], train: Any, t
         intro, info = Introspector.load(path), D.read_json(info_path)
     else:
         intro, info = fit_introspector(both(train, labels["frames_train"]), cfg, tc,
-                                       trigger="trajectory")
+                                       trigger="trajectory", progress=progress)
         intro.save(path)
         D.write_json(info_path, info, default=float)
     return {"fit": info, "eval": evaluate(intro, both(test, labels["frames_test"])),
