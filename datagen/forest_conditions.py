@@ -80,13 +80,23 @@ class Situation:
         return faults.FaultSchedule([event], seed=seed)
 
 
+EXTENTS = ("flight", "stands")
+
+
 def draw(mixture: str, rng: np.random.Generator, base: SimConfig | None = None,
-         fault_start: float = 1.0) -> Situation:
+         fault_start: float = 1.0, extent: str = "flight") -> Situation:
     """A situation of ``mixture`` (a key of :data:`MIXTURES`); camera faults start at
-    ``fault_start`` s or later."""
+    ``fault_start`` s or later.
+
+    ``extent`` "flight": every condition holds over the whole flight. "stands": low light
+    and low texture hold in stands (``ForestConfig.stands``: discs of forest, dark or flat)
+    and the rest of the forest is in good light, so what the camera sees depends on where
+    it looks; every other family is unchanged (the same draws, then the stand's)."""
     if mixture not in MIXTURES:
         raise InvalidNameError(f"unknown situation mixture {mixture!r}; use one of "
                                f"{sorted(MIXTURES)}")
+    if extent not in EXTENTS:
+        raise InvalidNameError(f"unknown situation extent {extent!r}; use one of {EXTENTS}")
     cfg = base or SimConfig()
     fams = list(MIXTURES[mixture])
     w = np.array([MIXTURES[mixture][f] for f in fams])
@@ -120,12 +130,20 @@ def draw(mixture: str, rng: np.random.Generator, base: SimConfig | None = None,
         cfg = dataclasses.replace(cfg, illumination=dataclasses.replace(
             il, gain=p["gain_factor"] * il.gain), forest=dataclasses.replace(
             f, sun_azimuth=p["sun_azimuth"]))
+    elif fam == "low_light" and extent == "stands":
+        p["light_scale"] = float(math.exp(rng.uniform(math.log(0.008), math.log(0.03))))  # logU
+        cfg = dataclasses.replace(cfg, forest=_stands(
+            cfg.forest, "dark", rng, p, sun_azimuth=p["sun_azimuth"],
+            stand_irradiance=p["light_scale"]))
     elif fam == "low_light":
         p["light_scale"] = float(math.exp(rng.uniform(math.log(0.008), math.log(0.03))))  # logU
         cfg = condition("low_light", cfg)
         cfg = dataclasses.replace(cfg, illumination=dataclasses.replace(
             cfg.illumination, light_scale=p["light_scale"]), forest=dataclasses.replace(
             cfg.forest, sun_azimuth=p["sun_azimuth"]))
+    elif fam == "textureless" and extent == "stands":
+        cfg = dataclasses.replace(cfg, forest=_stands(
+            cfg.forest, "flat", rng, p, sun_azimuth=p["sun_azimuth"]))
     elif fam == "textureless":
         cfg = condition("textureless", cfg)
         cfg = dataclasses.replace(cfg, forest=dataclasses.replace(
@@ -147,3 +165,14 @@ def draw(mixture: str, rng: np.random.Generator, base: SimConfig | None = None,
         cfg = dataclasses.replace(cfg, forest=dataclasses.replace(
             f, sun_azimuth=p["sun_azimuth"]))
     return Situation(fam, cfg, fault, p)
+
+
+def _stands(f: Any, kind: str, rng: np.random.Generator, p: dict[str, Any],
+            **fields: Any) -> Any:
+    """``f`` (a ForestConfig) with stands of ``kind``: cover =U(0.3, 0.5) of the patch, their
+    own layout seed =U{0..2^31-1}; both recorded in ``p``."""
+    p["stands"] = kind
+    p["stand_cover"] = float(rng.uniform(0.3, 0.5))  # =U(0.3, 0.5)
+    p["stand_seed"] = int(rng.integers(2**31))  # =U{0, .., 2^31 - 1}
+    return dataclasses.replace(f, stands=kind, stand_cover=p["stand_cover"],
+                               stand_seed=p["stand_seed"], **fields)

@@ -133,7 +133,7 @@ def collect_failure(seed: int, index: int, fc: FailuresConfig, base: SimConfig,
     frame as it is flown (the same row; 61 instead of 43 ms CPU per flight frame, measured
     in docs/paper2.md; for the test that says so)."""
     t0 = time.perf_counter()
-    sit = draw(fc.mixture, np.random.default_rng([seed, 5]), base)
+    sit = draw(fc.mixture, np.random.default_rng([seed, 5]), base, extent=fc.situations)
     cfg = sit.cfg
     rng = np.random.default_rng([seed, 6])
     start_x = float(rng.uniform(0.0, fc.route * 0.5))  # =U(0, route / 2) [m]

@@ -70,7 +70,7 @@ def recorded_flight(seed: int, fc: FramesConfig, base: SimConfig,
                     trajectory_label: bool = False) -> tuple[Any, Situation, int]:
     """(flight, situation, frame count) of the recorded flight of forest ``seed``
     (:func:`fly_frames`). Situation: ``default_rng([seed, 5])``; forest and flight: ``seed``."""
-    sit = draw(fc.mixture, np.random.default_rng([seed, 5]), base)
+    sit = draw(fc.mixture, np.random.default_rng([seed, 5]), base, extent=fc.situations)
     fl = make_flight(sit, seed, fc.seconds * sit.cfg.flight.speed + 20.0,
                      trajectory_label=trajectory_label)
     return fl, sit, fc.frames(sit.cfg.camera.fps)

@@ -7,7 +7,7 @@ validate`` checks with it, and ``learn`` reads the files by these names.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar, Final
+from typing import ClassVar, Final, Literal
 
 from datagen.layout import Column
 from sim.config import Checked, ConfigValueError, Range, at_least, between, positive
@@ -67,6 +67,9 @@ class FramesConfig(Checked):
     height: int = 60  # thumbnail [px]
     width: int = 80
     mixture: str = "introspection"  # datagen.forest_conditions.MIXTURES key
+    # where low light and low texture hold: "flight" (everywhere) or "stands"
+    # (datagen.forest_conditions.draw)
+    situations: Literal["flight", "stands"] = "flight"
 
     def frames(self, fps: float) -> int:
         return int(round(self.seconds * fps))
@@ -108,6 +111,7 @@ class FailuresConfig(Checked):
     route: float = 150.0  # forest length flown along [m]
     keep: float = 0.1  # L1 thinning ratio (Eq. 1)
     mixture: str = "failures"
+    situations: Literal["flight", "stands"] = "flight"  # as FramesConfig.situations
 
     def check(self) -> None:
         if len(self.delay) != 2 or self.delay[0] > self.delay[1]:

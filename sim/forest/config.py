@@ -54,9 +54,23 @@ class ForestConfig(Checked):
     sun_strength: float = 0.7  # directional diffuse intensity
     ambient: float = 0.35  # ambient intensity
     cull_distance: float = 25.0  # hide forest geoms farther than this from the camera [m]
+    # Stands: discs of forest where a situation holds locally instead of everywhere
+    # (docs/forest.md, "Stands"). "dark": the light under them is scaled by
+    # ``stand_irradiance`` (a dense stand under closed canopy); "flat": their trees, bushes
+    # and ground have the flat, textureless twins of their materials. Disc radii
+    # =U(stand_radius) [m], centres =U(patch), as many as cover ``stand_cover`` of the patch
+    # counted without overlap, drawn from ``default_rng([stand_seed, 5712])`` (none of the
+    # forest's own draws: the trees are those of the forest without stands).
+    stands: Literal["none", "dark", "flat"] = "none"
+    stand_cover: float = 0.35
+    stand_radius: tuple[float, float] = (3.0, 7.0)
+    stand_irradiance: float = 0.015
+    stand_seed: int = 0
 
     RANGES: ClassVar[dict[str, Range]] = {
         "length": positive("m"), "width": positive("m"),
+        "stand_cover": FRACTION, "stand_radius": positive("m"),
+        "stand_irradiance": between(0, 1, low_open=True),
         "density": between(0, 2, "trees/m^2", low_open=True, high_open=True),
         "trunk_radius": positive("m"), "trunk_height": positive("m"),
         "canopy_prob": FRACTION, "sun_azimuth": between(-360, 360, "deg"),
@@ -64,7 +78,7 @@ class ForestConfig(Checked):
     }
 
     def check(self) -> None:
-        for name in ("trunk_radius", "trunk_height", "branches_per_tree"):
+        for name in ("trunk_radius", "trunk_height", "branches_per_tree", "stand_radius"):
             lo, hi = getattr(self, name)
             if lo > hi:
                 raise ConfigValueError(name, (lo, hi), "(low, high) with low <= high",

@@ -143,7 +143,9 @@ class ForestFlight:
         self.to_sun = -sun_direction(fcfg.sun_azimuth, fcfg.sun_elevation)
         self.far = float(self.model.vis.map.zfar * self.model.stat.extent)
         self.images = ImagePipeline(
-            self.camera, cfg.illumination, self.to_sun, self.far, self.rng, frame_transform
+            self.camera, cfg.illumination, self.to_sun, self.far, self.rng, frame_transform,
+            dark_stands=self.forest.stands if fcfg.stands == "dark" else None,
+            stand_scale=fcfg.stand_irradiance,
         )
         self.state_size = mujoco.mj_stateSize(self.model, STATE_SPEC)
         self.frame = 0

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -33,6 +33,31 @@ class Forest:
     obstacle_xy: np.ndarray  # (g,) ... (g, 2) xy of every forest geom (for culling)
     obstacle_geoms: np.ndarray  # (g,) geom ids of every forest geom (not the floor)
     config: ForestConfig
+    stands: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (k, 3) x, y, r [m]
+
+
+def stand_discs(cfg: ForestConfig, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(k, 3) centre x, y and radius [m] of the stands of ``cfg`` over the patch ``lo``..``hi``
+    (``ForestConfig.stands``; empty for "none"): from their own generator, so the trees do
+    not depend on them."""
+    if cfg.stands == "none":
+        return np.zeros((0, 3))
+    rng = np.random.default_rng([cfg.stand_seed, 5712])
+    r_lo, r_hi = cfg.stand_radius
+    mean_area = math.pi * (r_lo * r_lo + r_lo * r_hi + r_hi * r_hi) / 3.0  # E[pi r^2], r=U
+    k = int(round(cfg.stand_cover * float(np.prod(hi - lo)) / mean_area))
+    xy = lo + rng.random((k, 2)) * (hi - lo)  # centres =U(patch)
+    r = rng.uniform(r_lo, r_hi, k)  # radii =U(stand_radius) [m]
+    return np.column_stack([xy, r]).reshape(-1, 3)
+
+
+def in_stands(xy: np.ndarray, stands: np.ndarray) -> np.ndarray:
+    """(n,) bool: the points ``xy`` (n, 2) [m] lie inside one of ``stands`` (k, 3)."""
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    if len(stands) == 0:
+        return np.zeros(len(xy), bool)
+    d2 = ((xy[:, None, :] - stands[None, :, :2]) ** 2).sum(-1)
+    return np.asarray((d2 <= stands[None, :, 2] ** 2).any(1))
 
 
 def poisson_disc(
@@ -177,6 +202,11 @@ def build_forest(cfg: ForestConfig, rng: np.random.Generator) -> Forest:
     _add_material(spec, "ground", mean(ground), tex("ground"), (0.25, 0.25), texuniform=True)
     _add_material(spec, "leaves", mean(leaves), tex("leaves"), (1.0, 1.0), texuniform=True)
     _add_material(spec, "bush", (0.22, 0.32, 0.14, 1.0), tex("leaves"), (2.0, 2.0), texuniform=True)
+    flat_stands = cfg.stands == "flat"
+    if flat_stands:  # the flat twins, for what stands in a flat stand
+        for name, img in (("bark", bark), ("ground", ground), ("leaves", leaves)):
+            _add_material(spec, f"{name}_flat", mean(img), None)
+        _add_material(spec, "bush_flat", (0.22, 0.32, 0.14, 1.0), None)
     sky = spec.add_texture()
     sky.name = "sky"
     sky.type = mujoco.mjtTexture.mjTEXTURE_SKYBOX
@@ -209,6 +239,19 @@ def build_forest(cfg: ForestConfig, rng: np.random.Generator) -> Forest:
     area = float(np.prod(hi - lo))
     pts = poisson_disc(rng, lo, hi, int(round(cfg.density * area)), cfg.min_spacing)
     pts = pts[np.linalg.norm(pts, axis=1) > cfg.clear_radius]
+    stands = stand_discs(cfg, lo, hi)
+    flat_tree = in_stands(pts, stands) if flat_stands else np.zeros(len(pts), bool)
+    mat = lambda name, flat: f"{name}_flat" if flat else name  # noqa: E731
+    for j, (sx, sy, sr) in enumerate(stands if flat_stands else ()):
+        disc = wb.add_geom()  # the stand's flat ground, a hair above the floor, no contacts
+        disc.name = f"stand{j}_ground"
+        disc.type = mujoco.mjtGeom.mjGEOM_CYLINDER
+        disc.size = [sr, 0.001, 0.0]
+        disc.pos = [sx, sy, 0.002 + 0.0005 * (j % 4)]  # staggered: no z-fighting in overlaps
+        disc.material = "ground_flat"
+        disc.contype = 0
+        disc.conaffinity = 0
+        disc.group = C.GROUP_FLOOR
 
     trunks = []
     obstacle_xy = []
@@ -221,7 +264,7 @@ def build_forest(cfg: ForestConfig, rng: np.random.Generator) -> Forest:
         g.size = [r, h / 2.0, 0.0]
         g.pos = [x, y, h / 2.0]
         g.quat = list(_yaw_quat(rng.uniform(-math.pi, math.pi)))  # bark yaw =U(-pi, pi)
-        g.material = "bark"
+        g.material = mat("bark", flat_tree[i])
         g.group = C.GROUP_FOREST
         trunks.append((x, y, r))
         obstacle_xy.append((x, y))
@@ -232,7 +275,7 @@ def build_forest(cfg: ForestConfig, rng: np.random.Generator) -> Forest:
             cr = rng.uniform(1.2, 2.2)  # canopy radius =U(1.2, 2.2) [m]
             c.size = [cr, cr, rng.uniform(1.5, 3.0)]  # canopy half height =U(1.5, 3)
             c.pos = [x, y, h - 0.5]
-            c.material = "leaves"
+            c.material = mat("leaves", flat_tree[i])
             c.group = C.GROUP_FOREST
             obstacle_xy.append((x, y))
         for j in range(int(rng.integers(cfg.branches_per_tree[0], cfg.branches_per_tree[1] + 1))):
@@ -246,7 +289,7 @@ def build_forest(cfg: ForestConfig, rng: np.random.Generator) -> Forest:
             p0 = np.array([x, y, z0])
             b.fromto = [*p0, *(p0 + ln * d / np.linalg.norm(d))]
             b.size = [0.4 * r, 0.0, 0.0]
-            b.material = "bark"
+            b.material = mat("bark", flat_tree[i])
             b.group = C.GROUP_FOREST
             obstacle_xy.append((x, y))
 
@@ -261,7 +304,7 @@ def build_forest(cfg: ForestConfig, rng: np.random.Generator) -> Forest:
         s = rng.uniform(0.25, 0.6)  # bush radius =U(0.25, 0.6) [m]
         g.size = [s, s * rng.uniform(0.7, 1.3), s * rng.uniform(0.5, 0.9)]
         g.pos = [p[0], p[1], 0.0]
-        g.material = "bush"
+        g.material = mat("bush", flat_stands and bool(in_stands(p, stands)[0]))
         g.group = C.GROUP_FOREST
         obstacle_xy.append((p[0], p[1]))
 
@@ -276,6 +319,7 @@ def build_forest(cfg: ForestConfig, rng: np.random.Generator) -> Forest:
         obstacle_xy=np.array(obstacle_xy, dtype=float).reshape(-1, 2),
         obstacle_geoms=gid,
         config=cfg,
+        stands=stands,
     )
 
 

@@ -68,9 +68,17 @@ def apply_illumination(
     sun_px: np.ndarray | None = None,
     sun_visible: float = 0.0,
     motion_px: tuple[float, float] = (0.0, 0.0),
+    irradiance: np.ndarray | None = None,
+    auto_gain: float = 1.0,
 ) -> np.ndarray:
-    """The camera's image (h, w, 3) uint8 of the rendered radiance ``rgb`` (h, w, 3) uint8."""
+    """The camera's image (h, w, 3) uint8 of the rendered radiance ``rgb`` (h, w, 3) uint8.
+
+    ``irradiance`` (h, w): the scene's light at each pixel relative to the configured light
+    (dark stands, :class:`StandLight`), before the lens's glare; ``auto_gain`` the
+    digital gain the auto exposure adds for a dark view (it amplifies the noise too)."""
     x = rgb.astype(np.float32)
+    if irradiance is not None:
+        x *= irradiance[..., None].astype(np.float32)
     x = motion_blur(x, motion_px)
     h, w = x.shape[:2]
     if sun_px is not None and (cfg.bloom > 0 or cfg.veil > 0):
@@ -86,5 +94,70 @@ def apply_illumination(
     signal = np.clip(x * (cfg.light_scale * cfg.gain), 0.0, 255.0)  # full well
     noise = rng.standard_normal(signal.shape, dtype=np.float32)  # sensor noise =N(0, 1)
     sigma = np.sqrt(cfg.read_noise**2 + (cfg.shot_noise**2) * signal)
-    y = (signal + sigma * noise) / max(cfg.light_scale, 1e-6)  # digital gain restores light
+    y = (signal + sigma * noise) * (auto_gain / max(cfg.light_scale, 1e-6))  # digital gain
     return np.clip(np.rint(y), 0, 255).astype(np.uint8)
+
+
+
+class StandLight:
+    """The light at each pixel of a view into dark stands, and the auto exposure's gain.
+
+    A world point inside a stand (``stands`` (k, 3): x, y, radius [m]) gets ``scale`` of the
+    light, blended geometrically over ``edge`` [m] across the stand's rim; the sky keeps it
+    all. The blend is rasterized once on a ``res`` [m] grid over the stands (a frame then
+    back-projects its pixels and looks them up: ~2 ms at 320x240 instead of ~130 ms for
+    every pixel against every stand)."""
+
+    def __init__(self, stands: np.ndarray, scale: float, edge: float = 1.0,
+                 res: float = 0.05) -> None:
+        self.scale = float(scale)
+        self.res = float(res)
+        st = np.asarray(stands, float).reshape(-1, 3)
+        pad = edge
+        if len(st):
+            self.lo = st[:, :2].min(0) - st[:, 2].max() - pad
+            hi = st[:, :2].max(0) + st[:, 2].max() + pad
+        else:
+            self.lo, hi = np.zeros(2), np.full(2, res)
+        nx, ny = (np.ceil((hi - self.lo) / res).astype(int) + 1)
+        self.light = np.ones((nx, ny), np.float32)  # the irradiance scale on the grid
+        for x, y, r in st:
+            i0, j0 = np.floor((np.array([x, y]) - r - pad - self.lo) / res).astype(int)
+            i1, j1 = np.ceil((np.array([x, y]) + r + pad - self.lo) / res).astype(int) + 1
+            gx = self.lo[0] + res * np.arange(i0, i1)
+            gy = self.lo[1] + res * np.arange(j0, j1)
+            d = np.hypot(gx[:, None] - x, gy[None, :] - y)
+            w = np.clip((r - d) / edge + 0.5, 0.0, 1.0)  # how far inside, 0..1
+            lit = np.exp(w * math.log(self.scale)).astype(np.float32)
+            np.minimum(self.light[i0:i1, j0:j1], lit, out=self.light[i0:i1, j0:j1])
+
+    def at(self, xy: np.ndarray) -> np.ndarray:
+        """(n,) float32 irradiance scale at the world points ``xy`` (n, 2) [m]."""
+        ij = np.rint((np.asarray(xy, np.float32) - self.lo) / self.res).astype(np.int64)
+        ok = ((ij >= 0) & (ij < np.array(self.light.shape))).all(1)
+        out = np.ones(len(ij), np.float32)
+        out[ok] = self.light[ij[ok, 0], ij[ok, 1]]
+        return out
+
+    def __call__(self, depth: np.ndarray, pose: CameraPose, K: np.ndarray, far: float
+                 ) -> tuple[np.ndarray, float]:
+        """(irradiance (h, w) float32, gain) of the view with true z-``depth`` from ``pose``.
+
+        The auto exposure meters the average light of the view below the sky (the sky
+        saturates either way), gain = 1 / its mean irradiance: 1 for a view in the light, up
+        to 1 / ``scale`` for one that sees nothing but a stand (its noise amplified as in
+        low light; lit parts clip)."""
+        h, w = depth.shape
+        z = depth.ravel()
+        ground = z < 0.98 * far
+        irr = np.ones(h * w, np.float32)
+        if ground.any():
+            idx = np.flatnonzero(ground)
+            uv1 = np.stack([idx % w, idx // w, np.ones(len(idx))], 1).astype(np.float32)
+            M = (pose.R @ np.linalg.inv(K))[:2].astype(np.float32)  # pixel -> world xy ray
+            xy = (uv1 @ M.T) * z[idx, None] + pose.t[:2].astype(np.float32)
+            irr[idx] = self.at(xy)
+            metered = float(irr[idx].mean())
+        else:
+            metered = 1.0
+        return irr.reshape(h, w), float(1.0 / max(metered, self.scale))

@@ -16,7 +16,12 @@ import numpy as np
 from sim._mujoco import mujoco
 from sim.forest.camera import CameraPose, ForestCamera
 from sim.forest.config import IlluminationConfig
-from sim.forest.illumination import apply_illumination, sun_pixel, sun_visibility
+from sim.forest.illumination import (
+    StandLight,
+    apply_illumination,
+    sun_pixel,
+    sun_visibility,
+)
 from sim.forest.transform import FrameTransform
 
 
@@ -31,14 +36,25 @@ class ImagePipeline:
         far: float,
         rng: np.random.Generator,
         frame_transform: FrameTransform | None,
+        dark_stands: np.ndarray | None = None,
+        stand_scale: float = 1.0,
     ) -> None:
-        """``to_sun``: (3,) unit vector towards the sun (world); ``far``: the far clip [m]."""
+        """``to_sun``: (3,) unit vector towards the sun (world); ``far``: the far clip [m];
+        ``dark_stands`` (k, 3): x, y, radius [m] of stands whose light is ``stand_scale``
+        (:class:`~sim.forest.illumination.StandLight`; their frames need the depth)."""
         self.camera = camera
         self.cfg = cfg
         self.to_sun = to_sun
         self.far = far
         self.rng = rng
         self.frame_transform = frame_transform
+        self.stand_light = (StandLight(dark_stands, stand_scale)
+                            if dark_stands is not None and len(dark_stands) else None)
+
+    @property
+    def needs_depth(self) -> bool:
+        """Whether :meth:`frame` reads the true depth (glare, dark stands)."""
+        return self.cfg.bloom > 0 or self.cfg.veil > 0 or self.stand_light is not None
 
     def render(
         self, data: mujoco.MjData, rgb: bool = True, depth: bool = True
@@ -77,7 +93,11 @@ class ImagePipeline:
             vis = sun_visibility(depth, px, self.far, radius=int(0.08 * depth.shape[1]))
         f = K[0, 0]
         motion = (f * gyro[2] * il.exposure_s, f * gyro[1] * il.exposure_s)
-        img = apply_illumination(rgb, il, self.rng, sun_px=px, sun_visible=vis, motion_px=motion)
+        irr, gain = None, 1.0
+        if self.stand_light is not None:
+            irr, gain = self.stand_light(depth, pose, K, self.far)
+        img = apply_illumination(rgb, il, self.rng, sun_px=px, sun_visible=vis, motion_px=motion,
+                                 irradiance=irr, auto_gain=gain)
         if self.frame_transform is None or not fault:
             return img
         return np.asarray(self.frame_transform(img, t), np.uint8)

@@ -44,7 +44,8 @@ def render_needs(cfg: SimConfig, nav: Navigator | None, video: bool = False) -> 
     Colour: every depth source but ``true`` estimates from it; the depth-quality label's
     sparse estimate and a video need it. Rendered depth: the ``true`` source flies on it;
     the depth-quality label, the band quality, the trajectory label's truth map, glare
-    (how much of the sun is in view) and a video's overlay judge against it. With every
+    (how much of the sun is in view), dark stands (where their light falls) and a video's
+    overlay judge against it. With every
     label off (``failure.depth_label``, ``band_quality``, ``trajectory_label``) a true-depth
     flight renders depth alone and a monocular or stereo one colour alone."""
     if nav is None:
@@ -52,7 +53,7 @@ def render_needs(cfg: SimConfig, nav: Navigator | None, video: bool = False) -> 
     fc, il = cfg.failure, cfg.illumination
     rgb = nav.source != "true" or fc.depth_label or video
     depth = (nav.source == "true" or fc.depth_label or fc.band_quality or nav.truth is not None
-             or il.bloom > 0 or il.veil > 0 or video)
+             or il.bloom > 0 or il.veil > 0 or cfg.forest.stands == "dark" or video)
     return rgb, depth
 
 

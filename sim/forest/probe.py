@@ -51,8 +51,7 @@ def probe(
     that puts it ``baseline / speed`` later in the fault stream. ``depth`` False: the
     observation's ``depth`` is not needed (module doc): one depth render less.
     """
-    il = images.cfg
-    want_depth = depth or il.bloom > 0 or il.veil > 0  # glare reads it (ImagePipeline.frame)
+    want_depth = depth or images.needs_depth  # glare, dark stands read it (ImagePipeline.frame)
     r = render(model, data, quad, images, needs=(True, want_depth))
     rgb, z, pose, render_ms, gyro = r.rgb, r.depth, r.pose, r.render_ms, r.gyro
     state = quad.state(data)
