@@ -32,6 +32,7 @@ again, the old files kept under ``stale/``).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import shlex
 import sys
@@ -72,6 +73,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "this checkout's, "
                         "instead of reusing it with a warning (--refly-stale still makes "
                         "flights and the reactive controller again)")
+    parser.add_argument("--situations", default="flight", choices=("flight", "stands"),
+                        help="where low light and low texture hold: the whole flight, or "
+                        "stands (discs of the forest, docs/forest.md \"Stands\"); another "
+                        "set of datasets, models and flights")
     parser.add_argument("--no-progress", action="store_true")
 
 
@@ -80,7 +85,7 @@ def main(args: argparse.Namespace) -> int:
     from bench.paper2.pipeline import run
     from bench.paper2.scales import get_scale
 
-    scale = get_scale(args.scale)
+    scale = dataclasses.replace(get_scale(args.scale), situations=args.situations)
     compute = Compute(args.workers, args.backend, args.ray_address)  # checked, one line
     if args.data_dir is not None:  # written into (datasets, models) as --out is
         output_dir(args.data_dir, "--data-dir")

@@ -196,6 +196,22 @@ def test_chunks_interleave_training_and_held_out() -> None:
     assert len(D.chunk_order(med)) * med.chunk >= 1050
 
 
+def test_stands_situations_name_their_own_datasets_and_flights() -> None:
+    from bench.paper2.pipeline import resolved_sim
+
+    full = SCALES["full"]
+    stands = dataclasses.replace(full, situations="stands")
+    assert full.overrides("frames") == ()  # the default's job keys are unchanged
+    frames, frames_s = D.frames_specs(full), D.frames_specs(stands)
+    for role in frames:
+        assert frames_s[role].config.frames.situations == "stands"
+        assert frames[role].config.frames.situations == "flight"
+        assert D.file_for(Path("/d"), frames[role]) != D.file_for(Path("/d"), frames_s[role])
+    assert resolved_sim(full) != resolved_sim(stands)
+    assert '"situations": "stands"' in resolved_sim(stands)
+    assert "situations stands" in stands.describe()
+
+
 
 def test_a_damaged_or_foreign_file_under_a_jobs_name_is_refused_and_kept(
         tmp_path: Path) -> None:

@@ -66,7 +66,10 @@ def resolved_sim(scale: Scale) -> str:
     ones instead of reusing those flown under the old default."""
     from sim.config import to_dict
 
-    return json.dumps(to_dict(base_config(scale)), sort_keys=True)
+    d: dict[str, Any] = to_dict(base_config(scale))
+    if scale.situations != "flight":  # the default's names are unchanged
+        d = {"sim": d, "situations": scale.situations}
+    return json.dumps(d, sort_keys=True)
 
 
 def situations(job_seed: int, n: int, scale: Scale, mixture: str = "flight"
@@ -79,7 +82,8 @@ def situations(job_seed: int, n: int, scale: Scale, mixture: str = "flight"
     out = []
     for i in range(n):
         s = sample_seed(job_seed, i)
-        out.append((s, draw(mixture, np.random.default_rng([s, 5]), base)))
+        out.append((s, draw(mixture, np.random.default_rng([s, 5]), base,
+                            extent=scale.situations)))
     return out
 
 

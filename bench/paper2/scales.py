@@ -72,6 +72,10 @@ class Scale:
     # introspection model's own label (learn.forest.systems.TRIGGERED); not part of a
     # flight's tag (which systems are flown changes no flight), so adding them re-flies none
     trigger_systems: tuple[str, ...] = ()
+    # where low light and low texture hold (datagen.forest_conditions.draw's extent):
+    # "flight" everywhere, "stands" in discs of the forest; part of every dataset key, the
+    # reactive controller's key and every flight's tag (when not "flight")
+    situations: str = "flight"
     bandit_reps: int = 20
     n_resamples: int = 2000
     c_grid: tuple[float, ...] = (0.001, 0.01, 0.1, 1.0)
@@ -85,7 +89,13 @@ class Scale:
                 f"{self.dagger_iterations} iterations x {self.dagger_forests} forests x "
                 f"{self.dagger_seconds:g} s, {self.reactive_epochs} epochs; Fig. 8: "
                 f"{self.fig8_forests} held-out forests x {self.route:g} m (cap "
-                f"{self.max_seconds:g} s); sim {list(self.sim)}")
+                f"{self.max_seconds:g} s); sim {list(self.sim)}"
+                + ("" if self.situations == "flight" else f"; situations {self.situations}"))
+
+    def overrides(self, section: str) -> tuple[str, ...]:
+        """The dataset overrides of ``section`` ("frames", "failures") that say where the
+        situations hold (none for the default, so its job keys are unchanged)."""
+        return () if self.situations == "flight" else (f"{section}.situations={self.situations}",)
 
 
 SHORT_MANEUVERS = ("sim.maneuver.hover_before=0.25", "sim.maneuver.duration=1.5",
