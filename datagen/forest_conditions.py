@@ -46,6 +46,9 @@ MIXTURES: Mapping[str, Mapping[str, float]] = {
     "flight": {"good": 0.3, "glare": 0.25, "dark_shadows": 0.08, "gain": 0.08,
                "low_light": 0.06, "textureless": 0.1, "fast_yaw": 0.03, "fault": 0.1},
     "good": {"good": 1.0},
+    # The two families stands make local (``f2f bench situations``: each flown with both
+    # extents on the same seeds).
+    "local": {"low_light": 0.5, "textureless": 0.5},
 }
 
 

@@ -36,6 +36,11 @@ class Forest:
     stands: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (k, 3) x, y, r [m]
 
 
+def patch(cfg: ForestConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) x, y corners [m] of the patch the trees and stands of ``cfg`` are drawn on."""
+    return (np.array([-4.0, -cfg.width / 2.0]), np.array([cfg.length + 10.0, cfg.width / 2.0]))
+
+
 def stand_discs(cfg: ForestConfig, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """(k, 3) centre x, y and radius [m] of the stands of ``cfg`` over the patch ``lo``..``hi``
     (``ForestConfig.stands``; empty for "none"): from their own generator, so the trees do
@@ -234,8 +239,7 @@ def build_forest(cfg: ForestConfig, rng: np.random.Generator) -> Forest:
     sun.specular = [0.05] * 3
     sun.castshadow = cfg.shadows
 
-    lo = np.array([-4.0, -cfg.width / 2.0])
-    hi = np.array([cfg.length + 10.0, cfg.width / 2.0])
+    lo, hi = patch(cfg)
     area = float(np.prod(hi - lo))
     pts = poisson_disc(rng, lo, hi, int(round(cfg.density * area)), cfg.min_spacing)
     pts = pts[np.linalg.norm(pts, axis=1) > cfg.clear_radius]
