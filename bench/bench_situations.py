@@ -138,6 +138,7 @@ def summarize(rows: list[dict[str, Any]], seed: int = 0) -> dict[str, Any]:
                 oracle=bootstrap_mean(rec.max(1), rng).as_dict(),
                 random=bootstrap_mean(rec.mean(1), rng).as_dict(),
                 maneuvers={m: float(rec[:, i].mean()) for i, m in enumerate(MANEUVERS)},
+                best=bootstrap_mean(rec[:, int(np.argmax(rec.mean(0)))], rng).as_dict(),
                 crashed=float(np.mean([r["crashed"] for r in fr])),
                 alarm_s_median=float(np.median([r["alarm_s"] for r in fr])))
             if ext == "stands":
@@ -176,19 +177,20 @@ def report(summary: dict[str, Any], args: argparse.Namespace) -> str:
              f"{args.good} seeds from {args.seed}; ground-truth trigger, "
              f"{args.max_seconds:g} s cap, simulator overrides {list(sim_overrides())}. "
              "Rates over failures with 95 % bootstrap intervals.", "",
-             "| family | situations | failures / flights | oracle | random | "
+             "| family | situations | failures / flights | oracle | best single maneuver "
+             "(in-sample) | random | "
              + " / ".join(MANEUVERS) + " | crashed | median alarm [s] | alarm in a stand "
-             "| in or one ahead (6 m) |", "|---" * 10 + "|"]
+             "| in or one ahead (6 m) |", "|---" * 11 + "|"]
     for c in summary["cells"]:
         if not c["failures"]:
-            lines.append(f"| {c['family']} | {c['extent']} | 0 / {c['flights']} |" + " |" * 7)
+            lines.append(f"| {c['family']} | {c['extent']} | 0 / {c['flights']} |" + " |" * 8)
             continue
         man = " / ".join(f"{100 * c['maneuvers'][m]:.0f}" for m in MANEUVERS)
         where = (f"{_pct(c['in_stand'])} | {_pct(c['in_or_ahead'])}" if "in_stand" in c
                  else "- | -")
         ext = "-" if c["family"] == "good" else c["extent"]
         lines.append(f"| {c['family']} | {ext} | {c['failures']} / {c['flights']} | "
-                     f"{_pct(c['oracle'])} | {_pct(c['random'])} | {man} | "
+                     f"{_pct(c['oracle'])} | {_pct(c['best'])} | {_pct(c['random'])} | {man} | "
                      f"{100 * c['crashed']:.0f} % | {c['alarm_s_median']:.1f} | {where} |")
     lines += ["", "Paired on the same seeds, stands - whole flight [points, 95 % CI]:", "",
               "| family | seeds | oracle | random |", "|---|---|---|---|"]
@@ -208,22 +210,23 @@ def figure(summary: dict[str, Any], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     cells = [c for c in summary["cells"] if c["failures"]]
-    fig, ax = plt.subplots(figsize=(7.5, 3.6))
-    x = np.arange(len(cells))
-    for k, (name, color) in enumerate((("oracle", "tab:green"), ("random", "tab:gray"))):
+    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    x, w = np.arange(len(cells)), 0.27
+    bars = (("oracle", "oracle (any maneuver)", "tab:green"),
+            ("best", "best single maneuver (in-sample)", "tab:blue"),
+            ("random", "random maneuver", "tab:gray"))
+    for k, (name, label, color) in enumerate(bars):
         m = np.array([c[name]["mean"] for c in cells])
         err = np.array([[c[name]["mean"] - c[name]["lo"], c[name]["hi"] - c[name]["mean"]]
                         for c in cells]).T
-        ax.bar(x + (k - 0.5) * 0.38, 100 * m, 0.38, yerr=100 * err, color=color, capsize=3,
-               label=f"{name} maneuver" if name == "random" else "oracle (any maneuver)")
-    best = [100 * max(c["maneuvers"].values()) for c in cells]
-    ax.scatter(x - 0.19, best, marker="_", s=300, color="k", zorder=3,
-               label="best single maneuver (in-sample)")
+        ax.bar(x + (k - 1) * w, 100 * m, w, yerr=100 * err, color=color, capsize=3,
+               label=label)
     ax.set_xticks(x, [("good light" if c["family"] == "good" else
                        f"{c['family'].replace('_', ' ')}\n{c['extent']}") for c in cells])
     ax.set_ylabel("failures recovered [%]")
-    ax.set_ylim(0, 105)
-    ax.legend(fontsize=8, loc="upper left")
+    ax.set_ylim(0, 122)
+    ax.set_yticks(range(0, 101, 20))
+    ax.legend(fontsize=8, loc="upper center", ncol=3, frameon=False)
     ax.set_title("Recovery: whole-flight situations vs stands (same seeds, 95 % CI)",
                  fontsize=10)
     fig.tight_layout()
