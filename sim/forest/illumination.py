@@ -105,7 +105,7 @@ class StandLight:
     A world point inside a stand (``stands`` (k, 3): x, y, radius [m]) gets ``scale`` of the
     light, blended geometrically over ``edge`` [m] across the stand's rim; the sky keeps it
     all. The blend is rasterized once on a ``res`` [m] grid over the stands (a frame then
-    back-projects its pixels and looks them up: ~2 ms at 320x240 instead of ~130 ms for
+    back-projects its pixels and looks them up: ~6 ms at 320x240 instead of ~80 ms for
     every pixel against every stand)."""
 
     def __init__(self, stands: np.ndarray, scale: float, edge: float = 1.0,
