@@ -133,24 +133,25 @@ def draw(mixture: str, rng: np.random.Generator, base: SimConfig | None = None,
         cfg = dataclasses.replace(cfg, illumination=dataclasses.replace(
             il, gain=p["gain_factor"] * il.gain), forest=dataclasses.replace(
             f, sun_azimuth=p["sun_azimuth"]))
-    elif fam == "low_light" and extent == "stands":
-        p["light_scale"] = float(math.exp(rng.uniform(math.log(0.008), math.log(0.03))))  # logU
-        cfg = dataclasses.replace(cfg, forest=_stands(
-            cfg.forest, "dark", rng, p, sun_azimuth=p["sun_azimuth"],
-            stand_irradiance=p["light_scale"]))
     elif fam == "low_light":
         p["light_scale"] = float(math.exp(rng.uniform(math.log(0.008), math.log(0.03))))  # logU
-        cfg = condition("low_light", cfg)
-        cfg = dataclasses.replace(cfg, illumination=dataclasses.replace(
-            cfg.illumination, light_scale=p["light_scale"]), forest=dataclasses.replace(
-            cfg.forest, sun_azimuth=p["sun_azimuth"]))
-    elif fam == "textureless" and extent == "stands":
-        cfg = dataclasses.replace(cfg, forest=_stands(
-            cfg.forest, "flat", rng, p, sun_azimuth=p["sun_azimuth"]))
+        if extent == "stands":
+            cfg = dataclasses.replace(cfg, forest=_stands(
+                cfg.forest, "dark", rng, p, sun_azimuth=p["sun_azimuth"],
+                stand_irradiance=p["light_scale"]))
+        else:
+            cfg = condition("low_light", cfg)
+            cfg = dataclasses.replace(cfg, illumination=dataclasses.replace(
+                cfg.illumination, light_scale=p["light_scale"]), forest=dataclasses.replace(
+                cfg.forest, sun_azimuth=p["sun_azimuth"]))
     elif fam == "textureless":
-        cfg = condition("textureless", cfg)
-        cfg = dataclasses.replace(cfg, forest=dataclasses.replace(
-            cfg.forest, sun_azimuth=p["sun_azimuth"]))
+        if extent == "stands":
+            cfg = dataclasses.replace(cfg, forest=_stands(
+                cfg.forest, "flat", rng, p, sun_azimuth=p["sun_azimuth"]))
+        else:
+            cfg = condition("textureless", cfg)
+            cfg = dataclasses.replace(cfg, forest=dataclasses.replace(
+                cfg.forest, sun_azimuth=p["sun_azimuth"]))
     elif fam == "fast_yaw":
         cfg = condition("fast_yaw", cfg)
         p["yaw_weave_deg"] = float(rng.uniform(25.0, 45.0))  # =U(25, 45) deg

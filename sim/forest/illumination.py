@@ -98,6 +98,11 @@ def apply_illumination(
     return np.clip(np.rint(y), 0, 255).astype(np.uint8)
 
 
+def reads_depth(cfg: IlluminationConfig, dark_stands: bool) -> bool:
+    """Whether a frame's illumination reads the true depth: glare (how much of the sun is
+    in view) and dark stands (where their light falls)."""
+    return cfg.bloom > 0 or cfg.veil > 0 or dark_stands
+
 
 class StandLight:
     """The light at each pixel of a view into dark stands, and the auto exposure's gain.
@@ -113,7 +118,7 @@ class StandLight:
         self.scale = float(scale)
         self.res = float(res)
         st = np.asarray(stands, float).reshape(-1, 3)
-        pad = edge
+        pad = edge  # the blend reaches this far outside a stand
         if len(st):
             self.lo = st[:, :2].min(0) - st[:, 2].max() - pad
             hi = st[:, :2].max(0) + st[:, 2].max() + pad

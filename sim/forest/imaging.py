@@ -19,6 +19,7 @@ from sim.forest.config import IlluminationConfig
 from sim.forest.illumination import (
     StandLight,
     apply_illumination,
+    reads_depth,
     sun_pixel,
     sun_visibility,
 )
@@ -54,7 +55,7 @@ class ImagePipeline:
     @property
     def needs_depth(self) -> bool:
         """Whether :meth:`frame` reads the true depth (glare, dark stands)."""
-        return self.cfg.bloom > 0 or self.cfg.veil > 0 or self.stand_light is not None
+        return reads_depth(self.cfg, self.stand_light is not None)
 
     def render(
         self, data: mujoco.MjData, rgb: bool = True, depth: bool = True

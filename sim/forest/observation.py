@@ -18,6 +18,7 @@ from sim.forest import failure as F
 from sim.forest.camera import CameraPose
 from sim.forest.config import FailureConfig, SimConfig
 from sim.forest.depth_quality import DepthQuality, quality, sparse_to_map
+from sim.forest.illumination import reads_depth
 from sim.forest.imaging import ImagePipeline
 from sim.forest.navigation import Navigator, map_as_estimate
 from sim.forest.perception import DepthEstimate, DepthFromMotion
@@ -53,7 +54,7 @@ def render_needs(cfg: SimConfig, nav: Navigator | None, video: bool = False) -> 
     fc, il = cfg.failure, cfg.illumination
     rgb = nav.source != "true" or fc.depth_label or video
     depth = (nav.source == "true" or fc.depth_label or fc.band_quality or nav.truth is not None
-             or il.bloom > 0 or il.veil > 0 or cfg.forest.stands == "dark" or video)
+             or reads_depth(il, cfg.forest.stands == "dark") or video)
     return rgb, depth
 
 
