@@ -40,6 +40,7 @@ from f2f.errors import InvalidParameterError
 
 OUTPUT_DIRS = ("out",)
 MIXTURE = "local"
+SCALE = "full"  # the f2f bench paper2 scale whose simulator the samples fly
 AHEAD = np.linspace(0.5, 6.0, 12)  # [m] points straight ahead checked for a stand
 
 
@@ -60,21 +61,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def sim_overrides() -> tuple[str, ...]:
     from bench.paper2.scales import get_scale
 
-    return get_scale("full").sim
+    return get_scale(SCALE).sim
 
 
 def sample(job: tuple[int, str, str, float]) -> dict[str, Any]:
     """One failure sample's summary (a task: picklable in, JSON-able out)."""
+    from bench.paper2.pipeline import base_config
+    from bench.paper2.scales import get_scale
     from datagen import forest_layout as FL
     from datagen.forest_conditions import draw
     from datagen.forest_failures import collect_failure
-    from datagen.forest_jobs import ForestDataConfig
     from datagen.forest_layout import FailuresConfig
-    from sim.config import apply_overrides
     from sim.forest.forest import in_stands, patch, stand_discs
 
     seed, mixture, extent, max_seconds = job
-    base = apply_overrides(ForestDataConfig(), sim_overrides()).sim
+    base = base_config(get_scale(SCALE))
     fc = FailuresConfig(mixture=mixture, situations=extent,  # type: ignore[arg-type]
                         max_seconds=max_seconds)
     row = collect_failure(seed, 0, fc, base)
