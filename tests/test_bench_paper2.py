@@ -14,7 +14,7 @@ import pytest
 
 from bench.paper2 import data as D
 from bench.paper2.compute import Compute
-from bench.paper2.scales import FAIL_TEST_SEED0, SCALES, SHORT_MANEUVERS, get_scale
+from bench.paper2.scales import FAIL_TEST_SEED0, SCALES, SHORT_MANEUVERS, Scale, get_scale
 from f2f.errors import InvalidNameError, InvalidParameterError
 from learn.forest.systems import (
     FIG8,
@@ -431,6 +431,20 @@ def test_the_reports_generate_commands_parse_and_name_the_pipelines_overrides() 
     assert frames.overrides == [*med.sim, f"frames.seconds={med.frames_seconds}"]
     assert fails.overrides == [*med.sim, f"failures.max_seconds={med.fail_max_seconds}"]
     assert frames.seed == 1601 and frames.n == med.frames_train and fails.n == med.chunk
+    # on stands the datasets are other jobs: the commands say so (they had printed the
+    # default's, which make other files than the report's)
+    st = dataclasses.replace(med, situations="stands")
+    text = "\n".join(report.commands(
+        {"header": {"command": "x", "scale_config": dataclasses.asdict(st)}}))
+    frames, fails = (parser.parse_args(c.replace("MODEL", "m.pt").replace("--seed S",
+                                                                            "--seed 1610").split())
+                     for c in re.findall(r"`f2f generate ([^`]*)`", text))
+    assert frames.overrides == list(st.frames_overrides())
+    assert fails.overrides == list(st.failures_overrides())
+    assert "frames.situations=stands" in frames.overrides
+    assert "failures.situations=stands" in fails.overrides
+    assert "low light and low texture in stands" in text
+    assert Scale.from_dict(dataclasses.asdict(st)) == st
 
 def test_report_and_figures_from_the_analysis(tmp_path: Path) -> None:
     from bench.paper2 import figures, report

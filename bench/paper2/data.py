@@ -143,7 +143,7 @@ def check_reused(role: str, path: Path, spec: ForestJobSpec) -> None:
 
 
 def frames_specs(scale: Scale) -> dict[str, ForestJobSpec]:
-    over = (*scale.sim, f"frames.seconds={scale.frames_seconds}", *scale.overrides("frames"))
+    over = scale.frames_overrides()
     return {role: make_forest_spec(preset="introspection", n=n, seed=seed, overrides=over)
             for role, n, seed in (("frames_train", scale.frames_train, FRAMES_SEEDS[0]),
                                   ("frames_test", scale.frames_test, FRAMES_SEEDS[1]))}
@@ -197,8 +197,7 @@ def failure_spec(scale: Scale, seed: int, model: Path) -> ForestJobSpec:
     from f2f.shipped import ShippedFile
     from learn.forest.introspection import load_shipped_detector
 
-    over = (*scale.sim, f"failures.max_seconds={scale.fail_max_seconds}",
-            *scale.overrides("failures"))
+    over = scale.failures_overrides()
     # the model travels with the job (a worker on another Ray node reads no path)
     return make_forest_spec(preset="failures", n=scale.chunk, seed=seed, overrides=over,
                             introspection=str(model), detector=functools.partial(

@@ -19,6 +19,7 @@ from bench.paper2.scales import (
     FAIL_TRAIN_SEED0,
     FIG8_SEED,
     FRAMES_SEEDS,
+    Scale,
 )
 
 
@@ -452,11 +453,14 @@ def commands(doc: dict[str, Any]) -> list[str]:
     h = doc["header"]
     sc = h["scale_config"]
 
-    def sets(*extra: str) -> str:  # one --set per override (the option takes one value)
-        return " ".join(f"--set {o}" for o in (*sc["sim"], *extra))
+    def sets(over: Sequence[str]) -> str:  # one --set per override (one value each)
+        return " ".join(f"--set {o}" for o in over)
 
-    frames_sets = sets(f"frames.seconds={sc['frames_seconds']}")
-    fail_sets = sets(f"failures.max_seconds={sc['fail_max_seconds']}")
+    scale = Scale.from_dict(sc)  # the jobs' own overrides (bench.paper2.data)
+    frames_sets = sets(scale.frames_overrides())
+    fail_sets = sets(scale.failures_overrides())
+    where = ("" if scale.situations == "flight"
+             else f", low light and low texture in {scale.situations}")
     return ["## Commands and seeds", "",
             f"- This report: `{h['command']}`",
             "- The datasets, alone (the names above carry each job's key): `f2f generate "
@@ -469,7 +473,7 @@ def commands(doc: dict[str, Any]) -> list[str]:
             f"{FAIL_TEST_SEED0 + sc['test_chunks'] - 1} (held out)",
             f"- DAgger forests: job seed {DAGGER_SEED}; Fig. 8 forests: job seed {FIG8_SEED} "
             "(forest seed i = SeedSequence([job seed, i]), situation from the 'flight' "
-            "mixture); policy seeds 0.", ""]
+            f"mixture{where}); policy seeds 0.", ""]
 
 
 def render(doc: dict[str, Any]) -> str:

@@ -32,6 +32,7 @@ failures ``1610 + j`` (training chunk j) / ``1660 + j`` (held-out chunk j); DAgg
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 from f2f.errors import InvalidNameError
 from learn.forest.systems import BASE_SYSTEMS, FIG8, TRIGGERED
@@ -96,6 +97,23 @@ class Scale:
         """The dataset overrides of ``section`` ("frames", "failures") that say where the
         situations hold (none for the default, so its job keys are unchanged)."""
         return () if self.situations == "flight" else (f"{section}.situations={self.situations}",)
+
+    def frames_overrides(self) -> tuple[str, ...]:
+        """Every ``--set`` of the recorded-flight datasets (``bench.paper2.data`` makes
+        them with these; the report prints them)."""
+        return (*self.sim, f"frames.seconds={self.frames_seconds}", *self.overrides("frames"))
+
+    def failures_overrides(self) -> tuple[str, ...]:
+        """Every ``--set`` of the failure chunks."""
+        return (*self.sim, f"failures.max_seconds={self.fail_max_seconds}",
+                *self.overrides("failures"))
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Scale:
+        """The scale a report's ``scale_config`` (``dataclasses.asdict``, JSON lists) was."""
+        kw: dict[str, Any] = {f.name: tuple(d[f.name]) if isinstance(d[f.name], list)
+                              else d[f.name] for f in dataclasses.fields(cls) if f.name in d}
+        return cls(**kw)
 
 
 SHORT_MANEUVERS = ("sim.maneuver.hover_before=0.25", "sim.maneuver.duration=1.5",
