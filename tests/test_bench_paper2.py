@@ -419,14 +419,16 @@ def test_the_reports_generate_commands_parse_and_name_the_pipelines_overrides() 
 
     med = SCALES["medium"]
     doc = {"header": {"command": "x", "scale_config": dataclasses.asdict(med)}}
-    text = "\n".join(report.commands(doc))
-    cmds = re.findall(r"`f2f generate ([^`]*)`", text)
-    assert len(cmds) == 2
     parser = argparse.ArgumentParser()
     generate.add_arguments(parser)
-    frames, fails = (parser.parse_args(c.replace("MODEL", "m.pt").replace("--seed S",
-                                                                            "--seed 1610").split())
-                     for c in cmds)
+
+    def parsed(text: str) -> list[argparse.Namespace]:  # the printed commands, as run
+        cmds = re.findall(r"`f2f generate ([^`]*)`", text)
+        assert len(cmds) == 2
+        return [parser.parse_args(c.replace("MODEL", "m.pt").replace("--seed S", "--seed 1610")
+                                  .split()) for c in cmds]
+
+    frames, fails = parsed("\n".join(report.commands(doc)))
     # the overrides bench/paper2/data.py gives its jobs
     assert frames.overrides == [*med.sim, f"frames.seconds={med.frames_seconds}"]
     assert fails.overrides == [*med.sim, f"failures.max_seconds={med.fail_max_seconds}"]
@@ -436,9 +438,7 @@ def test_the_reports_generate_commands_parse_and_name_the_pipelines_overrides() 
     st = dataclasses.replace(med, situations="stands")
     text = "\n".join(report.commands(
         {"header": {"command": "x", "scale_config": dataclasses.asdict(st)}}))
-    frames, fails = (parser.parse_args(c.replace("MODEL", "m.pt").replace("--seed S",
-                                                                            "--seed 1610").split())
-                     for c in re.findall(r"`f2f generate ([^`]*)`", text))
+    frames, fails = parsed(text)
     assert frames.overrides == list(st.frames_overrides())
     assert fails.overrides == list(st.failures_overrides())
     assert "frames.situations=stands" in frames.overrides

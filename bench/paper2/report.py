@@ -451,26 +451,25 @@ def checks(doc: dict[str, Any]) -> list[str]:
 
 def commands(doc: dict[str, Any]) -> list[str]:
     h = doc["header"]
-    sc = h["scale_config"]
+    sc = Scale.from_dict(h["scale_config"])  # the jobs' own overrides (bench.paper2.data)
 
     def sets(over: Sequence[str]) -> str:  # one --set per override (one value each)
         return " ".join(f"--set {o}" for o in over)
 
-    scale = Scale.from_dict(sc)  # the jobs' own overrides (bench.paper2.data)
-    frames_sets = sets(scale.frames_overrides())
-    fail_sets = sets(scale.failures_overrides())
-    where = ("" if scale.situations == "flight"
-             else f", low light and low texture in {scale.situations}")
+    frames_sets = sets(sc.frames_overrides())
+    fail_sets = sets(sc.failures_overrides())
+    where = ("" if sc.situations == "flight"
+             else f", low light and low texture in {sc.situations}")
     return ["## Commands and seeds", "",
             f"- This report: `{h['command']}`",
             "- The datasets, alone (the names above carry each job's key): `f2f generate "
-            f"--scene forest --preset introspection --n {sc['frames_train']} --seed "
+            f"--scene forest --preset introspection --n {sc.frames_train} --seed "
             f"{FRAMES_SEEDS[0]} {frames_sets} --out OUT.h5` (held out: --n "
-            f"{sc['frames_test']} --seed {FRAMES_SEEDS[1]}), `f2f generate --scene forest "
-            f"--preset failures --introspection MODEL --n {sc['chunk']} --seed S {fail_sets} "
+            f"{sc.frames_test} --seed {FRAMES_SEEDS[1]}), `f2f generate --scene forest "
+            f"--preset failures --introspection MODEL --n {sc.chunk} --seed S {fail_sets} "
             f"--out OUT.h5` for S = {FAIL_TRAIN_SEED0}.."
-            f"{FAIL_TRAIN_SEED0 + sc['train_chunks'] - 1} (training) and {FAIL_TEST_SEED0}.."
-            f"{FAIL_TEST_SEED0 + sc['test_chunks'] - 1} (held out)",
+            f"{FAIL_TRAIN_SEED0 + sc.train_chunks - 1} (training) and {FAIL_TEST_SEED0}.."
+            f"{FAIL_TEST_SEED0 + sc.test_chunks - 1} (held out)",
             f"- DAgger forests: job seed {DAGGER_SEED}; Fig. 8 forests: job seed {FIG8_SEED} "
             "(forest seed i = SeedSequence([job seed, i]), situation from the 'flight' "
             f"mixture{where}); policy seeds 0.", ""]
